@@ -1,0 +1,230 @@
+"""Trajectory data sets for training and testing predictors, and the window pipeline.
+
+Every data set is a list of tracks, each a (T, 2) array of positions [m] sampled every
+``DT_S`` = 0.2 s. A track is cut into windows of ``PAST_STEPS + FUTURE_STEPS`` consecutive points
+(10 observed + 15 to predict); for training, windows are expressed relative to their last
+observed point and augmented by rotations about it.
+
+Data sets (names used by the training config and ``eval-predictors``):
+
+============== ============================================ ===================================
+name           source                                       role
+============== ============================================ ===================================
+eth            ETH/BIWI ``biwi_eth.txt``                    pedestrian train
+hotel          ETH/BIWI ``biwi_hotel.txt``                  pedestrian test (held out)
+univ           UCY ``students001.txt`` + ``students003.txt`` pedestrian train
+zara01         UCY ``crowds_zara01.txt``                    pedestrian train
+zara03         UCY ``crowds_zara03.txt``                    pedestrian train
+uni_examples   UCY ``uni_examples.txt``                     pedestrian train
+synthetic-*    random waypoints on Berlin_1_256 (train/test) pedestrian-model train / test
+drift-*        OpenDrift Leeway, rescaled (train/test/exp)  drift-model train / test / replay
+============== ============================================ ===================================
+
+ETH/UCY files are sampled every 0.4 s; each pedestrian's track is linearly interpolated to
+0.2 s (one midpoint between consecutive samples). A pedestrian whose frames are not 10 apart
+(a gap) is split into separate tracks there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from searchtrack.errors import UnknownNameError
+from searchtrack.prediction.base import DT_S, FUTURE_STEPS, PAST_STEPS, rotation_matrices
+
+WINDOW_STEPS = PAST_STEPS + FUTURE_STEPS
+"""Points in one window: observed then predicted [samples]."""
+
+ETH_UCY_DT_S = 0.4
+"""Sampling period of the ETH/UCY files [s]."""
+ETH_UCY_FRAME_STEP = 10
+"""Frame-number difference between consecutive ETH/UCY samples."""
+
+ETH_UCY_FILES: dict[str, tuple[str, ...]] = {
+    "eth": ("biwi_eth.txt",),
+    "hotel": ("biwi_hotel.txt",),
+    "univ": ("students001.txt", "students003.txt"),
+    "zara01": ("crowds_zara01.txt",),
+    "zara03": ("crowds_zara03.txt",),
+    "uni_examples": ("uni_examples.txt",),
+}
+"""Scene name → ETH/UCY files shipped in ``searchtrack/data/trajectories/eth_ucy/``."""
+
+PEDESTRIAN_TRAIN_SETS = ("eth", "univ", "zara01", "zara03", "uni_examples", "synthetic-train")
+"""Data sets the shipped ``lstm`` model is trained on."""
+PEDESTRIAN_TEST_SETS = ("hotel", "synthetic-test")
+"""Held-out test sets of the pedestrian model, reported separately."""
+DRIFT_TRAIN_SETS = ("drift-train",)
+"""Data sets the shipped ``lstm-drift`` model is trained on."""
+DRIFT_TEST_SETS = ("drift-test",)
+"""Held-out test set of the drift model."""
+
+
+def _data_dir(*parts: str) -> Path:
+    return Path(str(resources.files("searchtrack").joinpath("data", "trajectories", *parts)))
+
+
+def read_eth_ucy_file(path: str | Path) -> list[np.ndarray]:
+    """Read one ETH/UCY file (tab-separated ``frame ped_id x y``) into 0.2 s tracks.
+
+    Returns:
+        One (T, 2) array [m] per contiguous stretch of each pedestrian, in file order of ids.
+    """
+    path = Path(path)
+    try:
+        table = np.loadtxt(path, dtype=np.float64, ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: cannot read ETH/UCY table: {exc}") from None
+    if table.shape[1] != 4:
+        raise ValueError(f"{path}: expected 4 columns (frame ped_id x y); got {table.shape[1]}")
+    tracks: list[np.ndarray] = []
+    for ped in np.unique(table[:, 1]):
+        rows = table[table[:, 1] == ped]
+        rows = rows[np.argsort(rows[:, 0], kind="stable")]
+        breaks = np.flatnonzero(np.diff(rows[:, 0]) != ETH_UCY_FRAME_STEP) + 1
+        for part in np.split(rows, breaks):
+            if len(part) >= 2:
+                tracks.append(upsample_track(part[:, 2:4], factor=round(ETH_UCY_DT_S / DT_S)))
+    return tracks
+
+
+def upsample_track(track: np.ndarray, factor: int) -> np.ndarray:
+    """Linearly interpolate ``factor − 1`` points between consecutive samples of ``track``."""
+    n = len(track)
+    t_old = np.arange(n, dtype=np.float64)
+    t_new = np.arange((n - 1) * factor + 1, dtype=np.float64) / factor
+    return np.stack([np.interp(t_new, t_old, track[:, d]) for d in range(2)], axis=1)
+
+
+@cache
+def _eth_ucy_tracks(scene: str) -> tuple[np.ndarray, ...]:
+    files = ETH_UCY_FILES[scene]
+    out: list[np.ndarray] = []
+    for name in files:
+        out.extend(read_eth_ucy_file(_data_dir("eth_ucy", name)))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """How to get one named data set's tracks, and how densely to cut them into windows."""
+
+    name: str
+    loader: Callable[[], Sequence[np.ndarray]]
+    stride: int
+    """Samples between the starts of consecutive windows of a track."""
+    description: str
+
+
+def _synthetic(part: str) -> Callable[[], Sequence[np.ndarray]]:
+    def load() -> Sequence[np.ndarray]:
+        from searchtrack.prediction.synthetic_data import load_synthetic_tracks
+
+        return load_synthetic_tracks(part)
+
+    return load
+
+
+def _drift(part: str) -> Callable[[], Sequence[np.ndarray]]:
+    def load() -> Sequence[np.ndarray]:
+        from searchtrack.prediction.drift_data import load_drift_tracks
+
+        return load_drift_tracks(part)
+
+    return load
+
+
+def _eth(scene: str) -> Callable[[], Sequence[np.ndarray]]:
+    return lambda: _eth_ucy_tracks(scene)
+
+
+DATASETS: dict[str, DatasetSpec] = {
+    **{
+        scene: DatasetSpec(scene, _eth(scene), 1, f"ETH/UCY {', '.join(files)}")
+        for scene, files in ETH_UCY_FILES.items()
+    },
+    # Random-waypoint tracks move 4 cm per sample along straight grid segments, so windows
+    # one sample apart are near copies; every 10th keeps the set varied and small.
+    "synthetic-train": DatasetSpec(
+        "synthetic-train", _synthetic("train"), 10, "random waypoints on Berlin_1_256, train"
+    ),
+    "synthetic-test": DatasetSpec(
+        "synthetic-test", _synthetic("test"), 10, "random waypoints on Berlin_1_256, test"
+    ),
+    "drift-train": DatasetSpec("drift-train", _drift("train"), 2, "OpenDrift Leeway, train"),
+    "drift-test": DatasetSpec("drift-test", _drift("test"), 2, "OpenDrift Leeway, test"),
+}
+"""Registry of named data sets."""
+
+
+def dataset_spec(name: str) -> DatasetSpec:
+    """The :class:`DatasetSpec` called ``name``; raises UnknownNameError listing the known ones."""
+    try:
+        return DATASETS[name]
+    except KeyError:
+        raise UnknownNameError("trajectory data set", name, list(DATASETS)) from None
+
+
+def load_tracks(name: str) -> list[np.ndarray]:
+    """Tracks of a named data set, each (T, 2) [m] at DT_S."""
+    return [np.asarray(t, dtype=np.float64) for t in dataset_spec(name).loader()]
+
+
+def make_windows(tracks: Sequence[np.ndarray], stride: int = 1) -> np.ndarray:
+    """Cut tracks into windows of WINDOW_STEPS consecutive points, (M, WINDOW_STEPS, 2) [m]."""
+    if stride < 1:
+        raise ValueError(f"stride must be >= 1; got {stride}")
+    out = []
+    for track in tracks:
+        n = len(track)
+        if n < WINDOW_STEPS:
+            continue
+        starts = np.arange(0, n - WINDOW_STEPS + 1, stride)
+        out.append(track[starts[:, None] + np.arange(WINDOW_STEPS)[None, :]])
+    if not out:
+        return np.zeros((0, WINDOW_STEPS, 2))
+    return np.concatenate(out, axis=0)
+
+
+def dataset_windows(name: str) -> np.ndarray:
+    """All windows of a named data set at its stride, (M, WINDOW_STEPS, 2) [m], world frame."""
+    spec = dataset_spec(name)
+    return make_windows(load_tracks(name), spec.stride)
+
+
+def split_windows(windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(past, future)``: the first PAST_STEPS and last FUTURE_STEPS points of each window."""
+    return windows[:, :PAST_STEPS], windows[:, PAST_STEPS:]
+
+
+def normalise_windows(windows: np.ndarray) -> np.ndarray:
+    """Shift each window so its last observed point (index PAST_STEPS − 1) is the origin."""
+    return windows - windows[:, PAST_STEPS - 1 : PAST_STEPS, :]
+
+
+def rotate_windows(windows: np.ndarray, n_rotations: int = 8) -> np.ndarray:
+    """Rotate each (normalised) window about the origin by k·360°/n_rotations, k = 0..n−1.
+
+    Returns (n_rotations · M, WINDOW_STEPS, 2): all windows at angle 0, then all at the next
+    angle, and so on. With the default 8 rotations the angles are multiples of 45°.
+    """
+    if n_rotations < 1:
+        raise ValueError(f"n_rotations must be >= 1; got {n_rotations}")
+    rots = rotation_matrices(2.0 * np.pi * np.arange(n_rotations) / n_rotations)
+    # p' = R p for every point: (R, 2, 2) x (M, W, 2) -> (R, M, W, 2)
+    rotated = np.einsum("rij,mwj->rmwi", rots, windows)
+    return rotated.reshape(-1, *windows.shape[1:])
+
+
+def subsample(windows: np.ndarray, max_windows: int | None, rng: np.random.Generator) -> np.ndarray:
+    """At most ``max_windows`` windows drawn without replacement (all, in order, if fewer)."""
+    if max_windows is None or len(windows) <= max_windows:
+        return windows
+    idx = np.sort(rng.choice(len(windows), size=max_windows, replace=False))
+    return windows[idx]

@@ -1,0 +1,77 @@
+"""Offline comparison of predictors on held-out windows (the paper's Table 4).
+
+Every predictor of a test set is scored on the same windows: all of the set's windows, or a
+seeded subsample of ``max_windows`` of them. The default cap, :data:`DEFAULT_MAX_WINDOWS`, exists
+because the GP baselines fit 2 GPs per window (tens of milliseconds each); 500 windows keep a
+full run of every predictor on every test set to a few minutes on one core. ``max_windows=None``
+scores every window.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from searchtrack.prediction.datasets import DRIFT_TEST_SETS, PEDESTRIAN_TEST_SETS
+from searchtrack.prediction.gaussian_process import KERNELS
+from searchtrack.prediction.registry import load_predictor
+from searchtrack.prediction.training import evaluate_on, test_windows
+
+DEFAULT_MAX_WINDOWS = 500
+"""Windows per test set scored by default (seeded subsample)."""
+GP_NAMES = tuple(f"gp-{k}" for k in KERNELS)
+
+DEFAULT_PLAN: dict[str, tuple[str, ...]] = {
+    **{name: ("lstm", "cv", *GP_NAMES) for name in PEDESTRIAN_TEST_SETS},
+    **{name: ("lstm-drift", "cv", *GP_NAMES) for name in DRIFT_TEST_SETS},
+}
+"""Test set → predictors scored on it: each LSTM on the test sets of its own domain."""
+
+
+def evaluate_predictors(
+    plan: dict[str, Sequence[str]] | None = None,
+    max_windows: int | None = DEFAULT_MAX_WINDOWS,
+    seed: int = 0,
+) -> dict[str, dict[str, dict[str, float]]]:
+    """ADE/FDE mean and std [m] of each predictor on each test set.
+
+    Args:
+        plan: test set → predictor names (default :data:`DEFAULT_PLAN`).
+        max_windows: windows per test set (seeded subsample), None for all.
+        seed: seed of the subsample.
+
+    Returns:
+        ``{test_set: {predictor: {"ade_mean", "ade_std", "fde_mean", "fde_std"}}}``.
+    """
+    plan = dict(DEFAULT_PLAN if plan is None else plan)
+    windows = test_windows(tuple(plan), max_windows, seed)
+    return {
+        test_set: {name: evaluate_on(load_predictor(name), windows[test_set]) for name in names}
+        for test_set, names in plan.items()
+    }
+
+
+def results_table(results: dict[str, dict[str, dict[str, float]]], test_set: str):
+    """A rich table of one test set: rows ADE/FDE mean and std, one column per predictor."""
+    from rich.table import Table
+
+    scores = results[test_set]
+    names = list(scores)
+    best = {
+        key: min(names, key=lambda n, key=key: scores[n][key]) for key in ("ade_mean", "fde_mean")
+    }
+    table = Table(title=f"{test_set}: displacement error [m] (ADE = mean L2)")
+    table.add_column("metric")
+    table.add_column("")
+    for name in names:
+        table.add_column(name, justify="right")
+    for metric in ("ade", "fde"):
+        for stat in ("mean", "std"):
+            key = f"{metric}_{stat}"
+            cells = [
+                f"[bold green]{scores[n][key]:.3f}[/]"
+                if best.get(key) == n
+                else f"{scores[n][key]:.3f}"
+                for n in names
+            ]
+            table.add_row(metric.upper() if stat == "mean" else "", stat, *cells)
+    return table

@@ -1,0 +1,43 @@
+"""The torch form of the LSTM-MLP network, used for training only (imports torch)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from searchtrack.prediction.base import FUTURE_STEPS
+from searchtrack.prediction.lstm import WEIGHT_KEYS, LSTMArchitecture
+
+
+class LSTMNet(nn.Module):
+    """One LSTM layer, then Linear-ReLU-Dropout-Linear-ReLU-Dropout-Linear to 15 × 2 outputs.
+
+    Takes (B, 10, 2) histories already shifted to their last point; returns (B, 15, 2) in the
+    same local frame [m].
+    """
+
+    def __init__(self, arch: LSTMArchitecture) -> None:
+        super().__init__()
+        self.arch = arch
+        self.lstm = nn.LSTM(input_size=2, hidden_size=arch.hidden_size, batch_first=True)
+        m1, m2 = arch.mlp_sizes
+        self.mlp = nn.Sequential(
+            nn.Linear(arch.hidden_size, m1),
+            nn.ReLU(),
+            nn.Dropout(arch.dropout),
+            nn.Linear(m1, m2),
+            nn.ReLU(),
+            nn.Dropout(arch.dropout),
+            nn.Linear(m2, FUTURE_STEPS * 2),
+        )
+
+    def forward(self, local_histories: torch.Tensor) -> torch.Tensor:
+        _, (h_n, _) = self.lstm(local_histories)
+        return self.mlp(h_n[-1]).view(-1, FUTURE_STEPS, 2)
+
+
+def state_to_numpy(net: LSTMNet) -> dict[str, np.ndarray]:
+    """The network's weights as float32 numpy arrays keyed like the shipped .npz files."""
+    state = net.state_dict()
+    return {k: state[k].detach().cpu().numpy().astype(np.float32) for k in WEIGHT_KEYS}

@@ -1,0 +1,279 @@
+"""Training the LSTM predictor (SPEC §7): :func:`train_predictor` with a :class:`TrainConfig`.
+
+Pipeline: tracks of the training sets → windows of 10 + 15 points (each set cut at its own
+stride, see :data:`searchtrack.prediction.datasets.DATASETS`) → optional seeded cap per set →
+shift to the last observed point → 8 rotations by multiples of 45° → MSE on the 15 future
+points, Adam, mini-batches, dropout. Test sets are never rotated and never seen in training.
+
+Reproducible: one seed drives the window subsample, the torch initialisation and the batch
+order; torch runs on ``threads`` CPU threads (1 by default, which is also deterministic).
+
+Output: ``<output>.npz`` (float32 weights, read by :class:`LSTMPredictor` without torch) and
+``<output>.json`` (architecture, this config, data sizes, loss per epoch, wall time, ADE/FDE on
+each test set next to constant velocity on the same windows).
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from searchtrack.prediction.base import PAST_STEPS
+from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
+from searchtrack.prediction.datasets import (
+    DATASETS,
+    DRIFT_TEST_SETS,
+    DRIFT_TRAIN_SETS,
+    PEDESTRIAN_TEST_SETS,
+    PEDESTRIAN_TRAIN_SETS,
+    dataset_windows,
+    normalise_windows,
+    rotate_windows,
+    split_windows,
+    subsample,
+)
+from searchtrack.prediction.lstm import LSTMArchitecture, LSTMPredictor
+from searchtrack.prediction.metrics import summarise
+
+
+class TrainConfig(BaseModel):
+    """Everything that determines a training run. Unknown keys are rejected."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = "lstm"
+    """Registry name stored with the weights."""
+    train_sets: tuple[str, ...] = PEDESTRIAN_TRAIN_SETS
+    test_sets: tuple[str, ...] = PEDESTRIAN_TEST_SETS
+    max_train_windows: dict[str, int] = Field(default_factory=dict)
+    """Per training set, at most this many windows (seeded subsample, before rotation);
+    sets not listed use all their windows."""
+    max_test_windows: int | None = None
+    """Per test set, at most this many windows for the reported metrics (None: all)."""
+    epochs: int = Field(300, ge=1)
+    batch_size: int = Field(32, ge=1)
+    learning_rate: float = Field(1e-4, gt=0)
+    dropout: float = Field(0.4, ge=0, lt=1)
+    hidden_size: int = Field(64, ge=1)
+    mlp_sizes: tuple[int, int] = (128, 64)
+    n_rotations: int = Field(8, ge=1)
+    """Rotation copies of each training window, k·360°/n for k = 0..n−1."""
+    seed: int = 0
+    threads: int = Field(1, ge=1)
+    """torch CPU threads while training."""
+    output: Path | None = None
+    """Path stem: writes ``<stem>.npz`` and ``<stem>.json``. None: write nothing."""
+    progress: bool = True
+    """Show a rich progress bar with the loss."""
+
+    @field_validator("train_sets", "test_sets")
+    @classmethod
+    def _known_sets(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        unknown = [v for v in value if v not in DATASETS]
+        if unknown:
+            raise ValueError(f"unknown data sets {unknown}; known: {', '.join(DATASETS)}")
+        return value
+
+    @field_validator("max_train_windows")
+    @classmethod
+    def _known_caps(cls, value: dict[str, int]) -> dict[str, int]:
+        unknown = [k for k in value if k not in DATASETS]
+        if unknown:
+            raise ValueError(f"unknown data sets {unknown}; known: {', '.join(DATASETS)}")
+        return value
+
+    @property
+    def architecture(self) -> LSTMArchitecture:
+        """Network sizes of this run."""
+        return LSTMArchitecture(self.hidden_size, self.mlp_sizes, self.dropout)
+
+
+PRESETS: dict[str, TrainConfig] = {
+    # The shipped models. 300 epochs over every window × 8 rotations would take hours on one
+    # CPU core (~2.4 ms per batch of 32), so the training sets are capped: the caps below keep
+    # a 300-epoch run near half an hour. See searchtrack/data/predictors/README.md.
+    "lstm": TrainConfig(
+        name="lstm",
+        max_train_windows={
+            "eth": 1200,
+            "univ": 2400,
+            "zara01": 1200,
+            "zara03": 1200,
+            "uni_examples": 1000,
+            "synthetic-train": 3000,
+        },
+    ),
+    "lstm-drift": TrainConfig(
+        name="lstm-drift",
+        train_sets=DRIFT_TRAIN_SETS,
+        test_sets=DRIFT_TEST_SETS,
+        max_train_windows={"drift-train": 5000},
+        seed=1,
+    ),
+}
+"""Configurations of the shipped ``lstm`` and ``lstm-drift`` models."""
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train_predictor` produced."""
+
+    predictor: LSTMPredictor
+    loss_history: list[float]
+    """Mean training loss (MSE [m²], dropout on) of each epoch."""
+    test_metrics: dict[str, dict[str, float]]
+    """Per test set: ADE/FDE of the model, and of constant velocity as ``cv_*``."""
+    wall_time_s: float
+    n_train_windows: dict[str, int]
+    """Windows used per training set, before rotation."""
+    n_train_samples: int
+    """Training samples after rotation."""
+    weights_path: Path | None = None
+    metadata_path: Path | None = None
+    metadata: dict[str, object] = field(default_factory=dict)
+
+
+def training_windows(config: TrainConfig, rng: np.random.Generator) -> tuple[np.ndarray, dict]:
+    """Normalised, rotated training windows (M, 25, 2) and the per-set counts before rotation."""
+    parts, counts = [], {}
+    for name in config.train_sets:
+        w = subsample(dataset_windows(name), config.max_train_windows.get(name), rng)
+        counts[name] = len(w)
+        parts.append(w)
+    windows = normalise_windows(np.concatenate(parts, axis=0))
+    return rotate_windows(windows, config.n_rotations), counts
+
+
+def test_windows(
+    names: tuple[str, ...], max_windows: int | None, seed: int
+) -> dict[str, np.ndarray]:
+    """World-frame test windows per set, each subsampled with its own seeded generator."""
+    out = {}
+    for k, name in enumerate(names):
+        rng = np.random.default_rng([seed, k])
+        out[name] = subsample(dataset_windows(name), max_windows, rng)
+    return out
+
+
+def evaluate_on(predictor, windows: np.ndarray) -> dict[str, float]:
+    """ADE/FDE summary of ``predictor`` on world-frame windows."""
+    past, future = split_windows(windows)
+    return summarise(predictor.predict(past), future)
+
+
+def train_predictor(
+    config: TrainConfig, on_epoch: Callable[[int, float], None] | None = None
+) -> TrainResult:
+    """Train an LSTM predictor; write weights and metadata if ``config.output`` is set.
+
+    Args:
+        config: the run.
+        on_epoch: optional callback ``(epoch, mean_loss)`` after every epoch (for logging).
+    """
+    import torch
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from searchtrack.prediction.lstm_net import LSTMNet, state_to_numpy
+
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(config.seed)
+    windows, counts = training_windows(config, rng)
+    if len(windows) == 0:
+        raise ValueError(f"no training windows in {config.train_sets}")
+    past = torch.from_numpy(windows[:, :PAST_STEPS].astype(np.float32))
+    future = torch.from_numpy(windows[:, PAST_STEPS:].astype(np.float32))
+
+    old_threads = torch.get_num_threads()
+    torch.set_num_threads(config.threads)
+    try:
+        torch.manual_seed(config.seed)
+        net = LSTMNet(config.architecture)
+        optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
+        loss_fn = torch.nn.MSELoss()
+        history: list[float] = []
+        n = len(windows)
+        progress = Progress(
+            TextColumn("[bold]train {task.fields[model]}[/]"),
+            BarColumn(),
+            TextColumn("epoch {task.completed}/{task.total}"),
+            TextColumn("loss {task.fields[loss]}"),
+            TimeElapsedColumn(),
+            disable=not config.progress,
+        )
+        with progress:
+            task = progress.add_task("train", total=config.epochs, model=config.name, loss="—")
+            for epoch in range(config.epochs):
+                net.train()
+                order = torch.from_numpy(rng.permutation(n))
+                total = 0.0
+                for start in range(0, n, config.batch_size):
+                    idx = order[start : start + config.batch_size]
+                    optimiser.zero_grad()
+                    loss = loss_fn(net(past[idx]), future[idx])
+                    loss.backward()
+                    optimiser.step()
+                    total += loss.item() * len(idx)
+                history.append(total / n)
+                progress.update(task, advance=1, loss=f"{history[-1]:.5f} m²")
+                if on_epoch is not None:
+                    on_epoch(epoch, history[-1])
+        net.eval()
+        weights = state_to_numpy(net)
+    finally:
+        torch.set_num_threads(old_threads)
+    train_time_s = time.perf_counter() - t0
+
+    predictor = LSTMPredictor(weights, config.architecture, name=config.name)
+    cv = ConstantVelocityPredictor()
+    metrics: dict[str, dict[str, float]] = {}
+    for name, w in test_windows(config.test_sets, config.max_test_windows, config.seed).items():
+        m = evaluate_on(predictor, w)
+        m.update({f"cv_{k}": v for k, v in evaluate_on(cv, w).items()})
+        m["n_windows"] = len(w)
+        metrics[name] = m
+
+    metadata: dict[str, object] = {
+        "name": config.name,
+        "architecture": config.architecture.to_dict(),
+        "training": config.model_dump(mode="json", exclude={"output", "progress"}),
+        "n_train_windows": counts,
+        "n_train_samples": len(windows),
+        "epochs_run": config.epochs,
+        "train_wall_time_s": round(train_time_s, 1),
+        "loss_history": [round(v, 7) for v in history],
+        "test_metrics": metrics,
+        "metrics_note": "ADE = mean L2 distance over the 15 predicted points, FDE = L2 at the "
+        "last one, in metres; cv_* = constant velocity on the same windows",
+        "environment": {
+            "torch": torch.__version__,
+            "numpy": np.__version__,
+            "python": platform.python_version(),
+            "threads": config.threads,
+        },
+    }
+    predictor.metadata = metadata
+    weights_path = metadata_path = None
+    if config.output is not None:
+        weights_path = Path(config.output).with_suffix(".npz")
+        metadata_path = weights_path.with_suffix(".json")
+        weights_path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(weights_path, **weights)
+        metadata_path.write_text(json.dumps(metadata, indent=1) + "\n")
+    return TrainResult(
+        predictor=predictor,
+        loss_history=history,
+        test_metrics=metrics,
+        wall_time_s=train_time_s,
+        n_train_windows=counts,
+        n_train_samples=len(windows),
+        weights_path=weights_path,
+        metadata_path=metadata_path,
+        metadata=metadata,
+    )

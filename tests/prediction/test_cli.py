@@ -1,0 +1,84 @@
+"""The predictor commands."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from searchtrack.prediction.cli import app
+
+runner = CliRunner()
+
+
+def test_eval_predictors_json():
+    result = runner.invoke(
+        app,
+        [
+            "eval-predictors",
+            "--json",
+            "--max-windows",
+            "30",
+            "-t",
+            "hotel",
+            "-t",
+            "synthetic-test",
+            "-p",
+            "lstm",
+            "-p",
+            "cv",
+            "-p",
+            "gp-linear",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert set(data) == {"hotel", "synthetic-test"}
+    for scores in data.values():
+        assert set(scores) == {"lstm", "cv", "gp-linear"}
+        for m in scores.values():
+            assert set(m) == {"ade_mean", "ade_std", "fde_mean", "fde_std"}
+            assert 0 < m["ade_mean"] < m["fde_mean"] + 1e-9 < 10
+
+
+def test_eval_predictors_table():
+    result = runner.invoke(
+        app,
+        [
+            "eval-predictors",
+            "--max-windows",
+            "20",
+            "-t",
+            "drift-test",
+            "-p",
+            "lstm-drift",
+            "-p",
+            "cv",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert "drift-test" in result.stdout
+    assert "ADE" in result.stdout and "FDE" in result.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["eval-predictors", "-p", "nope"], "unknown predictor 'nope'"),
+        (["eval-predictors", "-t", "nope"], "unknown test set 'nope'"),
+        (["train-predictor", "nope"], "unknown preset 'nope'"),
+    ],
+)
+def test_bad_names_exit_2_with_one_line(args, message):
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2
+    assert message in result.output
+
+
+def test_train_predictor_rejects_unknown_config_keys(tmp_path):
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"epoch": 3}))
+    result = runner.invoke(app, ["train-predictor", "lstm", "--config", str(cfg)])
+    assert result.exit_code == 2
+    assert "epoch" in result.output and "cfg.json" in result.output

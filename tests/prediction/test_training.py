@@ -1,0 +1,98 @@
+"""A tiny, fast training run exercises the whole pipeline."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+pytest.importorskip("torch")
+
+from searchtrack.prediction import LSTMPredictor
+from searchtrack.prediction.datasets import dataset_windows, split_windows, subsample
+from searchtrack.prediction.metrics import summarise
+from searchtrack.prediction.training import (
+    PRESETS,
+    TrainConfig,
+    train_predictor,
+    training_windows,
+)
+
+TINY = dict(
+    train_sets=("zara01",),
+    test_sets=("hotel",),
+    max_train_windows={"zara01": 128},
+    max_test_windows=200,
+    epochs=1,
+    hidden_size=16,
+    mlp_sizes=(32, 32),
+    learning_rate=1e-2,  # 32 steps of Adam: enough to see learning
+    progress=False,
+)
+
+
+def untrained(config: TrainConfig) -> LSTMPredictor:
+    import torch
+
+    from searchtrack.prediction.lstm_net import LSTMNet, state_to_numpy
+
+    torch.manual_seed(config.seed)
+    return LSTMPredictor(state_to_numpy(LSTMNet(config.architecture)), config.architecture)
+
+
+def mse_on(predictor, windows) -> float:
+    past, future = split_windows(windows)
+    return float(np.mean((predictor.predict(past) - future) ** 2))
+
+
+def test_one_epoch_lowers_the_loss_and_writes_files(tmp_path):
+    config = TrainConfig(**TINY, output=tmp_path / "tiny")
+    windows, counts = training_windows(config, np.random.default_rng(config.seed))
+    assert counts == {"zara01": 128}
+    assert len(windows) == 128 * 8
+    before = mse_on(untrained(config), windows)
+    result = train_predictor(config)
+    after = mse_on(result.predictor, windows)
+    assert after < 0.6 * before
+    assert len(result.loss_history) == 1
+    assert result.n_train_samples == 1024
+    # The written files reload to the same predictor, with the config and metrics beside them.
+    reloaded = LSTMPredictor.from_file(result.weights_path)
+    past = windows[:5, :10]
+    np.testing.assert_allclose(reloaded.predict(past), result.predictor.predict(past), atol=1e-12)
+    meta = json.loads(result.metadata_path.read_text())
+    assert meta["training"]["epochs"] == 1
+    assert meta["n_train_windows"] == {"zara01": 128}
+    hotel = meta["test_metrics"]["hotel"]
+    assert hotel["n_windows"] == 200
+    assert {"ade_mean", "ade_std", "fde_mean", "fde_std", "cv_ade_mean"} <= set(hotel)
+
+
+def test_training_is_reproducible():
+    config = TrainConfig(**TINY)
+    a = train_predictor(config).predictor
+    b = train_predictor(config).predictor
+    windows = subsample(dataset_windows("zara01"), 20, np.random.default_rng(1))
+    past, future = split_windows(windows)
+    np.testing.assert_array_equal(a.predict(past), b.predict(past))
+    c = train_predictor(config.model_copy(update={"seed": 1})).predictor
+    assert summarise(a.predict(past), future) != summarise(c.predict(past), future)
+
+
+def test_config_rejects_unknown_keys_and_sets():
+    with pytest.raises(ValidationError, match="learning_rat"):
+        TrainConfig(learning_rat=1e-3)
+    with pytest.raises(ValidationError, match="unknown data sets"):
+        TrainConfig(train_sets=("zara02",))
+    with pytest.raises(ValidationError, match="unknown data sets"):
+        TrainConfig(max_train_windows={"zara02": 10})
+
+
+def test_presets_keep_the_specified_optimisation():
+    for preset in PRESETS.values():
+        assert (preset.epochs, preset.batch_size, preset.learning_rate) == (300, 32, 1e-4)
+        assert (preset.dropout, preset.n_rotations) == (0.4, 8)
+    assert set(PRESETS["lstm"].train_sets) >= {"eth", "univ", "zara01", "zara03", "synthetic-train"}
+    assert PRESETS["lstm"].test_sets == ("hotel", "synthetic-test")
