@@ -1,0 +1,174 @@
+"""Third-party report hypotheses, kept apart from the agents' tracks (SPEC 6.3; paper §4.1).
+
+A report is a noisy position of some target with no identity. HQ gates it (Mahalanobis distance)
+against the hypotheses it holds and against the agents' tracks: a report near an agent's track
+corroborates the reporter and adds nothing else; a report near a hypothesis sharpens it (product
+of Gaussians); any other report opens a new hypothesis. A hypothesis is an isotropic Gaussian
+whose variance grows with the time since its last report by (s_o Δt)², since the target may have
+walked away at up to s_o. A report never clears a target: only an agent's sensor can.
+
+Trust: each hypothesis carries the weight of its reporter, w_e = tr(Σ_e⁻¹) / max tr(Σ⁻¹) times
+the reporter's estimated reliability. Beyond the paper, reliability is learnt online as the mean
+of a Beta(1 + confirmed, 1 + refuted) posterior: a hypothesis is *confirmed* when an agent detects
+a target inside its gate, *refuted* when an agent sees its centre while it is still sharp and
+detects nothing there. Unreliable reporters (who sometimes report random places) thus lose weight.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Hypotheses:
+    """A snapshot of report hypotheses at one time (what HQ sends to agents)."""
+
+    mean: np.ndarray  # (H, 2) [m]
+    var: np.ndarray  # (H,) isotropic variance per axis at the snapshot time [m²]
+    weight: np.ndarray  # (H,) trust weight in [0, 1]
+    reporter: np.ndarray  # (H,) reporter index
+    t: float  # snapshot time [s]
+    target_speed_mps: float
+
+    def __len__(self) -> int:
+        return len(self.mean)
+
+    def var_at(self, t: float) -> np.ndarray:
+        """Per-axis variance at a later time ``t`` [m²]."""
+        return self.var + (self.target_speed_mps * max(t - self.t, 0.0)) ** 2
+
+    @staticmethod
+    def empty(target_speed_mps: float = 0.2) -> Hypotheses:
+        """No hypotheses."""
+        return Hypotheses(
+            np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64), 0.0, target_speed_mps
+        )
+
+
+class ReportBelief:
+    """HQ's report hypotheses and its estimate of each reporter's reliability.
+
+    Args:
+        reporter_sigma_m: (E,) each reporter's stated noise std σ_e [m].
+        target_speed_mps: s_o, the rate hypotheses spread [m/s].
+        gate_sigma: association gate (Mahalanobis distance).
+        max_std_m: a hypothesis is dropped once its std exceeds this [m].
+    """
+
+    def __init__(
+        self,
+        reporter_sigma_m: np.ndarray,
+        target_speed_mps: float,
+        gate_sigma: float = 3.0,
+        max_std_m: float = 15.0,
+    ) -> None:
+        sig = np.asarray(reporter_sigma_m, dtype=float)
+        self.sigma = sig
+        info = 2.0 / np.maximum(sig**2, 1e-12)
+        self.trust = info / info.max() if sig.size else info
+        self.speed = float(target_speed_mps)
+        self.gate2 = float(gate_sigma) ** 2
+        self.max_var = float(max_std_m) ** 2
+        self.confirmed = np.zeros(sig.size)
+        self.refuted = np.zeros(sig.size)
+        self.mean = np.zeros((0, 2))
+        self.var = np.zeros(0)  # per-axis variance at t_ref
+        self.t_ref = np.zeros(0)
+        self.reporter = np.zeros(0, dtype=np.int64)
+
+    def reliability(self) -> np.ndarray:
+        """Posterior mean reliability of each reporter, (1 + c) / (2 + c + r)."""
+        return (1.0 + self.confirmed) / (2.0 + self.confirmed + self.refuted)
+
+    def weights(self) -> np.ndarray:
+        """Trust weight of each reporter, w_e ∝ tr(Σ_e⁻¹) · reliability."""
+        return self.trust * self.reliability()
+
+    def var_now(self, t: float) -> np.ndarray:
+        """Per-axis variance of every hypothesis at time ``t`` [m²]."""
+        return self.var + (self.speed * np.maximum(t - self.t_ref, 0.0)) ** 2
+
+    def add_report(
+        self, z: np.ndarray, reporter: int, t: float, track_mean: np.ndarray, track_var: np.ndarray
+    ) -> str:
+        """Process one report at time ``t``; ``track_*`` are HQ's live tracks (K, 2), (K,).
+
+        Returns what happened: ``"track"`` (corroborated a track), ``"merged"`` or ``"new"``.
+        """
+        z = np.asarray(z, dtype=float)
+        r_var = self.sigma[reporter] ** 2
+        if len(track_mean):
+            d2 = ((track_mean - z) ** 2).sum(axis=1) / (track_var + r_var)
+            if d2.min() <= self.gate2:
+                self.confirmed[reporter] += 1.0
+                return "track"
+        self.prune(t)
+        if len(self.mean):
+            v = self.var_now(t)
+            d2 = ((self.mean - z) ** 2).sum(axis=1) / (v + r_var)
+            k = int(np.argmin(d2))
+            if d2[k] <= self.gate2:
+                w = v[k] / (v[k] + r_var)
+                self.mean[k] = self.mean[k] + w * (z - self.mean[k])
+                self.var[k] = v[k] * r_var / (v[k] + r_var)
+                self.t_ref[k] = t
+                if self.reporter[k] != reporter:
+                    # Two sources agree: both gain credit.
+                    self.confirmed[reporter] += 0.5
+                    self.confirmed[self.reporter[k]] += 0.5
+                    if self.trust[reporter] > self.trust[self.reporter[k]]:
+                        self.reporter[k] = reporter
+                return "merged"
+        self.mean = np.vstack([self.mean, z[None]])
+        self.var = np.append(self.var, r_var)
+        self.t_ref = np.append(self.t_ref, t)
+        self.reporter = np.append(self.reporter, reporter)
+        return "new"
+
+    def confirm_near(self, z: np.ndarray, r_var: float, t: float) -> None:
+        """An agent detected a target at z (variance r_var): confirm and drop hypotheses there."""
+        if not len(self.mean):
+            return
+        d2 = ((self.mean - z) ** 2).sum(axis=1) / (self.var_now(t) + r_var)
+        hit = d2 <= self.gate2
+        if hit.any():
+            np.add.at(self.confirmed, self.reporter[hit], 1.0)
+            self._keep(~hit)
+
+    def refute_seen(self, seen: np.ndarray, t: float, cell_of: np.ndarray) -> None:
+        """Agents saw belief cells ``seen`` (bool per cell) and detected nothing there:
+        hypotheses whose centre lies in a seen cell while still sharp (std < 3 m) are refuted.
+
+        ``cell_of`` is the belief cell of each hypothesis centre (-1 outside the grid).
+        """
+        if not len(self.mean):
+            return
+        sharp = self.var_now(t) < 9.0
+        hit = sharp & (cell_of >= 0) & seen[np.maximum(cell_of, 0)]
+        if hit.any():
+            np.add.at(self.refuted, self.reporter[hit], 1.0)
+            self._keep(~hit)
+
+    def prune(self, t: float) -> None:
+        """Drop hypotheses that have spread beyond ``max_std_m``."""
+        if len(self.mean):
+            self._keep(self.var_now(t) <= self.max_var)
+
+    def _keep(self, keep: np.ndarray) -> None:
+        self.mean, self.var = self.mean[keep], self.var[keep]
+        self.t_ref, self.reporter = self.t_ref[keep], self.reporter[keep]
+
+    def snapshot(self, t: float) -> Hypotheses:
+        """The hypotheses at time ``t`` with their trust weights (what HQ broadcasts)."""
+        self.prune(t)
+        w = self.weights()
+        return Hypotheses(
+            self.mean.copy(),
+            self.var_now(t),
+            w[self.reporter] if len(self.reporter) else np.zeros(0),
+            self.reporter.copy(),
+            t,
+            self.speed,
+        )

@@ -1,0 +1,283 @@
+"""The ``searchtrack`` command line.
+
+Bad input (unknown names, malformed files, impossible parameters) ends with one line on stderr
+and exit code 2; results already written are kept.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from searchtrack.errors import ConfigError, SearchtrackError
+
+app = typer.Typer(
+    name="searchtrack",
+    help="Multi-agent active search and tracking of moving targets: run missions, see them, "
+    "and benchmark methods.",
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+
+def _parse_cap(value: str | None) -> float | None | str:
+    if value is None:
+        return "unset"
+    if value.strip().lower() in ("none", "inf", "no"):
+        return None
+    try:
+        cap = float(value)
+    except ValueError:
+        raise ConfigError(f"--cap-s must be a number of seconds or 'none', got {value!r}") from None
+    if not math.isfinite(cap) or cap <= 0:
+        raise ConfigError(f"--cap-s must be positive, got {value!r}")
+    return cap
+
+
+def _parse_set(items: list[str]) -> dict[str, Any]:
+    """``a.b=value`` pairs to a nested dict (values parsed as TOML scalars when possible)."""
+    import tomllib
+
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        key, raw = item.split("=", 1)
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        node = out
+        parts = key.strip().split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return out
+
+
+@app.command()
+def run(
+    env: Annotated[str | None, typer.Option(help="Built-in environment: open, city1, city2.")] = None,
+    map_file: Annotated[
+        Path | None,
+        typer.Option("--map", help="Map file: MovingAI .map, ROS map_server .yaml, or PNG/PGM image."),
+    ] = None,
+    resolution: Annotated[
+        float | None, typer.Option(help="Cell size of --map in metres (MovingAI default 0.4, images 0.1).")
+    ] = None,
+    agents: Annotated[int | None, typer.Option(help="Number of agents (default 4).")] = None,
+    targets: Annotated[int | None, typer.Option(help="Number of targets (default 5).")] = None,
+    method: Annotated[str | None, typer.Option(help="Method name (see 'searchtrack methods').")] = None,
+    seed: Annotated[int | None, typer.Option(help="Scenario seed (default 0).")] = None,
+    cap_s: Annotated[
+        str | None, typer.Option("--cap-s", help="Mission time cap in seconds, or 'none' (default 300).")
+    ] = None,
+    reporters: Annotated[int | None, typer.Option(help="Number of third-party reporters (default 2).")] = None,
+    p_cf: Annotated[
+        float | None, typer.Option("--p-cf", help="Agent<->HQ message loss probability (default 0).")
+    ] = None,
+    p_ef: Annotated[
+        float | None, typer.Option("--p-ef", help="Third-party report loss probability (default 0).")
+    ] = None,
+    false_positive: Annotated[
+        float | None, typer.Option(help="Per-step false-positive probability beta (default 0).")
+    ] = None,
+    no_occlusion: Annotated[
+        bool, typer.Option("--no-occlusion", help="Sensors see through obstacles (range-only sensing).")
+    ] = False,
+    unknown_count: Annotated[
+        bool, typer.Option("--unknown-count", help="The team does not know how many targets there are.")
+    ] = False,
+    scenario: Annotated[
+        Path | None, typer.Option(help="Scenario TOML file; the options above override it.")
+    ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override any scenario field, e.g. --set belief.resolution_m=0.5."),
+    ] = None,
+    render: Annotated[Path | None, typer.Option(help="Write a picture of the mission (PNG/PDF/SVG).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the metrics as one JSON object.")] = False,
+) -> None:
+    """Run one mission and print its metrics."""
+    from searchtrack.sim.engine import run_mission
+    from searchtrack.sim.scenario import Scenario, deep_merge
+
+    changes: dict[str, Any] = {}
+    if env is not None and map_file is not None:
+        raise ConfigError("give either --env or --map, not both")
+    if env is not None:
+        changes["map"] = {"env": env, "file": None}
+    if map_file is not None:
+        changes["map"] = {"file": str(map_file), "env": None, "resolution_m": resolution}
+    elif resolution is not None:
+        raise ConfigError("--resolution applies to --map files only")
+    if agents is not None:
+        changes.setdefault("agents", {})["count"] = agents
+    if targets is not None:
+        changes.setdefault("targets", {})["count"] = targets
+    if method is not None:
+        changes["method"] = {"name": method}
+    if seed is not None:
+        changes["seed"] = seed
+    cap = _parse_cap(cap_s)
+    if cap != "unset":
+        changes["cap_s"] = cap
+    if reporters is not None:
+        changes.setdefault("reporters", {})["count"] = reporters
+    if p_ef is not None:
+        changes.setdefault("reporters", {})["loss_prob"] = p_ef
+    if p_cf is not None:
+        changes["comm"] = {"loss_prob": p_cf}
+    if false_positive is not None:
+        changes["sensor"] = {"false_positive_prob": false_positive}
+    if no_occlusion:
+        changes.setdefault("sensor", {})["occlusion"] = False
+    if unknown_count:
+        changes.setdefault("targets", {})["known_count"] = False
+    changes = deep_merge(changes, _parse_set(set_ or []))
+    if scenario is not None:
+        sc = Scenario.from_toml(scenario, overrides=changes)
+    else:
+        sc = Scenario.build(changes, "options")
+
+    result = run_mission(sc)
+    if render is not None:
+        from searchtrack.viz.render import render_mission
+
+        render_mission(result, render)
+    if as_json:
+        typer.echo(json.dumps(result.metrics))
+    else:
+        _print_metrics(result.metrics)
+    if render is not None:
+        typer.echo(f"picture written to {render}", err=as_json)
+
+
+def _print_metrics(metrics: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    m = metrics
+    table = Table(title=f"{m['method']} on {m['env']}: {m['agents']} agents, {m['targets']} targets, seed {m['seed']}")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+
+    def fmt(v: Any, unit: str = "") -> str:
+        if v is None:
+            return "-"
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        if isinstance(v, float):
+            return f"{v:.2f}{unit}"
+        return f"{v}{unit}"
+
+    rows = [
+        ("mission time", fmt(m["mission_time_s"], " s")),
+        ("completed", fmt(m["completed"])),
+        ("tracked ratio", f"{100 * m['tracked_ratio']:.0f} %"),
+        ("mean tracking time", fmt(m["mean_tracking_time_s"], " s")),
+        ("mean distance per agent", fmt(m["mean_distance_m"], " m")),
+        ("simulated time", fmt(m["sim_time_s"], " s")),
+        ("wall time", fmt(m["wall_time_s"], " s")),
+        ("real-time factor", f"{m['real_time_factor']:.0f}x"),
+        ("steps", fmt(m["steps"])),
+    ]
+    for k, v in rows:
+        table.add_row(k, v)
+    Console().print(table)
+
+
+@app.command()
+def maps(as_json: Annotated[bool, typer.Option("--json", help="Print as JSON.")] = False) -> None:
+    """List the built-in environments with their size and obstacle share."""
+    from searchtrack.world.builtin import BUILTIN_ENVS, load_env
+
+    rows = []
+    for name, info in BUILTIN_ENVS.items():
+        m = load_env(name)
+        w, h = m.size_m
+        rows.append(
+            {
+                "name": name,
+                "width_m": w,
+                "height_m": h,
+                "cells": f"{m.shape[1]}x{m.shape[0]}",
+                "resolution_m": m.resolution_m,
+                "obstacle_share": round(m.obstacle_fraction, 4),
+                "in_experiments": info.in_experiments,
+                "description": info.description,
+            }
+        )
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="built-in environments")
+    for col in ("name", "size", "cells", "m/cell", "obstacles", "description"):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(
+            r["name"], f"{r['width_m']:.1f} x {r['height_m']:.1f} m", r["cells"], f"{r['resolution_m']}",
+            f"{100 * r['obstacle_share']:.1f} %", r["description"],
+        )
+    Console().print(table)
+
+
+@app.command()
+def methods() -> None:
+    """List the available methods."""
+    from searchtrack.methods import method_names
+    from searchtrack.methods.base import _REGISTRY
+
+    for name in method_names():
+        doc = (_REGISTRY[name].__doc__ or "").strip().splitlines()[0]
+        typer.echo(f"{name:20s} {doc}")
+
+
+def _is_usage_error(exc: BaseException) -> bool:
+    # Typer raises click's UsageError family (vendored in recent Typer releases, so matched by
+    # class name rather than imported).
+    return any(cls.__name__ == "UsageError" for cls in type(exc).__mro__)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: runs the app and turns bad input into one line and exit code 2."""
+    try:
+        app(args=argv, standalone_mode=False, prog_name="searchtrack")
+    except SearchtrackError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        print("aborted", file=sys.stderr)
+        sys.exit(130)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
+    except Exception as exc:
+        if type(exc).__name__ == "NoArgsIsHelpError":
+            ctx = getattr(exc, "ctx", None)
+            try:
+                print(ctx.get_help() if ctx is not None else str(exc))
+            except BrokenPipeError:
+                pass
+            sys.exit(0)
+        if _is_usage_error(exc):
+            msg = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+            print(f"error: {msg}", file=sys.stderr)
+            sys.exit(2)
+        raise
+
+
+if __name__ == "__main__":
+    main()

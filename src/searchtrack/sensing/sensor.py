@@ -1,0 +1,160 @@
+"""The agents' sensor: detection, false positives and location measurement (SPEC 5).
+
+A target inside an agent's range and line of sight is detected with probability 1 − α_a. A false
+positive appears with probability β per agent and step at a random visible belief cell and carries
+no identity. A detection returns z = x + w + e with w ~ N(0, σ(d)² I), σ(d) = σ_o,a · max(d, 0.5 m)
+/ 1 m (noise grows linearly with distance, like a camera's range estimate), and e the agent's
+current localisation error. True detections carry the target's identity (label).
+
+The engine calls :meth:`Sensor.sense` with ground truth; what comes out (:class:`Readings`) is all
+an agent ever learns about the targets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from searchtrack.world.grid import OccupancyMap
+from searchtrack.world.visibility import BeliefGeometry, segments_clear
+
+#: Distance below which the measurement noise stops shrinking [m].
+MIN_NOISE_DISTANCE_M = 0.5
+
+
+def measurement_std(noise_at_1m_m: np.ndarray | float, distance_m: np.ndarray | float) -> np.ndarray:
+    """σ(d) = σ_o · max(d, 0.5 m) / 1 m [m]."""
+    return np.asarray(noise_at_1m_m) * np.maximum(distance_m, MIN_NOISE_DISTANCE_M)
+
+
+@dataclass(frozen=True)
+class TeamParams:
+    """The team's heterogeneous parameters (known to the team: its own calibration)."""
+
+    range_m: np.ndarray  # (n,) sensor range vr_a [m]
+    miss_prob: np.ndarray  # (n,) α_a
+    noise_at_1m_m: np.ndarray  # (n,) σ_o,a [m]
+    false_positive_prob: float  # β
+    localization_sigma_m: float  # pose noise std [m]
+    speed_mps: float  # s_a [m/s]
+
+    @property
+    def n(self) -> int:
+        """Team size."""
+        return len(self.range_m)
+
+    def measurement_var(self, agents: np.ndarray, distance_m: np.ndarray) -> np.ndarray:
+        """Per-axis variance of a measurement taken by ``agents`` at ``distance_m`` [m²]."""
+        sd = measurement_std(self.noise_at_1m_m[agents], distance_m)
+        return sd**2 + self.localization_sigma_m**2
+
+
+@dataclass
+class Readings:
+    """Everything the team's sensors produced in one step.
+
+    Attributes:
+        pose: (n, 2) estimated agent positions (true position + localisation noise) [m].
+        view_agent, view_cell: belief cells in view, flattened over agents (agent index, cell).
+        det_agent, det_label, det_z, det_var: detections (label −1: no identity, i.e. a false
+            positive), measured positions [m] and the per-axis variance the agent assigns [m²].
+    """
+
+    pose: np.ndarray
+    view_agent: np.ndarray
+    view_cell: np.ndarray
+    det_agent: np.ndarray
+    det_label: np.ndarray
+    det_z: np.ndarray
+    det_var: np.ndarray
+
+
+class Sensor:
+    """Batched sensing for the whole team.
+
+    Args:
+        grid_map: the map (raw obstacles block line of sight when ``occlusion``).
+        geometry: belief grid and footprints.
+        params: team parameters.
+        occlusion: obstacles block sight.
+    """
+
+    def __init__(
+        self, grid_map: OccupancyMap, geometry: BeliefGeometry, params: TeamParams, occlusion: bool
+    ) -> None:
+        self.map = grid_map
+        self.geometry = geometry
+        self.params = params
+        self.occlusion = occlusion and bool(grid_map.occupied.any())
+        self._range32 = params.range_m.astype(np.float32)
+
+    def view(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Belief cells in view of each agent at estimated ``pose`` (n, 2): (agent, cell) arrays.
+
+        The view is the precomputed footprint of the belief cell the agent stands in, cut at the
+        agent's range (distances measured from that cell's representative point): sensing
+        resolves space no finer than the belief grid it feeds.
+        """
+        geo = self.geometry
+        home = geo.nearest_index(pose)
+        lo = geo.fp_ptr[home]
+        hi = geo.fp_ptr[home + 1]
+        parts = []
+        counts = np.empty(len(pose), dtype=np.int64)
+        for a in range(len(pose)):
+            d = geo.fp_dist[lo[a] : hi[a]]
+            k = int(np.searchsorted(d, self._range32[a], side="right"))
+            parts.append(geo.fp_cells[lo[a] : lo[a] + k])
+            counts[a] = k
+        return np.repeat(np.arange(len(pose)), counts), np.concatenate(parts)
+
+    def sense(
+        self,
+        agent_xy: np.ndarray,
+        target_xy: np.ndarray,
+        target_active: np.ndarray,
+        rng: np.random.Generator,
+    ) -> Readings:
+        """One step of sensing from the true agent and target positions."""
+        p = self.params
+        n = len(agent_xy)
+        loc_err = rng.normal(0.0, p.localization_sigma_m, size=(n, 2))
+        pose = agent_xy + loc_err
+        view_agent, view_cell = self.view(pose)
+
+        # True detections: in range, in sight, not missed.
+        diff = target_xy[None, :, :] - agent_xy[:, None, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        cand = (dist <= p.range_m[:, None]) & target_active[None, :]
+        ai, ti = np.nonzero(cand)
+        if ai.size and self.occlusion:
+            clear = segments_clear(self.map, self.map.occupied, agent_xy[ai], target_xy[ti])
+            ai, ti = ai[clear], ti[clear]
+        hit = rng.random(ai.size) >= p.miss_prob[ai]
+        ai, ti = ai[hit], ti[hit]
+        d = dist[ai, ti]
+        z = target_xy[ti] + rng.normal(size=(ai.size, 2)) * measurement_std(p.noise_at_1m_m[ai], d)[:, None]
+        z += loc_err[ai]
+        labels = ti.astype(np.int64)
+
+        # False positives at a random visible cell.
+        if p.false_positive_prob > 0:
+            fp = np.flatnonzero(rng.random(n) < p.false_positive_prob)
+            fz = []
+            fa = []
+            for a in fp:
+                cells = view_cell[view_agent == a]
+                if cells.size == 0:
+                    continue
+                c = cells[rng.integers(cells.size)]
+                jitter = (rng.random(2) - 0.5) * self.geometry.resolution_m * 0.5
+                fz.append(self.geometry.cell_xy[c] + jitter)
+                fa.append(a)
+            if fa:
+                ai = np.concatenate([ai, np.array(fa, dtype=np.int64)])
+                z = np.vstack([z, np.array(fz)])
+                labels = np.concatenate([labels, np.full(len(fa), -1, dtype=np.int64)])
+        d_est = np.hypot(*(z - pose[ai]).T) if ai.size else np.zeros(0)
+        var = p.measurement_var(ai, d_est)
+        return Readings(pose, view_agent, view_cell, ai, labels, z, var)

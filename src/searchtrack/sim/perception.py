@@ -1,0 +1,405 @@
+"""What the team knows: every agent's beliefs and HQ's, and the messages that keep them in step.
+
+Rows 0..n−1 of the search grid and the track bank are the agents' own beliefs; row n is HQ's.
+Per step (SPEC 6, 9):
+
+1. every track is predicted one step;
+2. each agent applies its readings to its own grid (Bayes in view, detection cells raised) and its
+   own tracks (labelled detections update the labelled track; unlabelled ones feed tentative
+   tracks that need ``confirm_hits`` hits within ``confirm_window`` steps);
+3. a track whose predicted position is in view but not detected ``miss_limit`` steps running is
+   dropped; an agent's track that reaches tr(Σ_pos) ≤ threshold clears its target;
+4. with belief sharing on, each agent collects its evidence (per cell: steps in view without and
+   with a detection) and its detections for its next message to HQ;
+5. on an HQ tick, the agents' messages travel over the lossy channel; HQ adds the evidence of
+   those that arrive, tempered by the agent's reliability w̃_a, then fuses the agents' tracks it received (covariance intersection) and sends the
+   team belief back; an agent that receives it adopts the cells where HQ's information is newer,
+   HQ's fused tracks (as *team tracks*, separate from its own), the report hypotheses, and the
+   list of cleared targets.
+
+With ``fusion = "average"``, HQ instead sets its grid to the reliability-weighted average of the
+agents' grids it received (the paper's Eq. 4 taken literally), for comparison.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from searchtrack.belief.fusion import average_weights, covariance_intersection, reliability_weights
+from searchtrack.belief.reports import Hypotheses, ReportBelief
+from searchtrack.belief.search_grid import SearchGrid, detection_increments
+from searchtrack.belief.tracks import TrackBank
+from searchtrack.sensing.channel import Channel
+from searchtrack.sensing.reporters import Report
+from searchtrack.sensing.sensor import Readings, TeamParams
+from searchtrack.sim.scenario import Scenario
+from searchtrack.world.visibility import BeliefGeometry
+
+#: Tracks more uncertain than this are forgotten: tr Σ_pos of a (20 m)² blob per axis [m²].
+MAX_TRACK_TRACE_M2 = 800.0
+
+
+@dataclass
+class _Tentative:
+    z: np.ndarray
+    var: float
+    hits: list[int]
+    label: int
+
+
+@dataclass
+class PerceptionEvents:
+    """What changed in one step (for the engine's records)."""
+
+    cleared: list[tuple[int, int]] = field(default_factory=list)  # (agent, label)
+    new_tracks: list[tuple[int, int]] = field(default_factory=list)  # (agent, label)
+
+
+class TeamPerception:
+    """Beliefs of all agents and HQ, updated from readings, reports and messages.
+
+    Args:
+        scenario: the scenario (belief, tracking and communication settings).
+        geometry: belief grid geometry.
+        params: the team's parameters.
+        reporter_sigma_m: (E,) reporters' stated noise [m].
+        channel: the lossy channel (shared with the method's own messages).
+        sharing: agents exchange beliefs with HQ (False: each agent alone).
+        time_varying: relax unseen cells (False: a static belief, as in central-kf).
+        n_targets: number of targets if known to the team (stops relaxation of cells below 0.5
+            once that many are detected), else None.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        geometry: BeliefGeometry,
+        params: TeamParams,
+        reporter_sigma_m: np.ndarray,
+        channel: Channel,
+        sharing: bool,
+        time_varying: bool,
+        n_targets: int | None,
+    ) -> None:
+        self.geo = geometry
+        self.params = params
+        self.n = params.n
+        self.hq = self.n
+        self.channel = channel
+        self.sharing = sharing
+        self.n_targets = n_targets
+        b, tr = scenario.belief, scenario.tracking
+        self.fusion = b.fusion
+        rate = b.relax_rate_per_s if time_varying else 0.0
+        self.grid = SearchGrid(self.n + 1, geometry.n_cells, b.clamp, rate)
+        var_speed = scenario.targets.speed_mps**2
+        self.tracks = TrackBank(self.n + 1, scenario.dt_s, tr.process_noise, var_speed)
+        self.team_tracks = TrackBank(self.n, scenario.dt_s, tr.process_noise, var_speed)
+        self.reports = ReportBelief(reporter_sigma_m, scenario.targets.speed_mps, tr.gate_sigma)
+        self.hypotheses = [Hypotheses.empty(scenario.targets.speed_mps) for _ in range(self.n)]
+        self.clear_trace = tr.clear_trace_m2
+        self.confirm_hits, self.confirm_window = tr.confirm_hits, tr.confirm_window
+        self.miss_limit = tr.miss_limit
+        self.gate2 = tr.gate_sigma**2
+        self.miss_inc, self.hit_inc = detection_increments(params.miss_prob, params.false_positive_prob)
+        self.weight = reliability_weights(params.noise_at_1m_m, params.localization_sigma_m)
+        self.avg_weight = average_weights(params.noise_at_1m_m, params.localization_sigma_m)
+        self.cleared: list[set[int]] = [set() for _ in range(self.n + 1)]
+        self.detected: list[set[int]] = [set() for _ in range(self.n + 1)]
+        self.tentative: list[list[_Tentative]] = [[] for _ in range(self.n)]
+        self._next_fp_label = -1
+        self.in_view = np.zeros((self.n, geometry.n_cells), dtype=bool)
+        self.last_sync = np.full(self.n, -np.inf)  # when each agent last heard from HQ
+        self._received_avg: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._received_tracks: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
+        self._ev_miss = np.zeros((self.n, geometry.n_cells), dtype=np.int32)
+        self._ev_hit = np.zeros((self.n, geometry.n_cells), dtype=np.int32)
+        self._ev_detections: list[tuple[int, int, np.ndarray, float]] = []
+
+    # ------------------------------------------------------------------ per step
+    def step(self, t: float, readings: Readings, step_index: int) -> PerceptionEvents:
+        """Apply one step of readings; returns the clears and new tracks it produced."""
+        events = PerceptionEvents()
+        self.tracks.predict()
+        self.team_tracks.predict()
+        r = readings
+        geo = self.geo
+
+        # Search grid: misses everywhere in view, hits at the cells of detections.
+        self.in_view[:] = False
+        self.in_view[r.view_agent, r.view_cell] = True
+        det_cell = geo.nearest_index(r.det_z) if len(r.det_z) else np.zeros(0, dtype=np.int64)
+        miss_agent, miss_cell = r.view_agent, r.view_cell
+        hit_agent = hit_cell = np.zeros(0, dtype=np.int64)
+        if len(r.det_agent):
+            # A detection cell gets the hit, not the miss; cells of several detections one hit.
+            n_cells = geo.n_cells
+            det_flat = np.unique(r.det_agent * n_cells + det_cell)
+            keep = ~np.isin(r.view_agent * n_cells + r.view_cell, det_flat)
+            miss_agent, miss_cell = miss_agent[keep], miss_cell[keep]
+            hit_agent, hit_cell = det_flat // n_cells, det_flat % n_cells
+        self.grid.observe(
+            np.concatenate([miss_agent, hit_agent]),
+            np.concatenate([miss_cell, hit_cell]),
+            np.concatenate([self.miss_inc[miss_agent], self.hit_inc[hit_agent]]),
+            t,
+            unique=True,
+        )
+
+        # Tracks: labelled detections update directly; unlabelled ones go through tentatives.
+        lab = r.det_label >= 0
+        if lab.any():
+            a, k = r.det_agent[lab], r.det_label[lab]
+            slots = [self.tracks.slot(int(x)) for x in k]
+            before = self.tracks.alive[a, slots]
+            self.tracks.update(a, k, r.det_z[lab], r.det_var[lab], t)
+            for ai, ki, was in zip(a, k, before, strict=True):
+                if not was:
+                    events.new_tracks.append((int(ai), int(ki)))
+                self.detected[ai].add(int(ki))
+        if (~lab).any():
+            self._tentative_step(r.det_agent[~lab], r.det_z[~lab], r.det_var[~lab], t, step_index, events)
+        for tlist in self.tentative:
+            tlist[:] = [c for c in tlist if step_index - c.hits[-1] < self.confirm_window]
+        self._count_misses(r)
+        self._drop_diffuse()
+        self._check_clears(t, events)
+        self._check_freeze(t)
+
+        if self.sharing:
+            self._buffer_observations(miss_agent, miss_cell, hit_agent, hit_cell, r)
+        return events
+
+    def _tentative_step(
+        self,
+        agents: np.ndarray,
+        z: np.ndarray,
+        var: np.ndarray,
+        t: float,
+        step_index: int,
+        events: PerceptionEvents,
+    ) -> None:
+        """Unlabelled detections: update a gated live unlabelled track, a tentative, or start one."""
+        tb = self.tracks
+        for a, zi, vi in zip(agents, z, var, strict=True):
+            # An existing confirmed unlabelled track within the gate takes the measurement.
+            best, best_d2 = None, self.gate2
+            for label, x, p in tb.live(int(a)):
+                if label >= 0:
+                    continue
+                s = p[0, 0] + p[1, 1] + 2 * vi
+                d2 = 2 * ((x[:2] - zi) ** 2).sum() / s
+                if d2 <= best_d2:
+                    best, best_d2 = label, d2
+            if best is not None:
+                tb.update(np.array([a]), np.array([best]), zi[None], np.array([vi]), t)
+                continue
+            match = None
+            for cand in self.tentative[a]:
+                if ((cand.z - zi) ** 2).sum() / (cand.var + vi) <= self.gate2:
+                    match = cand
+                    break
+            if match is None:
+                self.tentative[a].append(_Tentative(zi.copy(), float(vi), [step_index], 0))
+                continue
+            match.hits.append(step_index)
+            match.z, match.var = zi.copy(), float(vi)
+            recent = [h for h in match.hits if step_index - h < self.confirm_window]
+            match.hits = recent
+            if len(recent) >= self.confirm_hits:
+                label = self._next_fp_label
+                self._next_fp_label -= 1
+                tb.update(np.array([a]), np.array([label]), zi[None], np.array([vi]), t)
+                self.tentative[a].remove(match)
+                events.new_tracks.append((int(a), label))
+
+    def _count_misses(self, r: Readings) -> None:
+        """Tracks predicted in view but not updated this step accumulate misses."""
+        tb = self.tracks
+        n_slots = tb.n_slots
+        if n_slots == 0:
+            return
+        alive = tb.alive[: self.n, :n_slots]
+        if not alive.any():
+            return
+        a_idx, s_idx = np.nonzero(alive)
+        pos = tb.x[a_idx, s_idx, :2]
+        cell = self.geo.index_at(pos)
+        d = np.hypot(*(pos - r.pose[a_idx]).T)
+        seen = (cell >= 0) & (d <= self.params.range_m[a_idx])
+        seen &= self.in_view[a_idx, np.maximum(cell, 0)]
+        fresh = np.zeros(len(a_idx), dtype=bool)
+        if r.det_agent.size:
+            got = set(zip(r.det_agent.tolist(), r.det_label.tolist(), strict=True))
+            fresh = np.array(
+                [(int(a), tb.labels[s]) in got for a, s in zip(a_idx, s_idx, strict=True)], dtype=bool
+            )
+        miss = seen & ~fresh
+        tb.misses[a_idx[miss], s_idx[miss]] += 1
+        tb.misses[a_idx[fresh], s_idx[fresh]] = 0
+        gone = tb.misses[a_idx, s_idx] >= self.miss_limit
+        if gone.any():
+            tb.drop(a_idx[gone], s_idx[gone])
+
+    def _drop_diffuse(self) -> None:
+        """Forget tracks so uncertain (tr Σ_pos > MAX_TRACK_TRACE_M2) that they say nothing."""
+        for bank in (self.tracks, self.team_tracks):
+            if bank.n_slots:
+                tr = bank.trace_pos()
+                rows, slots = np.nonzero(np.isfinite(tr) & (tr > MAX_TRACK_TRACE_M2))
+                if rows.size:
+                    bank.drop(rows, slots)
+
+    def _check_clears(self, t: float, events: PerceptionEvents) -> None:
+        tb = self.tracks
+        if tb.n_slots == 0:
+            return
+        tr = tb.trace_pos()[: self.n]
+        a_idx, s_idx = np.nonzero(tr <= self.clear_trace)
+        for a, s in zip(a_idx, s_idx, strict=True):
+            label = tb.labels[s]
+            tb.drop(np.array([a]), np.array([s]))
+            self.cleared[a].add(label)
+            if label >= 0:
+                events.cleared.append((int(a), label))
+        if len(a_idx):
+            self._forget_cleared()
+
+    def _forget_cleared(self) -> None:
+        """Drop every row's tracks of targets that row knows to be cleared."""
+        tb = self.tracks
+        for row in range(self.n + 1):
+            for label in self.cleared[row]:
+                s = tb.slot_of.get(label)
+                if s is not None and tb.alive[row, s]:
+                    tb.drop(np.array([row]), np.array([s]))
+                if row < self.n and s is not None and self.team_tracks.n_slots > 0:
+                    ts = self.team_tracks.slot_of.get(label)
+                    if ts is not None:
+                        self.team_tracks.drop(np.array([row]), np.array([ts]))
+
+    def _check_freeze(self, t: float) -> None:
+        if self.n_targets is None:
+            return
+        for row in range(self.n + 1):
+            known = {k for k in self.detected[row] | self.cleared[row] if k >= 0}
+            if len(known) >= self.n_targets:
+                self.grid.freeze_low(row, t)
+
+    def _buffer_observations(
+        self,
+        miss_agent: np.ndarray,
+        miss_cell: np.ndarray,
+        hit_agent: np.ndarray,
+        hit_cell: np.ndarray,
+        r: Readings,
+    ) -> None:
+        """Agents collect this step's evidence for their next message to HQ."""
+        self._ev_miss[miss_agent, miss_cell] += 1
+        if len(hit_agent):
+            self._ev_hit[hit_agent, hit_cell] += 1
+            for a, k, z, v in zip(r.det_agent, r.det_label, r.det_z, r.det_var, strict=True):
+                self._ev_detections.append((int(a), int(k), z, float(v)))
+
+    def _receive_observations(self, t: float) -> None:
+        """Agents' messages of the last HQ period reach HQ (or not); HQ applies what arrives.
+
+        Evidence is sent once per HQ period: per cell, the number of steps it was in view
+        without and with a detection. In log-odds the steps' increments add, so HQ applies
+        their sum, each agent's tempered by its reliability w̃_a.
+        """
+        ok = self.channel.deliver(self.n)
+        agents = np.flatnonzero(ok)
+        if agents.size and self.fusion == "evidence":
+            miss, hit = self._ev_miss[agents], self._ev_hit[agents]
+            ai, cells = np.nonzero((miss > 0) | (hit > 0))
+            a = agents[ai]
+            inc = (miss[ai, cells] * self.miss_inc[a] + hit[ai, cells] * self.hit_inc[a]) * self.weight[a]
+            self.grid.observe(np.full(cells.size, self.hq), cells, inc, t)
+        if agents.size:
+            seen = (self._ev_miss[agents] > 0).any(axis=0)
+            self.reports.refute_seen(seen, t, self.geo.index_at(self.reports.mean))
+        for a, k, z, v in self._ev_detections:
+            if ok[a] and k >= 0:
+                self.detected[self.hq].add(k)
+                self.reports.confirm_near(z, v, t)
+        for a in agents:
+            self.cleared[self.hq] |= self.cleared[a]
+            self._received_tracks[int(a)] = self.tracks.live(int(a))
+            if self.fusion == "average":
+                self._received_avg[int(a)] = (self.grid.values(int(a), t), self.grid.t_last[a].copy())
+        self._ev_miss[:] = 0
+        self._ev_hit[:] = 0
+        self._ev_detections.clear()
+
+    def add_reports(self, t: float, reports: list[Report]) -> None:
+        """Reports that reached HQ (lost ones are skipped)."""
+        if not self.sharing:
+            return
+        tb = self.tracks
+        for rep in reports:
+            if rep.lost:
+                continue
+            live = tb.live(self.hq)
+            mean = np.array([x[:2] for _, x, _ in live]).reshape(-1, 2)
+            var = np.array([0.5 * (p[0, 0] + p[1, 1]) for _, _, p in live])
+            self.reports.add_report(rep.z, rep.reporter, t, mean, var)
+
+    # ------------------------------------------------------------------ HQ tick
+    def hq_tick(self, t: float) -> np.ndarray:
+        """Fuse tracks at HQ and send the team belief back; returns which agents received it."""
+        if not self.sharing:
+            return np.zeros(self.n, dtype=bool)
+        self._receive_observations(t)
+        self._fuse_tracks()
+        if self.fusion == "average" and self._received_avg:
+            agents = sorted(self._received_avg)
+            w = self.avg_weight[agents]
+            p = np.einsum("a,ac->c", w / w.sum(), np.array([self._received_avg[a][0] for a in agents]))
+            tl = np.max([self._received_avg[a][1] for a in agents], axis=0)
+            self.grid.set_row(self.hq, p, tl)
+            self.grid.t_last[self.hq] = np.where(p == 0.5, self.grid.t_last[self.hq], t)
+        self._forget_cleared()
+        got = self.channel.deliver(self.n)
+        snap = self.reports.snapshot(t)
+        hq_labels = [label for label, _, _ in self.tracks.live(self.hq)]
+        for a in np.flatnonzero(got):
+            self.grid.adopt(self.hq, int(a))
+            self.cleared[a] |= self.cleared[self.hq]
+            self.detected[a] |= self.detected[self.hq]
+            for label in hq_labels:
+                src = self.tracks.slot(label)
+                dst = self.team_tracks.slot(label)
+                self.team_tracks.x[a, dst] = self.tracks.x[self.hq, src]
+                self.team_tracks.P[a, dst] = self.tracks.P[self.hq, src]
+                self.team_tracks.alive[a, dst] = True
+                self.team_tracks.t_update[a, dst] = t
+            self.hypotheses[a] = snap
+            self.last_sync[a] = t
+        self._forget_cleared()
+        return got
+
+    def _fuse_tracks(self) -> None:
+        """Covariance intersection of the agents' tracks that reached HQ since the last tick."""
+        by_label: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+        for items in self._received_tracks.values():
+            for label, x, p in items:
+                if label in self.cleared[self.hq]:
+                    continue
+                by_label.setdefault(label, []).append((x, p))
+        self._received_tracks.clear()
+        tb = self.tracks
+        for label, items in by_label.items():
+            x, p = covariance_intersection(np.array([i[0] for i in items]), np.array([i[1] for i in items]))
+            s = tb.slot(label)
+            tb.x[self.hq, s], tb.P[self.hq, s] = x, p
+            if not tb.alive[self.hq, s]:
+                tb.t_start[self.hq, s] = np.nan
+            tb.alive[self.hq, s] = True
+        # HQ's fused tracks that nobody refreshes for long grow until they are useless: drop them.
+        tr = tb.trace_pos()[self.hq]
+        stale = np.flatnonzero(np.isfinite(tr) & (tr > 400.0))
+        if stale.size:
+            tb.drop(np.full(stale.size, self.hq), stale)

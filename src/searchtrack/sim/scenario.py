@@ -1,0 +1,348 @@
+"""The typed scenario: everything a mission varies, validated, loadable from TOML.
+
+A scenario is a tree of small pydantic models; unknown keys are rejected, numbers are checked for
+range, and a scenario is immutable once built. Ranges written ``[lo, hi]`` are per-agent (or
+per-reporter) parameters drawn uniformly from the scenario seed; a single number fixes them.
+
+Example (TOML)::
+
+    seed = 7
+    cap_s = 300
+    [map]
+    env = "city2"
+    [agents]
+    count = 4
+    range_m = [5.0, 8.0]
+    [targets]
+    count = 5
+    [comm]
+    loss_prob = 0.2
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from searchtrack.errors import ConfigError
+
+Probability = Annotated[float, Field(ge=0.0, le=1.0)]
+Positive = Annotated[float, Field(gt=0.0)]
+NonNegative = Annotated[float, Field(ge=0.0)]
+
+
+def _as_range(value: Any) -> Any:
+    """Accept a number for a fixed value or a two-element list for a uniform range."""
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return (float(value), float(value))
+    if isinstance(value, list | tuple) and len(value) == 2:
+        return (value[0], value[1])
+    if isinstance(value, list | tuple):
+        raise ValueError("a range is a number or a list of two numbers [low, high]")
+    return value
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+def _check_range(value: tuple[float, float], lower: float, upper: float | None, what: str) -> tuple[float, float]:
+    lo, hi = value
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"{what} must be finite")
+    if lo > hi:
+        raise ValueError(f"{what} range low {lo} is above high {hi}")
+    if lo < lower or (upper is not None and hi > upper):
+        bound = f"[{lower}, {upper}]" if upper is not None else f">= {lower}"
+        raise ValueError(f"{what} must lie in {bound}, got [{lo}, {hi}]")
+    return value
+
+
+RangeSpec = Annotated[tuple[float, float], BeforeValidator(_as_range)]
+
+
+class MapSpec(_Spec):
+    """Which map: a built-in environment name, or a map file with its resolution."""
+
+    env: str | None = None  # built-in environment; default "city2" when no file is given
+    file: Path | None = None
+    resolution_m: Positive | None = None  # [m/cell] for MovingAI and image files
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_source(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            if data.get("file") is not None and data.get("env") is not None:
+                raise ValueError("give either map.env or map.file, not both")
+            if data.get("file") is None and data.get("env") is None:
+                data = {**data, "env": "city2"}
+        return data
+
+    @property
+    def label(self) -> str:
+        """Short name for reports: the env name or the file stem."""
+        return self.file.stem if self.file is not None else str(self.env)
+
+
+class AgentSpec(_Spec):
+    """The team: size and (heterogeneous) capabilities."""
+
+    count: Annotated[int, Field(ge=1, le=256)] = 4
+    speed_mps: Positive = 0.4
+    range_m: RangeSpec = (5.0, 8.0)  # sensor range vr_a [m], per agent
+    miss_prob: RangeSpec = (0.08, 0.2)  # alpha, per agent
+    noise_at_1m_m: RangeSpec = (0.7, 1.3)  # sigma_o: measurement std at 1 m [m], per agent
+    localization_sigma_m: NonNegative = 0.05  # pose noise std [m]
+    radius_m: NonNegative = 0.2  # obstacles are inflated by this for planning [m]
+    min_separation_m: NonNegative = 0.5  # agents keep at least this apart [m]
+
+    @field_validator("range_m")
+    @classmethod
+    def _range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        _check_range(v, 0.0, None, "range_m")
+        if v[0] <= 0:
+            raise ValueError("range_m must be positive")
+        return v
+
+    @field_validator("miss_prob")
+    @classmethod
+    def _miss(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _check_range(v, 0.0, 1.0, "miss_prob")
+
+    @field_validator("noise_at_1m_m")
+    @classmethod
+    def _noise(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _check_range(v, 0.0, None, "noise_at_1m_m")
+
+
+class TargetSpec(_Spec):
+    """The moving targets."""
+
+    count: Annotated[int, Field(ge=1, le=1024)] = 5
+    speed_mps: Positive = 0.2  # s_o [m/s]
+    motion: Literal["random_waypoint", "replay", "stationary"] = "random_waypoint"
+    replay_file: Path | None = None  # .npz or .csv trajectories for motion = "replay"
+    known_count: bool = True  # the team knows how many targets there are
+    allow_fast: bool = False  # permit s_o >= s_a (the problem assumes s_o < s_a)
+
+    @model_validator(mode="after")
+    def _replay(self) -> TargetSpec:
+        if self.motion == "replay" and self.replay_file is None:
+            raise ValueError("motion = 'replay' needs targets.replay_file")
+        return self
+
+
+class SensorSpec(_Spec):
+    """Sensor effects shared by the team."""
+
+    false_positive_prob: Probability = 0.0  # beta, per agent and step
+    occlusion: bool = True  # obstacles block the sensor's line of sight
+
+
+class ReporterSpec(_Spec):
+    """Third-party reporters and their (lossy, possibly untrusted) reports."""
+
+    count: Annotated[int, Field(ge=0, le=256)] = 2
+    mean_period_s: Positive = 10.0  # mean time between a reporter's reports (Poisson) [s]
+    noise_m: RangeSpec = (0.5, 1.0)  # sigma_e, per reporter [m]
+    loss_prob: Probability = 0.0  # p_ef: a report is lost on its way to HQ
+    unreliable: Annotated[int, Field(ge=0)] = 0  # how many reporters are unreliable
+    unreliable_prob: Probability = 0.5  # q: an unreliable report names a random free spot
+
+    @field_validator("noise_m")
+    @classmethod
+    def _noise(cls, v: tuple[float, float]) -> tuple[float, float]:
+        return _check_range(v, 0.0, None, "noise_m")
+
+    @model_validator(mode="after")
+    def _unreliable(self) -> ReporterSpec:
+        if self.unreliable > self.count:
+            raise ValueError(f"unreliable ({self.unreliable}) exceeds count ({self.count})")
+        return self
+
+
+class CommSpec(_Spec):
+    """The agent <-> HQ channel."""
+
+    loss_prob: Probability = 0.0  # p_cf: any message is lost with this probability
+
+
+class BeliefSpec(_Spec):
+    """The time-varying search belief (SPEC 6.1)."""
+
+    resolution_m: Positive = 1.0  # belief cell side [m]
+    clamp: RangeSpec = (0.1, 0.9)  # bounds on a cell's probability after each update
+    relax_rate_per_s: NonNegative = 1.0 / 90.0  # r [1/s]
+    unknown_threshold: Annotated[float, Field(gt=0.0, lt=0.5)] = 0.1  # u: |p - 0.5| <= u is unknown
+    time_varying: bool = True  # relax unseen cells toward 0.5
+    fusion: Literal["evidence", "average"] = "evidence"
+
+    @field_validator("clamp")
+    @classmethod
+    def _clamp(cls, v: tuple[float, float]) -> tuple[float, float]:
+        _check_range(v, 0.0, 1.0, "clamp")
+        if not (0.0 < v[0] < 0.5 < v[1] < 1.0):
+            raise ValueError("clamp must satisfy 0 < low < 0.5 < high < 1")
+        return v
+
+
+class TrackingSpec(_Spec):
+    """Kalman tracks and the clear rule (SPEC 6.2)."""
+
+    process_noise: NonNegative = 0.02  # q, white-acceleration spectral density [m^2/s^3]
+    clear_trace_m2: Positive = 2.0  # a target is cleared when tr(Sigma_pos) <= this [m^2]
+    confirm_hits: Annotated[int, Field(ge=1)] = 3  # a tentative track needs this many hits ...
+    confirm_window: Annotated[int, Field(ge=1)] = 5  # ... within this many steps
+    miss_limit: Annotated[int, Field(ge=1)] = 10  # drop a track after this many in-view misses
+    gate_sigma: Positive = 3.0  # association gate (Mahalanobis distance)
+
+    @model_validator(mode="after")
+    def _window(self) -> TrackingSpec:
+        if self.confirm_hits > self.confirm_window:
+            raise ValueError("confirm_hits cannot exceed confirm_window")
+        return self
+
+
+class MethodSpec(_Spec):
+    """Which method plays the team, with method-specific parameters."""
+
+    name: str = "nearest-frontier"
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class Scenario(_Spec):
+    """One mission's full configuration. Build it in code or with :meth:`from_toml`."""
+
+    seed: Annotated[int, Field(ge=0)] = 0
+    positions_seed: Annotated[int, Field(ge=0)] | None = None  # default: seed
+    dt_s: Positive = 0.2  # simulation step (sensor rate) [s]
+    cap_s: Positive | None = 300.0  # mission time cap [s]; None: until all targets cleared
+    hq_period_s: Positive = 1.0  # HQ tick period [s]
+    replan_period_s: Positive = 1.0  # agents re-decide at least this often [s]
+    map: MapSpec = Field(default_factory=MapSpec)
+    agents: AgentSpec = Field(default_factory=AgentSpec)
+    targets: TargetSpec = Field(default_factory=TargetSpec)
+    sensor: SensorSpec = Field(default_factory=SensorSpec)
+    reporters: ReporterSpec = Field(default_factory=ReporterSpec)
+    comm: CommSpec = Field(default_factory=CommSpec)
+    belief: BeliefSpec = Field(default_factory=BeliefSpec)
+    tracking: TrackingSpec = Field(default_factory=TrackingSpec)
+    method: MethodSpec = Field(default_factory=MethodSpec)
+
+    @field_validator("cap_s", mode="before")
+    @classmethod
+    def _cap(cls, v: Any) -> Any:
+        if isinstance(v, str) and v.strip().lower() in ("none", "inf", "no"):
+            return None
+        return v
+
+    @model_validator(mode="after")
+    def _speeds(self) -> Scenario:
+        if self.targets.speed_mps >= self.agents.speed_mps and not self.targets.allow_fast:
+            raise ValueError(
+                f"target speed {self.targets.speed_mps} m/s must be below agent speed "
+                f"{self.agents.speed_mps} m/s (the problem assumes s_o < s_a; set "
+                "targets.allow_fast = true to allow it)"
+            )
+        if self.agents.speed_mps * self.dt_s > 2.0:
+            raise ValueError("agents.speed_mps * dt_s must be at most 2 m per step")
+        return self
+
+    @property
+    def effective_positions_seed(self) -> int:
+        """Seed of the initial-position draw (the 'position set')."""
+        return self.seed if self.positions_seed is None else self.positions_seed
+
+    # ------------------------------------------------------------------ construction helpers
+    @classmethod
+    def build(cls, data: dict[str, Any], source: str = "scenario") -> Scenario:
+        """Validate a nested dict, turning pydantic's report into one :class:`ConfigError` line."""
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            raise ConfigError(f"{source}: {describe_validation_error(exc)}") from None
+
+    @classmethod
+    def from_toml(cls, path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+        """Load a scenario file; ``overrides`` (nested dict) win over the file's values."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read scenario file ({exc.strerror or exc})") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+        if overrides:
+            data = deep_merge(data, overrides)
+        scenario = cls.build(data, str(path))
+        if scenario.map.file is not None and not scenario.map.file.is_absolute():
+            scenario = scenario.replace(map={"file": path.parent / scenario.map.file})
+        if scenario.targets.replay_file is not None and not scenario.targets.replay_file.is_absolute():
+            scenario = scenario.replace(targets={"replay_file": path.parent / scenario.targets.replay_file})
+        return scenario
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with nested changes, e.g. ``replace(agents={"count": 8}, seed=3)``, validated."""
+        return Scenario.build(deep_merge(self.model_dump(), changes))
+
+    def to_toml(self) -> str:
+        """The scenario as TOML text (written beside results so a run can be repeated)."""
+        return dump_toml(self.model_dump(mode="json", exclude_none=True))
+
+
+def deep_merge(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
+    """Recursively merge ``changes`` into a copy of ``base``."""
+    out = dict(base)
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def describe_validation_error(exc: ValidationError) -> str:
+    """The first problem of a pydantic error, as 'where: what'."""
+    err = exc.errors()[0]
+    where = ".".join(str(p) for p in err["loc"])
+    if err["type"] == "extra_forbidden":
+        return f"unknown key '{where}'"
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    return f"{where}: {msg}" if where else msg
+
+
+def dump_toml(data: dict[str, Any]) -> str:
+    """Write a nested dict of scalars, lists and dicts as TOML (the subset scenarios use)."""
+
+    def scalar(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, int | float):
+            return repr(v)
+        if isinstance(v, list | tuple):
+            return "[" + ", ".join(scalar(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{" + ", ".join(f"{k} = {scalar(x)}" for k, x in v.items()) + "}"
+        s = str(v).replace("\\", "\\\\").replace('"', '\\"')
+        return f'"{s}"'
+
+    lines = [f"{k} = {scalar(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for k, v in data.items():
+        if isinstance(v, dict):
+            lines.append(f"\n[{k}]")
+            lines += [f"{kk} = {scalar(vv)}" for kk, vv in v.items()]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,201 @@
+"""Target motion models. Targets are points moving at most at s_o; their motion is unknown to agents.
+
+All models share one interface, :class:`TargetMotion`: ``reset`` places the targets and ``step``
+advances the active ones by one time step; a cleared target is deactivated and stays where it
+was. Each target draws from its own random stream, so clearing one never changes another's path.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from pathlib import Path
+
+import numpy as np
+
+from searchtrack.errors import ConfigError
+from searchtrack.world.planner import GridPlanner
+
+
+class PathFollower:
+    """Moves a point along a polyline at a given distance per step (scalar bookkeeping, no copies)."""
+
+    __slots__ = ("done", "path", "pos", "seg", "seg_len")
+
+    def __init__(self, path: np.ndarray) -> None:
+        self.path = np.asarray(path, dtype=float)
+        self.seg = 0
+        self.pos = self.path[0].copy()
+        self.seg_len = np.hypot(*np.diff(self.path, axis=0).T) if len(self.path) > 1 else np.zeros(0)
+        self.done = len(self.path) < 2
+
+    def advance(self, distance: float) -> np.ndarray:
+        """Move up to ``distance`` [m] along the path; returns the new position."""
+        path = self.path
+        while distance > 1e-12 and not self.done:
+            end = path[self.seg + 1]
+            dx, dy = end[0] - self.pos[0], end[1] - self.pos[1]
+            left = (dx * dx + dy * dy) ** 0.5
+            if left <= distance:
+                self.pos[0], self.pos[1] = end[0], end[1]
+                distance -= left
+                self.seg += 1
+                self.done = self.seg >= len(path) - 1
+            else:
+                f = distance / left
+                self.pos[0] += f * dx
+                self.pos[1] += f * dy
+                distance = 0.0
+        return self.pos
+
+    def remaining(self) -> np.ndarray:
+        """The rest of the path from the current position (K, 2)."""
+        return np.vstack([self.pos[None], self.path[self.seg + 1 :]])
+
+
+class TargetMotion(ABC):
+    """Batched motion of all targets. ``positions`` is (M, 2) [m]; ``active`` is (M,) bool."""
+
+    positions: np.ndarray
+    active: np.ndarray
+
+    @abstractmethod
+    def reset(self, start: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """Place targets at ``start`` (M, 2); ``rngs`` holds one generator per target."""
+
+    @abstractmethod
+    def step(self, dt_s: float) -> None:
+        """Advance the active targets by ``dt_s`` seconds."""
+
+    def deactivate(self, index: int) -> None:
+        """Stop target ``index`` (it was cleared)."""
+        self.active[index] = False
+
+
+class StationaryMotion(TargetMotion):
+    """Targets that never move."""
+
+    def reset(self, start: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        self.positions = np.array(start, dtype=float)
+        self.active = np.ones(len(start), dtype=bool)
+
+    def step(self, dt_s: float) -> None:
+        return None
+
+
+class RandomWaypointMotion(TargetMotion):
+    """The paper's motion: go to a random reachable free waypoint along the shortest path at
+    ``speed_mps``, then pick the next one.
+
+    Args:
+        planner: grid planner of the map (waypoints are drawn in its largest free component).
+        speed_mps: target speed s_o [m/s].
+    """
+
+    def __init__(self, planner: GridPlanner, speed_mps: float) -> None:
+        self.planner = planner
+        self.speed_mps = float(speed_mps)
+
+    def reset(self, start: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        self.positions = np.array(start, dtype=float)
+        self.active = np.ones(len(start), dtype=bool)
+        self.rngs = rngs
+        self.followers = [self._new_leg(i) for i in range(len(start))]
+
+    def _new_leg(self, i: int) -> PathFollower:
+        nodes = self.planner.main_nodes
+        here = self.positions[i]
+        for _ in range(20):
+            goal = self.planner.node_xy[nodes[self.rngs[i].integers(nodes.size)]]
+            path = self.planner.shortest_path(here, goal)
+            if len(path) >= 2:
+                return PathFollower(path)
+        return PathFollower(np.array([here, here]))
+
+    def step(self, dt_s: float) -> None:
+        step_m = self.speed_mps * dt_s
+        for i in np.flatnonzero(self.active):
+            follower = self.followers[i]
+            if follower.done:
+                follower = self.followers[i] = self._new_leg(i)
+            self.positions[i] = follower.advance(step_m)
+
+
+class ReplayMotion(TargetMotion):
+    """Targets that follow recorded trajectories, fitted into the map's free space.
+
+    Each trajectory is resampled to the simulation step at the recorded speed, scaled so that
+    its largest speed is at most ``speed_mps``, and placed with its first point at the target's
+    start position; points that would leave the free space are snapped onto the nearest free cell.
+    When a recording ends, the target stays at its last point.
+
+    Args:
+        planner: grid planner (for snapping to free space).
+        trajectories: list of (T_i, 3) arrays of (t [s], x [m], y [m]).
+        speed_mps: speed cap s_o [m/s].
+        dt_s: simulation step [s].
+    """
+
+    def __init__(
+        self, planner: GridPlanner, trajectories: list[np.ndarray], speed_mps: float, dt_s: float
+    ) -> None:
+        if not trajectories:
+            raise ConfigError("replay motion needs at least one trajectory")
+        self.planner = planner
+        self.tracks = [np.asarray(t, dtype=float) for t in trajectories]
+        self.speed_mps = float(speed_mps)
+        self.dt_s = float(dt_s)
+
+    def reset(self, start: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        self.positions = np.array(start, dtype=float)
+        self.active = np.ones(len(start), dtype=bool)
+        self.step_index = 0
+        self.paths = []
+        for i in range(len(start)):
+            track = self.tracks[int(rngs[i].integers(len(self.tracks)))]
+            self.paths.append(self._fit(track, self.positions[i]))
+
+    def _fit(self, track: np.ndarray, start: np.ndarray) -> np.ndarray:
+        t, xy = track[:, 0] - track[0, 0], track[:, 1:3]
+        times = np.arange(0.0, t[-1] + 1e-9, self.dt_s)
+        res = np.stack([np.interp(times, t, xy[:, 0]), np.interp(times, t, xy[:, 1])], axis=1)
+        speeds = np.hypot(*np.diff(res, axis=0).T) / self.dt_s if len(res) > 1 else np.zeros(1)
+        top = float(speeds.max()) if speeds.size else 0.0
+        scale = min(1.0, self.speed_mps / top) if top > 0 else 1.0
+        path = start + (res - res[0]) * scale
+        free = self.planner.is_free(path)
+        if not free.all():
+            snapped = self.planner.node_xy[self.planner.node_at(path[~free])]
+            path[~free] = snapped
+        return path
+
+    def step(self, dt_s: float) -> None:
+        self.step_index += 1
+        for i in np.flatnonzero(self.active):
+            path = self.paths[i]
+            self.positions[i] = path[min(self.step_index, len(path) - 1)]
+
+
+def load_trajectories(path: str | Path) -> list[np.ndarray]:
+    """Read recorded trajectories for replay: ``.npz`` (arrays of (T, 3) t, x, y) or ``.csv``
+    with columns ``id, t, x, y`` (header optional)."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: no such trajectory file")
+    if path.suffix == ".npz":
+        with np.load(path) as data:
+            tracks = [np.asarray(data[k], dtype=float) for k in data.files]
+    elif path.suffix == ".csv":
+        try:
+            raw = np.genfromtxt(path, delimiter=",", names=None, comments="#")
+        except ValueError as exc:
+            raise ConfigError(f"{path}: cannot parse trajectories ({exc})") from None
+        if raw.ndim != 2 or raw.shape[1] != 4:
+            raise ConfigError(f"{path}: expected 4 columns id, t, x, y")
+        raw = raw[~np.isnan(raw).any(axis=1)]
+        tracks = [raw[raw[:, 0] == k][:, 1:] for k in np.unique(raw[:, 0])]
+    else:
+        raise ConfigError(f"{path}: trajectories must be .npz or .csv")
+    for k, tr in enumerate(tracks):
+        if tr.ndim != 2 or tr.shape[1] != 3 or len(tr) < 2 or np.any(np.diff(tr[:, 0]) <= 0):
+            raise ConfigError(f"{path}: trajectory {k} must be (T>=2, 3) rows of increasing t, x, y")
+    return tracks

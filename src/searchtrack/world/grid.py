@@ -1,0 +1,139 @@
+"""Occupancy grids: the static map agents and targets move in.
+
+Convention used throughout the package: ``occupied[row, col]`` is True for an obstacle; row 0 is
+the bottom of the map (smallest y) and column 0 the left (smallest x). A cell's centre is at
+``origin + (col + 0.5, row + 0.5) * resolution``. Loaders flip image-like files (MovingAI text,
+PNG) so that the picture keeps its orientation when drawn with the y axis pointing up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from searchtrack.errors import MapError
+
+
+@dataclass(frozen=True, eq=False)
+class OccupancyMap:
+    """A boolean occupancy grid with its metric frame.
+
+    Attributes:
+        occupied: (H, W) bool, True where the cell is an obstacle.
+        resolution_m: cell side [m].
+        origin_m: world coordinates of the lower-left corner of cell (0, 0) [m].
+        name: short name (built-in environment name or file stem).
+        source: where the grid came from (file path or description), for reports.
+    """
+
+    occupied: np.ndarray
+    resolution_m: float
+    origin_m: tuple[float, float] = (0.0, 0.0)
+    name: str = "map"
+    source: str = ""
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        occ = np.ascontiguousarray(self.occupied, dtype=bool)
+        if occ.ndim != 2 or occ.shape[0] < 2 or occ.shape[1] < 2:
+            raise MapError(f"{self.name}: a map needs a 2D grid of at least 2x2 cells")
+        if not np.isfinite(self.resolution_m) or self.resolution_m <= 0:
+            raise MapError(f"{self.name}: resolution must be a positive number of metres")
+        occ.setflags(write=False)
+        object.__setattr__(self, "occupied", occ)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Grid shape (rows, cols)."""
+        return self.occupied.shape  # type: ignore[return-value]
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        """Map extent (width, height) [m]."""
+        h, w = self.shape
+        return (w * self.resolution_m, h * self.resolution_m)
+
+    @property
+    def extent_m(self) -> tuple[float, float, float, float]:
+        """(x_min, x_max, y_min, y_max) [m], the bounds for plotting."""
+        w, h = self.size_m
+        x0, y0 = self.origin_m
+        return (x0, x0 + w, y0, y0 + h)
+
+    @property
+    def obstacle_fraction(self) -> float:
+        """Share of cells that are obstacles."""
+        return float(self.occupied.mean())
+
+    def to_cell(self, xy: np.ndarray) -> np.ndarray:
+        """World points (..., 2) [m] to integer cells (..., 2) as (row, col); may be out of bounds."""
+        xy = np.asarray(xy, dtype=float)
+        col = np.floor((xy[..., 0] - self.origin_m[0]) / self.resolution_m).astype(np.int64)
+        row = np.floor((xy[..., 1] - self.origin_m[1]) / self.resolution_m).astype(np.int64)
+        return np.stack([row, col], axis=-1)
+
+    def to_world(self, cells: np.ndarray) -> np.ndarray:
+        """Cells (..., 2) as (row, col) to the world coordinates of their centres (..., 2) [m]."""
+        cells = np.asarray(cells)
+        x = self.origin_m[0] + (cells[..., 1] + 0.5) * self.resolution_m
+        y = self.origin_m[1] + (cells[..., 0] + 0.5) * self.resolution_m
+        return np.stack([x, y], axis=-1)
+
+    def in_bounds(self, cells: np.ndarray) -> np.ndarray:
+        """Mask of cells (..., 2) that lie inside the grid."""
+        cells = np.asarray(cells)
+        h, w = self.shape
+        return (cells[..., 0] >= 0) & (cells[..., 0] < h) & (cells[..., 1] >= 0) & (cells[..., 1] < w)
+
+    def is_free(self, xy: np.ndarray, grid: np.ndarray | None = None) -> np.ndarray:
+        """Mask of world points (..., 2) that fall in a free cell of ``grid`` (default: this map)."""
+        grid = self.occupied if grid is None else grid
+        cells = self.to_cell(xy)
+        ok = self.in_bounds(cells)
+        out = np.zeros(ok.shape, dtype=bool)
+        out[ok] = ~grid[cells[..., 0][ok], cells[..., 1][ok]]
+        return out
+
+    def inflated(self, radius_m: float) -> np.ndarray:
+        """Obstacles grown by ``radius_m`` (the agent radius), for planning; cached per radius.
+
+        A free cell is blocked when its centre is closer than ``radius_m`` to an obstacle cell's
+        edge (cell-centre distance minus half a cell), so a radius below half a cell blocks
+        nothing: a point robot at a cell centre is then already far enough from the wall.
+        """
+        key = ("inflated", round(float(radius_m), 9))
+        if key not in self._cache:
+            if radius_m <= 0 or not self.occupied.any():
+                grid = self.occupied.copy()
+            else:
+                dist_cells = ndimage.distance_transform_edt(~self.occupied)
+                grid = (dist_cells - 0.5) * self.resolution_m < radius_m
+            grid.setflags(write=False)
+            self._cache[key] = grid
+        return self._cache[key]
+
+    def largest_component(self, grid: np.ndarray | None = None) -> np.ndarray:
+        """Mask of the largest 8-connected free component of ``grid`` (default: this map)."""
+        grid = self.occupied if grid is None else grid
+        key = ("component", hash(np.packbits(grid).tobytes()), grid.shape)
+        if key not in self._cache:
+            labels, n = ndimage.label(~grid, structure=np.ones((3, 3), dtype=bool))
+            if n == 0:
+                raise MapError(f"{self.name}: the map has no free cell")
+            sizes = np.bincount(labels.ravel())
+            sizes[0] = 0
+            comp = labels == int(np.argmax(sizes))
+            comp.setflags(write=False)
+            self._cache[key] = comp
+        return self._cache[key]
+
+    def fingerprint(self) -> str:
+        """A short hash of the grid and frame, to key caches of map-derived data."""
+        import hashlib
+
+        h = hashlib.sha1()
+        h.update(np.packbits(self.occupied).tobytes())
+        h.update(np.asarray([*self.shape, self.resolution_m, *self.origin_m]).tobytes())
+        return h.hexdigest()[:16]

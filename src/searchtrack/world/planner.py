@@ -1,0 +1,197 @@
+"""Shortest paths on the occupancy grid.
+
+The free cells of the inflated grid form an 8-connected graph whose edge weights are metric
+lengths (one cell side, or sqrt(2) sides for a diagonal). A diagonal step is allowed only when
+both orthogonal neighbours it passes between are free, so no path cuts an obstacle's corner.
+Searches run on that graph with :func:`scipy.sparse.csgraph.dijkstra` (compiled, with an optional
+distance limit that keeps local searches cheap).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy import ndimage
+from scipy.sparse.csgraph import dijkstra
+
+from searchtrack.errors import ConfigError
+from searchtrack.world.grid import OccupancyMap
+
+_NEIGHBOUR_STEPS = ((0, 1), (1, 0), (1, 1), (1, -1))
+
+
+class GridPlanner:
+    """Grid shortest paths and free-space sampling for one map and one robot radius.
+
+    Build it once per map (:func:`planner_for` caches it); everything it precomputes depends only
+    on the map and the radius.
+
+    Args:
+        grid_map: the map.
+        radius_m: robot radius the obstacles are inflated by [m].
+    """
+
+    def __init__(self, grid_map: OccupancyMap, radius_m: float = 0.2) -> None:
+        self.map = grid_map
+        self.radius_m = float(radius_m)
+        self.blocked = grid_map.inflated(radius_m)
+        free = ~self.blocked
+        h, w = free.shape
+        self.node_of = np.full(free.shape, -1, dtype=np.int64)
+        rows, cols = np.nonzero(free)
+        self.node_of[rows, cols] = np.arange(rows.size)
+        self.node_cells = np.stack([rows, cols], axis=1)
+        self.node_xy = grid_map.to_world(self.node_cells)
+        self.n_nodes = int(rows.size)
+        if self.n_nodes == 0:
+            raise ConfigError(f"{grid_map.name}: no free space left after inflating obstacles")
+
+        src, dst, weight = [], [], []
+        res = grid_map.resolution_m
+        for dr, dc in _NEIGHBOUR_STEPS:
+            r2, c2 = rows + dr, cols + dc
+            ok = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
+            r1, c1, r2, c2 = rows[ok], cols[ok], r2[ok], c2[ok]
+            ok = free[r2, c2]
+            if dr and dc:
+                ok &= free[r1, c2] & free[r2, c1]
+            a, b = self.node_of[r1[ok], c1[ok]], self.node_of[r2[ok], c2[ok]]
+            src += [a, b]
+            dst += [b, a]
+            weight += [np.full(2 * a.size, np.hypot(dr, dc) * res)]
+        self.graph = sp.csr_matrix(
+            (np.concatenate(weight), (np.concatenate(src), np.concatenate(dst))),
+            shape=(self.n_nodes, self.n_nodes),
+        )
+        # For every blocked cell, the nearest free cell: snaps points that fall in an inflated
+        # obstacle (localisation noise, a target replay) back onto the graph.
+        _, nearest = ndimage.distance_transform_edt(self.blocked, return_indices=True)
+        self._nearest_free = self.node_of[nearest[0], nearest[1]]
+        main = grid_map.largest_component(self.blocked)
+        self.main_nodes = self.node_of[main]
+        self.in_main = np.zeros(self.n_nodes, dtype=bool)
+        self.in_main[self.main_nodes] = True
+
+    # ------------------------------------------------------------------ nodes and points
+    def node_at(self, xy: np.ndarray) -> np.ndarray:
+        """Graph node of each world point (..., 2), snapped to the nearest free cell."""
+        cells = self.map.to_cell(xy)
+        h, w = self.blocked.shape
+        cells[..., 0] = np.clip(cells[..., 0], 0, h - 1)
+        cells[..., 1] = np.clip(cells[..., 1], 0, w - 1)
+        return self._nearest_free[cells[..., 0], cells[..., 1]]
+
+    def is_free(self, xy: np.ndarray) -> np.ndarray:
+        """Mask of world points (..., 2) in free cells of the inflated grid."""
+        return self.map.is_free(xy, self.blocked)
+
+    def segment_free(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Whether straight segments a[i]→b[i] (N, 2) stay in free cells of the inflated grid."""
+        from searchtrack.world.visibility import segments_clear
+
+        return segments_clear(self.map, self.blocked, a, b)
+
+    def sample_free(
+        self,
+        rng: np.random.Generator,
+        n: int,
+        min_separation_m: float = 0.0,
+        avoid: np.ndarray | None = None,
+        max_tries: int = 200,
+    ) -> np.ndarray:
+        """Draw ``n`` cell-centre points (n, 2) in the largest free component.
+
+        Points are at least ``min_separation_m`` from each other and from ``avoid`` (M, 2).
+        Raises :class:`ConfigError` when the free space cannot hold them.
+        """
+        taken = [] if avoid is None else [np.asarray(p, dtype=float) for p in avoid]
+        out = []
+        for _ in range(n):
+            for _ in range(max_tries):
+                p = self.node_xy[self.main_nodes[rng.integers(self.main_nodes.size)]]
+                if all(np.hypot(*(p - q)) >= min_separation_m for q in taken):
+                    break
+            else:
+                raise ConfigError(
+                    f"{self.map.name}: cannot place {n} points {min_separation_m} m apart "
+                    "in the free space; use fewer agents or targets"
+                )
+            taken.append(p)
+            out.append(p)
+        return np.array(out, dtype=float).reshape(n, 2)
+
+    def capacity(self, min_separation_m: float) -> int:
+        """Rough number of points ``min_separation_m`` apart that the main free component holds."""
+        area = self.main_nodes.size * self.map.resolution_m**2
+        return int(area / max(min_separation_m, self.map.resolution_m) ** 2)
+
+    # ------------------------------------------------------------------ searches
+    def distances(
+        self, sources: np.ndarray, limit_m: float = np.inf, predecessors: bool = False
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Geodesic distance [m] from the nearest of ``sources`` (node ids) to every node.
+
+        With ``predecessors``, also the predecessor of each node on its shortest path (-9999
+        where unreached), for :meth:`path_from_predecessors`. Unreached nodes have ``inf``.
+        """
+        sources = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+        if predecessors:
+            dist, pred, _ = dijkstra(
+                self.graph,
+                indices=sources,
+                limit=limit_m,
+                min_only=True,
+                return_predecessors=True,
+            )
+            return dist, pred
+        return dijkstra(self.graph, indices=sources, limit=limit_m, min_only=True)
+
+    def path_from_predecessors(self, pred: np.ndarray, goal: int) -> np.ndarray:
+        """Node ids from the search source to ``goal`` (empty if unreached)."""
+        nodes = [int(goal)]
+        while pred[nodes[-1]] >= 0:
+            nodes.append(int(pred[nodes[-1]]))
+        return np.array(nodes[::-1], dtype=np.int64)
+
+    def shortest_path(
+        self, start_xy: np.ndarray, goal_xy: np.ndarray, limit_m: float = np.inf
+    ) -> np.ndarray:
+        """Waypoints (K, 2) [m] from ``start_xy`` to ``goal_xy`` along the grid.
+
+        The first waypoint is ``start_xy`` itself, the others are cell centres; collinear
+        waypoints are dropped. Returns an empty (0, 2) array when the goal cannot be reached
+        within ``limit_m``.
+        """
+        start, goal = int(self.node_at(start_xy)), int(self.node_at(goal_xy))
+        if start == goal:
+            return np.array([start_xy, self.node_xy[goal]], dtype=float)
+        dist, pred = self.distances(np.array([start]), limit_m, predecessors=True)
+        if not np.isfinite(dist[goal]):
+            return np.empty((0, 2))
+        return self.waypoints(start_xy, self.path_from_predecessors(pred, goal))
+
+    def waypoints(self, start_xy: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+        """Polyline (K, 2) from ``start_xy`` through the centres of ``nodes``, collinear points dropped."""
+        pts = self.node_xy[nodes]
+        if len(pts) > 2:
+            d = np.diff(pts, axis=0)
+            turn = np.abs(d[1:, 0] * d[:-1, 1] - d[1:, 1] * d[:-1, 0]) > 1e-9
+            keep = np.concatenate([[True], turn, [True]])
+            pts = pts[keep]
+        return np.vstack([np.asarray(start_xy, dtype=float)[None], pts])
+
+
+def planner_for(grid_map: OccupancyMap, radius_m: float = 0.2) -> GridPlanner:
+    """The cached :class:`GridPlanner` of a map and radius."""
+    key = ("planner", round(float(radius_m), 9))
+    cache = grid_map._cache
+    if key not in cache:
+        cache[key] = GridPlanner(grid_map, radius_m)
+    return cache[key]
+
+
+def path_length(path: np.ndarray) -> float:
+    """Length of a polyline (K, 2) [m]."""
+    if len(path) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(path, axis=0).T).sum())

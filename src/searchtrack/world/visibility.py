@@ -1,0 +1,237 @@
+"""Line of sight on the occupancy grid, and the belief grid's precomputed visibility footprints.
+
+Sensors do not see through obstacles. A segment is clear when every sample along it, taken at a
+quarter of a cell, falls in a free cell; the quarter-cell step cannot jump over a wall one cell
+thick, even diagonally.
+
+The search belief lives on a coarser grid (default 1 m). :class:`BeliefGeometry` maps it onto the
+occupancy grid once per map: which belief cells hold free space, a representative free point for
+each (the free map cell nearest the belief cell's centre), and for each belief cell the set of
+belief cells visible from its representative point within the largest sensor range. Sensing then
+costs one slice and one distance test per agent and step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from searchtrack.world.grid import OccupancyMap
+
+_CHUNK = 1 << 16
+
+
+def segments_clear(
+    grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> np.ndarray:
+    """Whether each segment a[i]→b[i] (N, 2) [m] crosses only free cells of ``grid``.
+
+    Points outside the map count as blocked.
+    """
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    out = np.ones(len(a), dtype=bool)
+    if len(a) == 0:
+        return out
+    step = 0.25 * grid_map.resolution_m
+    length = np.hypot(*(b - a).T)
+    n_samples = np.maximum(np.ceil(length / step).astype(np.int64), 1) + 1
+    h, w = grid.shape
+    flat = grid.ravel()
+    x0, y0 = grid_map.origin_m
+    inv = 1.0 / grid_map.resolution_m
+    # Group segments so that each chunk is one rectangular (segments x samples) array.
+    order = np.argsort(n_samples, kind="stable")
+    start = 0
+    while start < len(order):
+        m = n_samples[order[start]]
+        stop = start + max(1, min(len(order) - start, _CHUNK // int(m)))
+        # Samples for every segment in the chunk up to the longest one; shorter ones repeat b.
+        idx = order[start:stop]
+        m = int(n_samples[idx].max())
+        frac = np.minimum(np.arange(m)[None, :] / (n_samples[idx, None] - 1), 1.0)
+        px = a[idx, 0, None] + frac * (b[idx, 0] - a[idx, 0])[:, None]
+        py = a[idx, 1, None] + frac * (b[idx, 1] - a[idx, 1])[:, None]
+        col = np.floor((px - x0) * inv).astype(np.int64)
+        row = np.floor((py - y0) * inv).astype(np.int64)
+        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        blocked = ~inside
+        blocked[inside] = flat[row[inside] * w + col[inside]]
+        out[idx] = ~blocked.any(axis=1)
+        start = stop
+    return out
+
+
+class BeliefGeometry:
+    """The belief grid laid over a map, with visibility footprints.
+
+    Args:
+        grid_map: the map (its raw obstacles block sight).
+        resolution_m: belief cell side [m].
+        max_range_m: the largest sensor range any agent may have [m].
+        occlusion: when False, footprints ignore obstacles (range-only sensing).
+
+    Attributes:
+        shape: belief grid shape (rows, cols).
+        n_cells: number of belief cells that hold free space (the belief vector's length).
+        cell_xy: (n_cells, 2) representative free point of each belief cell [m].
+        cell_index: (rows, cols) int array, belief vector index or -1 for all-obstacle cells.
+        fp_ptr, fp_cells, fp_dist: CSR footprints; cells visible from cell i are
+            ``fp_cells[fp_ptr[i]:fp_ptr[i+1]]`` at distances ``fp_dist[...]`` [m], sorted by
+            distance.
+    """
+
+    def __init__(
+        self,
+        grid_map: OccupancyMap,
+        resolution_m: float = 1.0,
+        max_range_m: float = 8.0,
+        occlusion: bool = True,
+    ) -> None:
+        self.map = grid_map
+        self.resolution_m = float(resolution_m)
+        self.max_range_m = float(max_range_m)
+        self.occlusion = occlusion
+        res_map = grid_map.resolution_m
+        w_m, h_m = grid_map.size_m
+        rows, cols = int(np.ceil(h_m / resolution_m - 1e-9)), int(np.ceil(w_m / resolution_m - 1e-9))
+        self.shape = (rows, cols)
+
+        # Map cells -> belief cells; pick per belief cell the free map cell nearest its centre.
+        free_r, free_c = np.nonzero(~grid_map.occupied)
+        free_xy = grid_map.to_world(np.stack([free_r, free_c], axis=1))
+        bcell = self._cell_of(free_xy)
+        bflat = bcell[:, 0] * cols + bcell[:, 1]
+        centre = self._centre(bcell)
+        d2 = ((free_xy - centre) ** 2).sum(axis=1)
+        order = np.lexsort((d2, bflat))
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = bflat[order][1:] != bflat[order][:-1]
+        chosen = order[first]
+        self.cell_flat = bflat[chosen]
+        self.n_cells = int(chosen.size)
+        self.cell_xy = free_xy[chosen]
+        self.cell_rc = np.stack(np.divmod(self.cell_flat, cols), axis=1)
+        self.cell_index = np.full(self.shape, -1, dtype=np.int64)
+        self.cell_index.ravel()[self.cell_flat] = np.arange(self.n_cells)
+        _, near = ndimage.distance_transform_edt(self.cell_index < 0, return_indices=True)
+        self._nearest_cell = self.cell_index[near[0], near[1]]
+        # Share of each belief cell that is free (for plots and for weighting, if wanted).
+        counts = np.bincount(bflat, minlength=rows * cols)
+        per_cell = (resolution_m / res_map) ** 2
+        self.free_share = np.minimum(counts[self.cell_flat] / per_cell, 1.0)
+        # 8-neighbours in the belief grid, -1 where absent (for frontier tests).
+        self.neighbours = self._neighbours()
+        self._footprints()
+
+    # ------------------------------------------------------------------ geometry helpers
+    def _cell_of(self, xy: np.ndarray) -> np.ndarray:
+        x0, y0 = self.map.origin_m
+        col = np.floor((xy[..., 0] - x0) / self.resolution_m).astype(np.int64)
+        row = np.floor((xy[..., 1] - y0) / self.resolution_m).astype(np.int64)
+        row = np.clip(row, 0, self.shape[0] - 1)
+        col = np.clip(col, 0, self.shape[1] - 1)
+        return np.stack([row, col], axis=-1)
+
+    def _centre(self, cells: np.ndarray) -> np.ndarray:
+        x0, y0 = self.map.origin_m
+        return np.stack(
+            [x0 + (cells[..., 1] + 0.5) * self.resolution_m, y0 + (cells[..., 0] + 0.5) * self.resolution_m],
+            axis=-1,
+        )
+
+    def index_at(self, xy: np.ndarray) -> np.ndarray:
+        """Belief vector index of each world point (..., 2); -1 where the belief cell has no free space."""
+        cells = self._cell_of(np.asarray(xy, dtype=float))
+        return self.cell_index[cells[..., 0], cells[..., 1]]
+
+    def nearest_index(self, xy: np.ndarray) -> np.ndarray:
+        """Belief index of each point, falling back to the nearest cell with free space."""
+        cells = self._cell_of(np.asarray(xy, dtype=float))
+        return self._nearest_cell[cells[..., 0], cells[..., 1]]
+
+    def _neighbours(self) -> np.ndarray:
+        rows, cols = self.shape
+        r, c = self.cell_rc[:, 0], self.cell_rc[:, 1]
+        out = np.full((self.n_cells, 8), -1, dtype=np.int64)
+        k = 0
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                if dr == 0 and dc == 0:
+                    continue
+                r2, c2 = r + dr, c + dc
+                ok = (r2 >= 0) & (r2 < rows) & (c2 >= 0) & (c2 < cols)
+                out[ok, k] = self.cell_index[r2[ok], c2[ok]]
+                k += 1
+        return out
+
+    def grid_of(self, values: np.ndarray, fill: float = np.nan) -> np.ndarray:
+        """Belief vector (n_cells,) laid out as the belief grid (rows, cols), ``fill`` elsewhere."""
+        out = np.full(self.shape[0] * self.shape[1], fill, dtype=float)
+        out[self.cell_flat] = values
+        return out.reshape(self.shape)
+
+    # ------------------------------------------------------------------ footprints
+    def _footprints(self) -> None:
+        """Visible belief cells within ``max_range_m`` of each cell's representative point."""
+        reach = self.max_range_m + self.resolution_m * np.sqrt(2.0)
+        span = int(np.ceil(reach / self.resolution_m))
+        dr, dc = np.mgrid[-span : span + 1, -span : span + 1]
+        keep = np.hypot(dr, dc) * self.resolution_m <= reach + self.resolution_m
+        dr, dc = dr[keep], dc[keep]
+        src_parts, dst_parts = [], []
+        rows, cols = self.shape
+        for r_off, c_off in zip(dr, dc, strict=True):
+            r2 = self.cell_rc[:, 0] + r_off
+            c2 = self.cell_rc[:, 1] + c_off
+            ok = (r2 >= 0) & (r2 < rows) & (c2 >= 0) & (c2 < cols)
+            dst = np.full(self.n_cells, -1, dtype=np.int64)
+            dst[ok] = self.cell_index[r2[ok], c2[ok]]
+            has = dst >= 0
+            src_parts.append(np.nonzero(has)[0])
+            dst_parts.append(dst[has])
+        src = np.concatenate(src_parts)
+        dst = np.concatenate(dst_parts)
+        dist = np.hypot(*(self.cell_xy[dst] - self.cell_xy[src]).T)
+        near = dist <= self.max_range_m
+        src, dst, dist = src[near], dst[near], dist[near]
+        if self.occlusion and self.map.occupied.any():
+            # A cell is visible when the ray to it is clear up to the cell's own map cell; the
+            # representative point is free, so the end sample never blocks by itself.
+            clear = segments_clear(self.map, self.map.occupied, self.cell_xy[src], self.cell_xy[dst])
+            src, dst, dist = src[clear], dst[clear], dist[clear]
+        order = np.lexsort((dist, src))
+        src, dst, dist = src[order], dst[order], dist[order]
+        self.fp_ptr = np.searchsorted(src, np.arange(self.n_cells + 1)).astype(np.int64)
+        self.fp_cells = dst
+        self.fp_dist = dist.astype(np.float32)
+
+    def footprint(self, cell: int, range_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Belief cells visible from belief cell ``cell`` within ``range_m``, with distances."""
+        lo, hi = self.fp_ptr[cell], self.fp_ptr[cell + 1]
+        d = self.fp_dist[lo:hi]
+        n = int(np.searchsorted(d, range_m, side="right"))
+        return self.fp_cells[lo : lo + n], d[:n]
+
+
+def geometry_for(
+    grid_map: OccupancyMap, resolution_m: float, max_range_m: float, occlusion: bool
+) -> BeliefGeometry:
+    """The cached :class:`BeliefGeometry` of a map (one per resolution, range and occlusion)."""
+    key = ("belief", round(resolution_m, 9), round(max_range_m, 6), bool(occlusion))
+    cache = grid_map._cache
+    if key not in cache:
+        cache[key] = BeliefGeometry(grid_map, resolution_m, max_range_m, occlusion)
+    return cache[key]
+
+
+def distance_to_obstacles(grid_map: OccupancyMap) -> np.ndarray:
+    """Distance [m] from each cell centre to the nearest obstacle cell centre (cached)."""
+    key = ("edt",)
+    if key not in grid_map._cache:
+        if grid_map.occupied.any():
+            d = ndimage.distance_transform_edt(~grid_map.occupied) * grid_map.resolution_m
+        else:
+            d = np.full(grid_map.shape, np.inf)
+        grid_map._cache[key] = d
+    return grid_map._cache[key]
