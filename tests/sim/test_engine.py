@@ -1,0 +1,228 @@
+"""The engine: metrics, determinism, common random numbers, ground-truth isolation."""
+
+import dataclasses
+import hashlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from searchtrack import Scenario, run_mission
+from searchtrack.methods.base import Commands, Method, MissionContext, TeamView
+from searchtrack.sim.engine import Mission
+from searchtrack.targets.motion import TargetMotion
+from searchtrack.world.planner import path_length
+
+SMALL = {"map": {"env": "open"}, "agents": {"count": 3}, "targets": {"count": 3}, "cap_s": 120.0}
+
+
+def small(**changes):
+    return Scenario.build(SMALL).replace(**changes) if changes else Scenario.build(SMALL)
+
+
+class StayMethod(Method):
+    """Agents never move (a method that cannot find anything by looking)."""
+
+    name = "test-stay"
+
+    def reset(self, ctx: MissionContext) -> None:
+        self.ctx = ctx
+
+    def act(self, view: TeamView) -> Commands:
+        return Commands()
+
+
+def _digest(result):
+    h = hashlib.sha256()
+    for arr in (result.agent_xy, result.target_xy, result.clear_s, result.detections):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def test_metrics_are_consistent_with_the_recordings():
+    r = run_mission(small(), method="nearest-frontier", seed=3)
+    m = r.metrics
+    cleared = np.isfinite(r.clear_s)
+    assert m["tracked_ratio"] == pytest.approx(cleared.mean())
+    assert m["completed"] == bool(cleared.all())
+    if m["completed"]:
+        assert m["mission_time_s"] == pytest.approx(np.nanmax(r.clear_s))
+    else:
+        assert m["mission_time_s"] == 120.0
+    dist = np.mean([path_length(r.agent_xy[:, a]) for a in range(3)])
+    assert m["mean_distance_m"] == pytest.approx(dist, rel=1e-9)
+    assert m["sim_time_s"] == pytest.approx(m["steps"] * 0.2)
+    assert m["real_time_factor"] == pytest.approx(m["sim_time_s"] / m["wall_time_s"])
+    if cleared.any():
+        expected = np.mean(r.clear_s[cleared] - r.first_detection_s[cleared])
+        assert m["mean_tracking_time_s"] == pytest.approx(expected)
+    # Cleared targets stop: NaN after their clear step.
+    for k in np.flatnonzero(cleared):
+        after = r.times > r.clear_s[k] + 1e-9
+        assert np.isnan(r.target_xy[after, k]).all()
+
+
+def test_same_seed_same_result_bit_for_bit():
+    a = run_mission(small(), method="nearest-frontier", seed=5)
+    b = run_mission(small(), method="nearest-frontier", seed=5)
+    strip = lambda m: {k: v for k, v in m.items() if k not in ("wall_time_s", "real_time_factor")}  # noqa: E731
+    assert strip(a.metrics) == strip(b.metrics)
+    assert _digest(a) == _digest(b)
+    c = run_mission(small(), method="nearest-frontier", seed=6)
+    assert _digest(a) != _digest(c)
+
+
+def test_same_seed_same_result_in_another_process():
+    code = (
+        "import hashlib, numpy as np\n"
+        "from searchtrack import Scenario, run_mission\n"
+        f"sc = Scenario.build({SMALL!r})\n"
+        "r = run_mission(sc, method='nearest-frontier', seed=5)\n"
+        "h = hashlib.sha256()\n"
+        "for arr in (r.agent_xy, r.target_xy, r.clear_s, r.detections):\n"
+        "    h.update(np.ascontiguousarray(arr).tobytes())\n"
+        "print(h.hexdigest())\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    here = run_mission(small(), method="nearest-frontier", seed=5)
+    assert out.stdout.strip() == _digest(here)
+
+
+def test_targets_move_the_same_whatever_the_method():
+    sc = small(seed=11)
+    a = Mission(sc, StayMethod()).run()
+    b = Mission(sc).run()
+    first_clear = np.nanmin(np.concatenate([a.clear_s, b.clear_s, [np.inf]]))
+    steps = min(len(a.times), len(b.times))
+    until = (a.times[:steps] <= first_clear)
+    assert until.sum() > 50
+    np.testing.assert_array_equal(a.target_xy[:steps][until], b.target_xy[:steps][until])
+    # Same team, same start.
+    np.testing.assert_array_equal(a.agent_xy[0], b.agent_xy[0])
+
+
+def test_positions_seed_fixes_the_start_but_not_the_rest():
+    a = Mission(small(seed=1, positions_seed=42)).run()
+    b = Mission(small(seed=2, positions_seed=42)).run()
+    np.testing.assert_array_equal(a.agent_xy[0], b.agent_xy[0])
+    np.testing.assert_array_equal(a.target_xy[0], b.target_xy[0])
+    assert not np.array_equal(a.target_xy[10], b.target_xy[10])
+
+
+class SpyMethod(Method):
+    """Walks everything a method is given, looking for ground truth."""
+
+    name = "test-spy"
+
+    def reset(self, ctx: MissionContext) -> None:
+        self.ctx = ctx
+        self.seen_objects = []
+
+    def act(self, view: TeamView) -> Commands:
+        if view.step in (0, 7, 30):
+            self.seen_objects.append(_reachable((view, self.ctx)))
+        return Commands()
+
+
+def _reachable(root, limit=20000):
+    """Every object reachable from ``root`` through attributes, containers and dataclass fields."""
+    seen, stack, out = set(), [root], []
+    while stack and len(out) < limit:
+        obj = stack.pop()
+        if id(obj) in seen or isinstance(obj, str | bytes | int | float | bool | type(None)):
+            continue
+        seen.add(id(obj))
+        out.append(obj)
+        if isinstance(obj, dict):
+            stack.extend(obj.values())
+        elif isinstance(obj, list | tuple | set | frozenset):
+            stack.extend(obj)
+        elif isinstance(obj, np.ndarray | np.random.Generator):
+            continue
+        else:
+            if dataclasses.is_dataclass(obj):
+                stack.extend(getattr(obj, f.name) for f in dataclasses.fields(obj))
+            stack.extend(getattr(obj, "__dict__", {}).values())
+            for slot in getattr(type(obj), "__slots__", ()):
+                if hasattr(obj, slot):
+                    stack.append(getattr(obj, slot))
+    return out
+
+
+def test_methods_cannot_reach_ground_truth():
+    spy = SpyMethod()
+    mission = Mission(small(seed=4), spy)
+    truth = mission.targets.positions
+    mission.run()
+    assert spy.seen_objects
+    for objs in spy.seen_objects:
+        for o in objs:
+            assert not isinstance(o, TargetMotion | Mission)
+            if isinstance(o, np.ndarray):
+                assert not np.shares_memory(o, truth)
+
+
+def test_agents_stay_in_free_space_and_apart_on_a_city_map():
+    sc = Scenario.build({"map": {"env": "city1"}, "agents": {"count": 6}, "targets": {"count": 4}, "cap_s": 150.0, "seed": 2})
+    mission = Mission(sc)
+    r = mission.run()
+    pts = r.agent_xy.reshape(-1, 2)
+    assert mission.planner.is_free(pts).all()
+    assert r.metrics["mean_distance_m"] > 20.0
+    d = np.hypot(*(r.agent_xy[:, :, None] - r.agent_xy[:, None, :]).transpose(3, 0, 1, 2))
+    iu = np.triu_indices(6, 1)
+    assert d[:, iu[0], iu[1]].min() >= 0.5 - 1e-9
+
+
+def test_lost_messages_do_not_stop_the_team():
+    r = run_mission(small(comm={"loss_prob": 1.0}, cap_s=200.0), method="nearest-frontier", seed=3)
+    assert r.metrics["messages_lost"] == r.metrics["messages_sent"] > 0
+    assert r.metrics["tracked_ratio"] > 0
+
+
+def test_stationary_targets_do_not_move_and_get_cleared():
+    r = run_mission(small(targets={"motion": "stationary", "count": 2}, cap_s=300.0), method="nearest-frontier", seed=1)
+    live = np.isfinite(r.target_xy[:, :, 0])
+    first = r.target_xy[0]
+    for k in range(2):
+        assert np.all(r.target_xy[live[:, k], k] == first[k])
+    assert r.metrics["completed"]
+
+
+def test_replay_targets_follow_their_recording(tmp_path):
+    t = np.arange(0, 100, 0.5)
+    track = np.column_stack([t, 0.1 * t, 0.05 * t])  # 0.11 m/s
+    np.savez(tmp_path / "tr.npz", a=track)
+    sc = small(targets={"motion": "replay", "replay_file": str(tmp_path / "tr.npz"), "count": 1})
+    r = Mission(sc, StayMethod()).run()
+    xy = r.target_xy[:, 0]
+    ok = np.isfinite(xy[:, 0])
+    step = np.diff(xy[ok], axis=0)
+    assert np.allclose(step[:100], [0.1 * 0.2, 0.05 * 0.2], atol=1e-9)
+
+
+def test_no_cap_runs_until_cleared():
+    r = run_mission(small(cap_s=None, targets={"count": 1}), method="nearest-frontier", seed=2)
+    assert r.metrics["completed"]
+    assert r.metrics["mission_time_s"] == pytest.approx(r.metrics["sim_time_s"])
+
+
+def test_unknown_count_runs_and_never_freezes_relaxation():
+    sc = small(targets={"known_count": False, "count": 1}, cap_s=100.0)
+    mission = Mission(sc)
+    mission.run()
+    assert np.isinf(mission.perception.grid.freeze_t).all()
+    known = Mission(small(targets={"count": 1}, cap_s=100.0, seed=0))
+    r = known.run()
+    if r.metrics["completed"]:
+        assert np.isfinite(known.perception.grid.freeze_t).any()
+
+
+def test_false_positives_do_not_clear_targets_and_open_only_negative_labels():
+    sc = small(sensor={"false_positive_prob": 0.05}, cap_s=60.0)
+    mission = Mission(sc, StayMethod())
+    r = mission.run()
+    fp = r.detections[r.detections[:, 2] < 0]
+    assert len(fp) > 0
+    assert all(k < 0 for k in mission.perception.tracks.labels if k not in range(3))
