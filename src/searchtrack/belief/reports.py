@@ -26,7 +26,8 @@ class Hypotheses:
     """A snapshot of report hypotheses at one time (what HQ sends to agents)."""
 
     mean: np.ndarray  # (H, 2) [m]
-    var: np.ndarray  # (H,) isotropic variance per axis at the snapshot time [m²]
+    var0: np.ndarray  # (H,) per-axis variance right after the last report [m²]
+    t_ref: np.ndarray  # (H,) time of the last report [s]
     weight: np.ndarray  # (H,) trust weight in [0, 1]
     reporter: np.ndarray  # (H,) reporter index
     t: float  # snapshot time [s]
@@ -35,16 +36,20 @@ class Hypotheses:
     def __len__(self) -> int:
         return len(self.mean)
 
-    def var_at(self, t: float) -> np.ndarray:
-        """Per-axis variance at a later time ``t`` [m²]."""
-        return self.var + (self.target_speed_mps * max(t - self.t, 0.0)) ** 2
+    def var_at(self, t: float | np.ndarray) -> np.ndarray:
+        """Per-axis variance at time ``t``: σ² + (s_o (t − t_report))² [m²]."""
+        return self.var0 + (self.target_speed_mps * np.maximum(t - self.t_ref, 0.0)) ** 2
+
+    @property
+    def var(self) -> np.ndarray:
+        """Per-axis variance at the snapshot time [m²]."""
+        return self.var_at(self.t)
 
     @staticmethod
     def empty(target_speed_mps: float = 0.2) -> Hypotheses:
         """No hypotheses."""
-        return Hypotheses(
-            np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64), 0.0, target_speed_mps
-        )
+        z = np.zeros(0)
+        return Hypotheses(np.zeros((0, 2)), z, z, z, np.zeros(0, dtype=np.int64), 0.0, target_speed_mps)
 
 
 class ReportBelief:
@@ -166,7 +171,8 @@ class ReportBelief:
         w = self.weights()
         return Hypotheses(
             self.mean.copy(),
-            self.var_now(t),
+            self.var.copy(),
+            self.t_ref.copy(),
             w[self.reporter] if len(self.reporter) else np.zeros(0),
             self.reporter.copy(),
             t,

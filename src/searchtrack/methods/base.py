@@ -168,6 +168,11 @@ class TeamView:
         """Team size."""
         return len(self.pose)
 
+    def own_track_counts(self) -> np.ndarray:
+        """Number of live tracks each agent holds of its own (n,), a cheap test for track mode."""
+        p = self.perception
+        return p.tracks.alive[: p.n, : p.tracks.n_slots].sum(axis=1)
+
     def belief(self, agent: int) -> BeliefView:
         """Agent ``agent``'s beliefs."""
         return BeliefView(self.perception, agent, self.t)

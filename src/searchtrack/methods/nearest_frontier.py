@@ -1,11 +1,11 @@
 """``nearest-frontier``: a simple, honest reference method.
 
 Search: each agent heads for the frontier cell of its own belief (which includes what HQ shared
-with it) that is nearest along the grid. Track: an agent holding its own track of an uncleared
-target goes for the nearest such target's Kalman estimate, straight when the way is clear and along
-the grid otherwise, until it is within ``standoff_m`` of it; the target is cleared when the
-track's covariance falls below the threshold. No HQ assignments, no look-ahead, no prediction
-beyond the Kalman filter's own.
+with it) that is nearest along the belief-cell road map. Track: an agent holding its own track of
+an uncleared target goes for the nearest such target's Kalman estimate, straight when the way is
+clear and along the map grid otherwise, until it is within ``standoff_m`` of it; the target is
+cleared when the track's covariance falls below the threshold. No HQ assignments, no
+look-ahead, no prediction beyond the Kalman filter's own.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import numpy as np
 from pydantic import Field
 
 from searchtrack.methods.base import (
+    BeliefView,
     Commands,
     Method,
     MethodParams,
@@ -21,7 +22,7 @@ from searchtrack.methods.base import (
     TeamView,
     register,
 )
-from searchtrack.planning.frontiers import frontier_mask
+from searchtrack.world.planner import cell_graph_for
 
 
 class NearestFrontierParams(MethodParams):
@@ -42,6 +43,7 @@ class NearestFrontierMethod(Method):
     def reset(self, ctx: MissionContext) -> None:
         self.ctx = ctx
         n = ctx.team.n
+        self.graph = cell_graph_for(ctx.planner, ctx.geometry)
         self.goal = np.full(n, -1, dtype=np.int64)  # belief cell each agent is heading for
         self.next_replan = np.zeros(n)
         # A frontier the agent reached without seeing past it (its unknown neighbour is hidden
@@ -52,63 +54,73 @@ class NearestFrontierMethod(Method):
     def act(self, view: TeamView) -> Commands:
         ctx, p = self.ctx, self.params
         cmds = Commands()
-        for a in range(view.n_agents):
+        tracking = view.own_track_counts() > 0
+        due = view.path_done | (view.t >= self.next_replan) | (self.goal < 0)
+        for a in np.flatnonzero(tracking | due):
             belief = view.belief(a)
             pose = view.pose[a]
-            cleared = belief.cleared
-            tracks = [tr for tr in belief.tracks() if tr.label not in cleared]
-            if tracks:
-                # Track mode: the nearest own track.
-                d = [float(np.hypot(*(tr.position - pose))) for tr in tracks]
-                target = tracks[int(np.argmin(d))].position
-                self.goal[a] = -1
-                gap = min(d)
-                if gap <= p.standoff_m:
-                    cmds.stop.add(a)
-                elif ctx.planner.segment_free(pose[None], target[None])[0]:
-                    speed = min(ctx.team.speed_mps, (gap - p.standoff_m) / ctx.dt_s)
-                    cmds.velocities[a] = (target - pose) / gap * speed
-                elif view.path_done[a] or view.t >= self.next_replan[a]:
-                    path = ctx.planner.shortest_path(pose, target, limit_m=3.0 * gap + 10.0)
-                    if len(path):
-                        cmds.paths[a] = path
-                    self.next_replan[a] = view.t + ctx.replan_period_s
-                continue
-            # Search mode.
-            due = view.path_done[a] or view.t >= self.next_replan[a] or self.goal[a] < 0
-            if not due:
+            if tracking[a]:
+                # Own tracks of cleared targets are dropped at once, so every live one counts.
+                self._track(a, view, pose, belief.tracks(), cmds)
                 continue
             self.next_replan[a] = view.t + ctx.replan_period_s
-            frontier = frontier_mask(belief.search(), ctx.geometry.neighbours, self.u)
             g = self.goal[a]
-            if g >= 0 and frontier[g]:
+            if g >= 0 and self._is_frontier(belief, np.array([g]))[0]:
                 near = np.hypot(*(ctx.geometry.cell_xy[g] - pose)) < ctx.geometry.resolution_m
                 if not (view.path_done[a] or near):
                     continue  # still a frontier: keep going
                 self.banned_until[a, g] = view.t + p.blacklist_s
-            frontier &= self.banned_until[a] <= view.t
-            path, goal = self._nearest(pose, frontier, belief)
+            path, goal = self._nearest(a, pose, belief, view.t)
             self.goal[a] = goal
             if path is not None:
                 cmds.paths[a] = path
         return cmds
 
-    def _nearest(self, pose: np.ndarray, frontier: np.ndarray, belief) -> tuple[np.ndarray | None, int]:
+    def _track(self, a: int, view: TeamView, pose: np.ndarray, tracks, cmds: Commands) -> None:
+        ctx, p = self.ctx, self.params
+        d = [float(np.hypot(*(tr.position - pose))) for tr in tracks]
+        target = tracks[int(np.argmin(d))].position
+        self.goal[a] = -1
+        gap = min(d)
+        if gap <= p.standoff_m:
+            cmds.stop.add(a)
+        elif ctx.planner.segment_free(pose[None], target[None])[0]:
+            speed = min(ctx.team.speed_mps, (gap - p.standoff_m) / ctx.dt_s)
+            cmds.velocities[a] = (target - pose) / gap * speed
+        elif view.path_done[a] or view.t >= self.next_replan[a]:
+            path = ctx.planner.shortest_path(pose, target, limit_m=3.0 * gap + 10.0)
+            if len(path):
+                cmds.paths[a] = path
+            self.next_replan[a] = view.t + ctx.replan_period_s
+
+    def _is_frontier(self, belief: BeliefView, cells: np.ndarray) -> np.ndarray:
+        """Frontier test of ``cells`` reading only them and their neighbours."""
+        nb = self.ctx.geometry.neighbours[cells]
+        need = np.unique(np.concatenate([cells, nb[nb >= 0]]))
+        p = np.full(self.ctx.geometry.n_cells + 1, np.nan)  # index -1 (no neighbour) stays NaN
+        p[need] = belief.search_at(need, np.full(need.size, belief.t))
+        known = p[cells] < 0.5 - self.u
+        unknown = np.abs(p[nb] - 0.5) <= self.u
+        return known & unknown.any(axis=1)
+
+    def _nearest(
+        self, a: int, pose: np.ndarray, belief: BeliefView, t: float
+    ) -> tuple[np.ndarray | None, int]:
         """Path to the nearest frontier cell (or, with none, to the most uncertain cell)."""
-        ctx = self.ctx
-        planner = ctx.planner
-        start = planner.node_at(pose)
-        targets = np.flatnonzero(frontier)
-        if targets.size == 0:
-            # Nothing left at the edge of the known: go where the belief is most uncertain.
-            p = belief.search()
-            targets = np.flatnonzero(np.abs(p - 0.5) == np.abs(p - 0.5).min())
-        nodes = ctx.cell_node[targets]
+        geo = self.ctx.geometry
+        start = int(geo.nearest_index(pose))
         for limit in (*self.params.search_radii_m, np.inf):
-            dist, pred = planner.distances(np.array([start]), limit, predecessors=True)
-            d = dist[nodes]
-            if np.isfinite(d).any():
-                k = int(np.argmin(d))
-                route = planner.path_from_predecessors(pred, int(nodes[k]))
-                return planner.waypoints(pose, route), int(targets[k])
-        return None, -1
+            dist, pred = self.graph.distances(np.array([start]), limit, predecessors=True)
+            reached = np.flatnonzero(np.isfinite(dist))
+            cand = reached[self._is_frontier(belief, reached) & (self.banned_until[a, reached] <= t)]
+            if cand.size:
+                goal = int(cand[np.argmin(dist[cand])])
+                return self.graph.path(pose, pred, goal), goal
+        # Nothing at the edge of the known: go where the belief is most uncertain.
+        p = belief.search()
+        far = np.abs(p - 0.5)
+        reach = np.isfinite(dist)
+        if not reach.any():
+            return None, -1
+        goal = int(np.flatnonzero(reach)[np.argmin(far[reach])])
+        return self.graph.path(pose, pred, goal), goal

@@ -87,7 +87,15 @@ class Sensor:
         self.geometry = geometry
         self.params = params
         self.occlusion = occlusion and bool(grid_map.occupied.any())
-        self._range32 = params.range_m.astype(np.float32)
+        # Per agent and belief cell, how many footprint entries (sorted by distance) lie within
+        # the agent's range: the agent's view from that cell is the footprint's first entries.
+        owner = np.repeat(np.arange(geometry.n_cells), np.diff(geometry.fp_ptr))
+        self._cut = np.stack(
+            [
+                np.bincount(owner[geometry.fp_dist <= np.float32(r)], minlength=geometry.n_cells)
+                for r in params.range_m
+            ]
+        )
 
     def view(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Belief cells in view of each agent at estimated ``pose`` (n, 2): (agent, cell) arrays.
@@ -97,17 +105,15 @@ class Sensor:
         resolves space no finer than the belief grid it feeds.
         """
         geo = self.geometry
+        agents = np.arange(len(pose))
         home = geo.nearest_index(pose)
         lo = geo.fp_ptr[home]
-        hi = geo.fp_ptr[home + 1]
-        parts = []
-        counts = np.empty(len(pose), dtype=np.int64)
-        for a in range(len(pose)):
-            d = geo.fp_dist[lo[a] : hi[a]]
-            k = int(np.searchsorted(d, self._range32[a], side="right"))
-            parts.append(geo.fp_cells[lo[a] : lo[a] + k])
-            counts[a] = k
-        return np.repeat(np.arange(len(pose)), counts), np.concatenate(parts)
+        k = self._cut[agents, home]
+        total = int(k.sum())
+        # Concatenated ranges lo[a] .. lo[a] + k[a], without a Python loop.
+        starts = np.repeat(lo - np.concatenate([[0], np.cumsum(k)[:-1]]), k)
+        cells = geo.fp_cells[starts + np.arange(total)]
+        return np.repeat(agents, k), cells
 
     def sense(
         self,

@@ -365,8 +365,9 @@ class TeamPerception:
         got = self.channel.deliver(self.n)
         snap = self.reports.snapshot(t)
         hq_labels = [label for label, _, _ in self.tracks.live(self.hq)]
+        if got.any():
+            self.grid.adopt(self.hq, np.flatnonzero(got))
         for a in np.flatnonzero(got):
-            self.grid.adopt(self.hq, int(a))
             self.cleared[a] |= self.cleared[self.hq]
             self.detected[a] |= self.detected[self.hq]
             for label in hq_labels:

@@ -195,3 +195,72 @@ def path_length(path: np.ndarray) -> float:
     if len(path) < 2:
         return 0.0
     return float(np.hypot(*np.diff(path, axis=0).T).sum())
+
+
+class CellGraph:
+    """Shortest paths between belief cells: a coarse, fast road map for agents' decisions.
+
+    Nodes are the belief cells' representative free points; an edge joins two 8-neighbouring
+    cells when the straight segment between their points stays in the inflated free space. A
+    search here touches ~(belief / map resolution)² fewer nodes than on the map grid, which is
+    what makes evaluating every frontier for every agent each second affordable. Paths are
+    polylines through representative points, collision-free by construction.
+
+    Args:
+        planner: the map-grid planner (its inflated obstacles).
+        geometry: the belief grid.
+    """
+
+    def __init__(self, planner: GridPlanner, geometry) -> None:
+        self.planner = planner
+        self.geometry = geometry
+        nb = geometry.neighbours
+        src = np.repeat(np.arange(geometry.n_cells), nb.shape[1])
+        dst = nb.ravel()
+        ok = (dst >= 0) & (src < dst)
+        src, dst = src[ok], dst[ok]
+        a, b = geometry.cell_xy[src], geometry.cell_xy[dst]
+        clear = planner.segment_free(a, b) & planner.is_free(a) & planner.is_free(b)
+        src, dst = src[clear], dst[clear]
+        w = np.hypot(*(geometry.cell_xy[dst] - geometry.cell_xy[src]).T)
+        n = geometry.n_cells
+        self.graph = sp.csr_matrix(
+            (np.concatenate([w, w]), (np.concatenate([src, dst]), np.concatenate([dst, src]))),
+            shape=(n, n),
+        )
+        self.n_nodes = n
+
+    def distances(
+        self, sources: np.ndarray, limit_m: float = np.inf, predecessors: bool = False
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Geodesic distance [m] from the nearest of ``sources`` (cell ids) to every cell."""
+        sources = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+        if predecessors:
+            dist, pred, _ = dijkstra(
+                self.graph, indices=sources, limit=limit_m, min_only=True, return_predecessors=True
+            )
+            return dist, pred
+        return dijkstra(self.graph, indices=sources, limit=limit_m, min_only=True)
+
+    def path(self, start_xy: np.ndarray, pred: np.ndarray, goal: int) -> np.ndarray:
+        """Polyline (K, 2) from ``start_xy`` through the cells on the way to ``goal``."""
+        cells = [int(goal)]
+        while pred[cells[-1]] >= 0:
+            cells.append(int(pred[cells[-1]]))
+        pts = self.geometry.cell_xy[np.array(cells[::-1])]
+        start = np.asarray(start_xy, dtype=float)
+        if not self.planner.segment_free(start[None], pts[:1])[0]:
+            # The start cell's representative point is round a corner: reach it on the map grid.
+            lead = self.planner.shortest_path(start, pts[0], limit_m=10.0)
+            if len(lead):
+                return np.vstack([lead, pts[1:]])
+        return np.vstack([start[None], pts])
+
+
+def cell_graph_for(planner: GridPlanner, geometry) -> CellGraph:
+    """The cached :class:`CellGraph` of a planner and belief geometry."""
+    key = ("cellgraph", round(planner.radius_m, 9), id(geometry))
+    cache = planner.map._cache
+    if key not in cache:
+        cache[key] = CellGraph(planner, geometry)
+    return cache[key]

@@ -30,6 +30,8 @@ def segments_clear(
     """
     a = np.asarray(a, dtype=float).reshape(-1, 2)
     b = np.asarray(b, dtype=float).reshape(-1, 2)
+    if len(a) == 1:
+        return np.array([segment_clear(grid_map, grid, a[0], b[0])])
     out = np.ones(len(a), dtype=bool)
     if len(a) == 0:
         return out
@@ -60,6 +62,20 @@ def segments_clear(
         out[idx] = ~blocked.any(axis=1)
         start = stop
     return out
+
+
+def segment_clear(grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
+    """:func:`segments_clear` for one segment, without the batching overhead."""
+    res = grid_map.resolution_m
+    dx, dy = float(b[0] - a[0]), float(b[1] - a[1])
+    n = max(int((dx * dx + dy * dy) ** 0.5 / (0.25 * res)) + 1, 1) + 1
+    frac = np.linspace(0.0, 1.0, n)
+    col = np.floor((a[0] - grid_map.origin_m[0] + frac * dx) / res).astype(np.int64)
+    row = np.floor((a[1] - grid_map.origin_m[1] + frac * dy) / res).astype(np.int64)
+    h, w = grid.shape
+    if col.min() < 0 or row.min() < 0 or col.max() >= w or row.max() >= h:
+        return False
+    return not grid[row, col].any()
 
 
 class BeliefGeometry:
