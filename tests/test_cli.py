@@ -171,20 +171,10 @@ def test_too_many_agents_for_a_tiny_map(tmp_path, capsys):
     assert "20 agents" in line
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: cli.py _parse_set raises TypeError (traceback, exit 1) when one --set gives a "
-    "value to a key and another --set a sub-key of it (--set agents=3 --set agents.count=2)",
-)
 def test_conflicting_set_keys_are_bad_input(capsys):
     bad_input(["run", "--env", "open", "--set", "agents=3", "--set", "agents.count=2"], capsys)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: cli.py run passes --map as an override into Scenario.from_toml, which then "
-    "resolves it relative to the scenario file's folder instead of the working directory",
-)
 def test_map_option_is_relative_to_the_working_directory_with_a_scenario(
     tmp_path, capsys, monkeypatch
 ):

@@ -56,8 +56,12 @@ def _parse_set(items: list[str]) -> dict[str, Any]:
             value = raw
         node = out
         parts = key.strip().split(".")
-        for p in parts[:-1]:
+        for i, p in enumerate(parts[:-1]):
             node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {item!r}: '{'.'.join(parts[: i + 1])}' is not a table")
+        if isinstance(node.get(parts[-1]), dict):
+            raise ConfigError(f"--set {item!r}: '{key.strip()}' is a table, not a value")
         node[parts[-1]] = value
     return out
 
@@ -115,7 +119,8 @@ def run(
     if env is not None:
         changes["map"] = {"env": env, "file": None}
     if map_file is not None:
-        changes["map"] = {"file": str(map_file), "env": None, "resolution_m": resolution}
+        # Paths on the command line are relative to the working directory.
+        changes["map"] = {"file": str(map_file.resolve()), "env": None, "resolution_m": resolution}
     elif resolution is not None:
         raise ConfigError("--resolution applies to --map files only")
     if agents is not None:

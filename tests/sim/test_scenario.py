@@ -114,11 +114,6 @@ def test_toml_round_trip(tmp_path, case):
     assert again.to_toml() == original.to_toml()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: scenario.py Scenario.to_toml dumps with exclude_none=True, so cap_s = None "
-    "(no cap) is dropped and reloads as the 300 s default",
-)
 def test_toml_round_trip_without_a_cap(tmp_path):
     original = Scenario.build({"cap_s": None})
     assert original.cap_s is None
@@ -231,11 +226,6 @@ def test_wrong_type_in_a_file_names_file_and_field(tmp_path):
     assert str(exc.value).startswith(f"{path}: targets.count:")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: scenario.py models use pydantic's lax mode, so a TOML boolean is accepted "
-    "where a count is expected (agents.count = true silently becomes 1 agent)",
-)
 def test_boolean_is_not_a_count():
     config_error({"agents": {"count": True}})
 

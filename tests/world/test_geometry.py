@@ -127,12 +127,6 @@ def test_inflation_grows_with_radius():
     assert counts[0] == 1 and counts[-1] > counts[2]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: grid.py OccupancyMap.inflated uses (centre distance - half a cell) as the "
-    "distance to an obstacle cell, which overestimates it for diagonal neighbours (the corner "
-    "is 0.283 m away on a 0.4 m grid, the formula says 0.366 m), contrary to its docstring",
-)
 def test_inflation_blocks_cells_whose_centre_is_within_radius_of_an_obstacle_corner():
     # Diagonal neighbour's centre to the obstacle's nearest corner: 0.4 * sqrt(0.5) = 0.283 m.
     assert single_obstacle().inflated(0.3)[2, 2]
@@ -193,13 +187,6 @@ def test_diagonal_segment_through_a_thin_diagonal_wall_is_blocked():
     assert segments_clear(m, m.occupied, a, b).all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: visibility.py segments_clear samples every quarter cell, so a ray crossing a "
-    "one-cell diagonal wall near a cell corner (short chord through the wall cell) is "
-    "reported clear, contrary to the module docstring ('cannot jump over a wall one cell "
-    "thick, even diagonally')",
-)
 def test_near_corner_crossings_of_a_thin_diagonal_wall_are_blocked():
     m = diagonal_wall()
     res = 0.4

@@ -231,11 +231,6 @@ def test_non_integer_height_is_a_map_error_naming_the_file(tmp_path):
     assert str(path) in str(exc.value)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: loaders.py load_movingai reports a non-integer height/width without the line "
-    "number (header values are stored without their line), SPEC §3 asks for file and line",
-)
 def test_non_integer_height_names_the_line(tmp_path):
     path = write_map(tmp_path / "n.map", "type octile\nheight three\nwidth 3\nmap\n...\n...\n...\n")
     with pytest.raises(MapError) as exc:
@@ -243,11 +238,6 @@ def test_non_integer_height_names_the_line(tmp_path):
     assert f"{path}:2:" in str(exc.value)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: loaders.py load_movingai names the line right after the grid for extra "
-    "trailing text, not the line holding the text (wrong when blank lines come first)",
-)
 def test_extra_text_after_blank_lines_names_its_own_line(tmp_path):
     path = write_map(tmp_path / "t.map", HEADER + "...\n...\n...\n\n\nhello\n")
     with pytest.raises(MapError) as exc:

@@ -58,7 +58,7 @@ class Readings:
         pose: (n, 2) estimated agent positions (true position + localisation noise) [m].
         view_agent, view_cell: belief cells in view, flattened over agents (agent index, cell).
         det_agent, det_label, det_z, det_var: detections (label −1: no identity, i.e. a false
-            positive), measured positions [m] and the per-axis variance the agent assigns [m²].
+            positive), measured positions [m] and the per-axis variance the sensor reports [m²].
     """
 
     pose: np.ndarray
@@ -161,6 +161,12 @@ class Sensor:
                 ai = np.concatenate([ai, np.array(fa, dtype=np.int64)])
                 z = np.vstack([z, np.array(fz)])
                 labels = np.concatenate([labels, np.full(len(fa), -1, dtype=np.int64)])
-        d_est = np.hypot(*(z - pose[ai]).T) if ai.size else np.zeros(0)
-        var = p.measurement_var(ai, d_est)
+        # The sensor reports each measurement's covariance R(d) with the detection, as a camera
+        # detector's range-dependent uncertainty model does. It uses the range to the object:
+        # re-deriving d from the noisy position would make a measurement that happens to land
+        # near the agent look precise, and clear targets from afar by luck. False positives
+        # come with the covariance of their apparent range.
+        fake = labels < 0
+        d_all = np.concatenate([d, np.hypot(*(z[len(d):] - pose[ai[len(d):]]).T)]) if fake.any() else d
+        var = p.measurement_var(ai, d_all)
         return Readings(pose, view_agent, view_cell, ai, labels, z, var)

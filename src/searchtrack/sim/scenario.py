@@ -38,9 +38,18 @@ from pydantic import (
 
 from searchtrack.errors import ConfigError
 
-Probability = Annotated[float, Field(ge=0.0, le=1.0)]
-Positive = Annotated[float, Field(gt=0.0)]
-NonNegative = Annotated[float, Field(ge=0.0)]
+def _no_bool(value: Any) -> Any:
+    """Reject booleans where numbers are expected (pydantic would read true as 1)."""
+    if isinstance(value, bool):
+        raise ValueError("expected a number, got a boolean")
+    return value
+
+
+NoBool = BeforeValidator(_no_bool)
+Probability = Annotated[float, Field(ge=0.0, le=1.0), NoBool]
+Positive = Annotated[float, Field(gt=0.0), NoBool]
+NonNegative = Annotated[float, Field(ge=0.0), NoBool]
+Count = Annotated[int, Field(strict=True)]
 
 
 def _as_range(value: Any) -> Any:
@@ -99,7 +108,7 @@ class MapSpec(_Spec):
 class AgentSpec(_Spec):
     """The team: size and (heterogeneous) capabilities."""
 
-    count: Annotated[int, Field(ge=1, le=256)] = 4
+    count: Annotated[Count, Field(ge=1, le=256)] = 4
     speed_mps: Positive = 0.4
     range_m: RangeSpec = (5.0, 8.0)  # sensor range vr_a [m], per agent
     miss_prob: RangeSpec = (0.08, 0.2)  # alpha, per agent
@@ -130,7 +139,7 @@ class AgentSpec(_Spec):
 class TargetSpec(_Spec):
     """The moving targets."""
 
-    count: Annotated[int, Field(ge=1, le=1024)] = 5
+    count: Annotated[Count, Field(ge=1, le=1024)] = 5
     speed_mps: Positive = 0.2  # s_o [m/s]
     motion: Literal["random_waypoint", "replay", "stationary"] = "random_waypoint"
     replay_file: Path | None = None  # .npz or .csv trajectories for motion = "replay"
@@ -154,11 +163,11 @@ class SensorSpec(_Spec):
 class ReporterSpec(_Spec):
     """Third-party reporters and their (lossy, possibly untrusted) reports."""
 
-    count: Annotated[int, Field(ge=0, le=256)] = 2
+    count: Annotated[Count, Field(ge=0, le=256)] = 2
     mean_period_s: Positive = 10.0  # mean time between a reporter's reports (Poisson) [s]
     noise_m: RangeSpec = (0.5, 1.0)  # sigma_e, per reporter [m]
     loss_prob: Probability = 0.0  # p_ef: a report is lost on its way to HQ
-    unreliable: Annotated[int, Field(ge=0)] = 0  # how many reporters are unreliable
+    unreliable: Annotated[Count, Field(ge=0)] = 0  # how many reporters are unreliable
     unreliable_prob: Probability = 0.5  # q: an unreliable report names a random free spot
 
     @field_validator("noise_m")
@@ -203,9 +212,9 @@ class TrackingSpec(_Spec):
 
     process_noise: NonNegative = 0.02  # q, white-acceleration spectral density [m^2/s^3]
     clear_trace_m2: Positive = 2.0  # a target is cleared when tr(Sigma_pos) <= this [m^2]
-    confirm_hits: Annotated[int, Field(ge=1)] = 3  # a tentative track needs this many hits ...
-    confirm_window: Annotated[int, Field(ge=1)] = 5  # ... within this many steps
-    miss_limit: Annotated[int, Field(ge=1)] = 10  # drop a track after this many in-view misses
+    confirm_hits: Annotated[Count, Field(ge=1)] = 3  # a tentative track needs this many hits ...
+    confirm_window: Annotated[Count, Field(ge=1)] = 5  # ... within this many steps
+    miss_limit: Annotated[Count, Field(ge=1)] = 10  # drop a track after this many in-view misses
     gate_sigma: Positive = 3.0  # association gate (Mahalanobis distance)
 
     @model_validator(mode="after")
@@ -225,8 +234,8 @@ class MethodSpec(_Spec):
 class Scenario(_Spec):
     """One mission's full configuration. Build it in code or with :meth:`from_toml`."""
 
-    seed: Annotated[int, Field(ge=0)] = 0
-    positions_seed: Annotated[int, Field(ge=0)] | None = None  # default: seed
+    seed: Annotated[Count, Field(ge=0)] = 0
+    positions_seed: Annotated[Count, Field(ge=0)] | None = None  # default: seed
     dt_s: Positive = 0.2  # simulation step (sensor rate) [s]
     cap_s: Positive | None = 300.0  # mission time cap [s]; None: until all targets cleared
     hq_period_s: Positive = 1.0  # HQ tick period [s]
@@ -299,7 +308,10 @@ class Scenario(_Spec):
 
     def to_toml(self) -> str:
         """The scenario as TOML text (written beside results so a run can be repeated)."""
-        return dump_toml(self.model_dump(mode="json", exclude_none=True))
+        data = self.model_dump(mode="json", exclude_none=True)
+        if self.cap_s is None:
+            data["cap_s"] = "none"  # TOML has no null
+        return dump_toml(data)
 
 
 def deep_merge(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:

@@ -99,17 +99,23 @@ class OccupancyMap:
     def inflated(self, radius_m: float) -> np.ndarray:
         """Obstacles grown by ``radius_m`` (the agent radius), for planning; cached per radius.
 
-        A free cell is blocked when its centre is closer than ``radius_m`` to an obstacle cell's
-        edge (cell-centre distance minus half a cell), so a radius below half a cell blocks
-        nothing: a point robot at a cell centre is then already far enough from the wall.
+        A free cell is blocked when its centre is closer than ``radius_m`` to some obstacle
+        cell (the distance from a point to a square cell, corners included). A radius of at
+        most half a cell blocks no orthogonal neighbour of an obstacle, and one below √2/2 of a
+        cell no diagonal neighbour: a point robot at the cell centre is far enough from the wall.
         """
         key = ("inflated", round(float(radius_m), 9))
         if key not in self._cache:
             if radius_m <= 0 or not self.occupied.any():
                 grid = self.occupied.copy()
             else:
-                dist_cells = ndimage.distance_transform_edt(~self.occupied)
-                grid = (dist_cells - 0.5) * self.resolution_m < radius_m
+                res = self.resolution_m
+                k = int(np.ceil(radius_m / res)) + 1
+                off = np.arange(-k, k + 1)
+                gap_r = np.maximum(np.abs(off)[:, None] * res - res / 2, 0.0)
+                gap_c = np.maximum(np.abs(off)[None, :] * res - res / 2, 0.0)
+                footprint = np.hypot(gap_r, gap_c) < radius_m
+                grid = ndimage.binary_dilation(self.occupied, structure=footprint)
             grid.setflags(write=False)
             self._cache[key] = grid
         return self._cache[key]

@@ -41,7 +41,7 @@ def load_movingai(path: str | Path, resolution_m: float, name: str | None = None
         raise MapError(f"{path}:{line}: not a text MovingAI map (non-ASCII byte)") from None
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
 
-    header: dict[str, str] = {}
+    header: dict[str, tuple[int, str]] = {}
     lineno = 0
     for lineno, raw in enumerate(lines, start=1):
         line = raw.strip()
@@ -52,18 +52,22 @@ def load_movingai(path: str | Path, resolution_m: float, name: str | None = None
         parts = line.split()
         if len(parts) != 2 or parts[0] not in ("type", "height", "width"):
             raise MapError(f"{path}:{lineno}: expected 'type', 'height', 'width' or 'map', got {line!r}")
-        header[parts[0]] = parts[1]
+        header[parts[0]] = (lineno, parts[1])
     else:
         raise MapError(f"{path}: missing the 'map' line that starts the grid")
     for key in ("height", "width"):
         if key not in header:
             raise MapError(f"{path}: header has no '{key}' line")
-    try:
-        height, width = int(header["height"]), int(header["width"])
-    except ValueError:
-        raise MapError(f"{path}: height and width must be integers") from None
-    if height < 2 or width < 2:
-        raise MapError(f"{path}: height and width must be at least 2")
+    size = {}
+    for key in ("height", "width"):
+        line_of, value = header[key]
+        try:
+            size[key] = int(value)
+        except ValueError:
+            raise MapError(f"{path}:{line_of}: {key} must be an integer, got {value!r}") from None
+        if size[key] < 2:
+            raise MapError(f"{path}:{line_of}: {key} must be at least 2")
+    height, width = size["height"], size["width"]
 
     rows = lines[lineno : lineno + height]
     while rows and len(rows) < height and rows[-1] == "":
@@ -79,9 +83,9 @@ def load_movingai(path: str | Path, resolution_m: float, name: str | None = None
         if bad:
             raise MapError(f"{path}:{lineno + i + 1}: unknown map character {sorted(bad)[0]!r}")
         grid[i] = [c not in MOVINGAI_PASSABLE for c in row]
-    trailing = [r for r in lines[lineno + height :] if r.strip()]
-    if trailing:
-        raise MapError(f"{path}:{lineno + height + 1}: extra text after the {height} grid rows")
+    for extra, raw in enumerate(lines[lineno + height :], start=lineno + height + 1):
+        if raw.strip():
+            raise MapError(f"{path}:{extra}: extra text after the {height} grid rows")
     return OccupancyMap(grid[::-1], resolution_m, (0.0, 0.0), name or path.stem, str(path))
 
 

@@ -1,8 +1,9 @@
 """Line of sight on the occupancy grid, and the belief grid's precomputed visibility footprints.
 
-Sensors do not see through obstacles. A segment is clear when every sample along it, taken at a
-quarter of a cell, falls in a free cell; the quarter-cell step cannot jump over a wall one cell
-thick, even diagonally.
+Sensors do not see through obstacles. A segment is clear when every cell it passes through is
+free: it is sampled every quarter cell, and where two samples sit in diagonal cells the cell
+beside the corner that the segment crosses is tested too, so no wall is jumped, even a one-cell
+diagonal one.
 
 The search belief lives on a coarser grid (default 1 m). :class:`BeliefGeometry` maps it onto the
 occupancy grid once per map: which belief cells hold free space, a representative free point for
@@ -21,12 +22,57 @@ from searchtrack.world.grid import OccupancyMap
 _CHUNK = 1 << 16
 
 
+def _crosses_blocked(
+    grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, d: np.ndarray, frac: np.ndarray
+) -> np.ndarray:
+    """For segments a + f·d sampled at fractions ``frac`` (S, m), whether any blocks.
+
+    Samples are less than a cell apart, so consecutive samples are in the same or adjacent
+    cells; where both row and column change, the segment also passes through one of the two
+    cells beside the corner, found from which cell boundary it crosses first. Every cell the
+    segment crosses is therefore tested (ties at an exact corner count as the row-first cell).
+    """
+    res = grid_map.resolution_m
+    x0, y0 = grid_map.origin_m
+    h, w = grid.shape
+    fx = a[:, 0, None] - x0 + frac * d[:, 0, None]
+    fy = a[:, 1, None] - y0 + frac * d[:, 1, None]
+    col = np.floor(fx / res).astype(np.int64)
+    row = np.floor(fy / res).astype(np.int64)
+
+    def blocked_at(r: np.ndarray, c: np.ndarray) -> np.ndarray:
+        inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+        out = ~inside
+        out[inside] = grid[r[inside], c[inside]]
+        return out
+
+    hit = blocked_at(row, col).any(axis=1)
+    r0, r1, c0, c1 = row[:, :-1], row[:, 1:], col[:, :-1], col[:, 1:]
+    diag = (r0 != r1) & (c0 != c1)
+    if diag.any():
+        si, ki = np.nonzero(diag)
+        xb = np.maximum(c0[si, ki], c1[si, ki]) * res
+        yb = np.maximum(r0[si, ki], r1[si, ki]) * res
+        ax, ay = a[si, 0] - x0, a[si, 1] - y0
+        dx, dy = d[si, 0], d[si, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tx = (xb - ax) / dx
+            ty = (yb - ay) / dy
+        x_first = tx < ty
+        mid_r = np.where(x_first, r0[si, ki], r1[si, ki])
+        mid_c = np.where(x_first, c1[si, ki], c0[si, ki])
+        mid_hit = blocked_at(mid_r, mid_c)
+        if mid_hit.any():
+            hit[np.unique(si[mid_hit])] = True
+    return hit
+
+
 def segments_clear(
     grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, b: np.ndarray
 ) -> np.ndarray:
     """Whether each segment a[i]→b[i] (N, 2) [m] crosses only free cells of ``grid``.
 
-    Points outside the map count as blocked.
+    Every cell the segment passes through is tested; points outside the map count as blocked.
     """
     a = np.asarray(a, dtype=float).reshape(-1, 2)
     b = np.asarray(b, dtype=float).reshape(-1, 2)
@@ -36,46 +82,30 @@ def segments_clear(
     if len(a) == 0:
         return out
     step = 0.25 * grid_map.resolution_m
-    length = np.hypot(*(b - a).T)
-    n_samples = np.maximum(np.ceil(length / step).astype(np.int64), 1) + 1
-    h, w = grid.shape
-    flat = grid.ravel()
-    x0, y0 = grid_map.origin_m
-    inv = 1.0 / grid_map.resolution_m
+    d = b - a
+    n_samples = np.maximum(np.ceil(np.hypot(*d.T) / step).astype(np.int64), 1) + 1
     # Group segments so that each chunk is one rectangular (segments x samples) array.
     order = np.argsort(n_samples, kind="stable")
     start = 0
     while start < len(order):
         m = n_samples[order[start]]
         stop = start + max(1, min(len(order) - start, _CHUNK // int(m)))
-        # Samples for every segment in the chunk up to the longest one; shorter ones repeat b.
         idx = order[start:stop]
         m = int(n_samples[idx].max())
+        # Shorter segments in the chunk repeat their end point.
         frac = np.minimum(np.arange(m)[None, :] / (n_samples[idx, None] - 1), 1.0)
-        px = a[idx, 0, None] + frac * (b[idx, 0] - a[idx, 0])[:, None]
-        py = a[idx, 1, None] + frac * (b[idx, 1] - a[idx, 1])[:, None]
-        col = np.floor((px - x0) * inv).astype(np.int64)
-        row = np.floor((py - y0) * inv).astype(np.int64)
-        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-        blocked = ~inside
-        blocked[inside] = flat[row[inside] * w + col[inside]]
-        out[idx] = ~blocked.any(axis=1)
+        out[idx] = ~_crosses_blocked(grid_map, grid, a[idx], d[idx], frac)
         start = stop
     return out
 
 
 def segment_clear(grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
     """:func:`segments_clear` for one segment, without the batching overhead."""
-    res = grid_map.resolution_m
-    dx, dy = float(b[0] - a[0]), float(b[1] - a[1])
-    n = max(int((dx * dx + dy * dy) ** 0.5 / (0.25 * res)) + 1, 1) + 1
-    frac = np.linspace(0.0, 1.0, n)
-    col = np.floor((a[0] - grid_map.origin_m[0] + frac * dx) / res).astype(np.int64)
-    row = np.floor((a[1] - grid_map.origin_m[1] + frac * dy) / res).astype(np.int64)
-    h, w = grid.shape
-    if col.min() < 0 or row.min() < 0 or col.max() >= w or row.max() >= h:
-        return False
-    return not grid[row, col].any()
+    a = np.asarray(a, dtype=float).reshape(1, 2)
+    d = np.asarray(b, dtype=float).reshape(1, 2) - a
+    n = int(np.ceil(float(np.hypot(d[0, 0], d[0, 1])) / (0.25 * grid_map.resolution_m))) + 1
+    frac = np.linspace(0.0, 1.0, max(n, 2))[None, :]
+    return not bool(_crosses_blocked(grid_map, grid, a, d, frac)[0])
 
 
 class BeliefGeometry:
