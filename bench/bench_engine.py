@@ -18,12 +18,14 @@ import time
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from searchtrack import Scenario  # noqa: E402
-from searchtrack.sim.engine import Mission  # noqa: E402
+from searchtrack import Scenario
+from searchtrack.sim.engine import Mission
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--method", default="nearest-frontier")
     ap.add_argument("--env", default="city2")
     ap.add_argument("--agents", type=int, default=8)
@@ -56,11 +58,20 @@ def main() -> None:
         sim.append(r.metrics["sim_time_s"])
         rtf.append(r.metrics["sim_time_s"] / w)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"{args.method} on {args.env}, {args.agents} agents, {args.targets} targets, cap {args.cap_s:.0f} s")
+    print(
+        f"{args.method} on {args.env}, {args.agents} agents, {args.targets} targets, "
+        f"cap {args.cap_s:.0f} s"
+    )
     print(f"  map set-up (once per process): {setup:.2f} s")
     print(f"  missions: {args.seeds}, simulated {statistics.mean(sim):.0f} s each on average")
-    print(f"  wall per mission: mean {statistics.mean(wall):.3f} s (min {min(wall):.3f}, max {max(wall):.3f})")
-    print(f"  real-time factor: mean {statistics.mean(rtf):.0f}x (min {min(rtf):.0f}x, max {max(rtf):.0f}x)")
+    print(
+        f"  wall per mission: mean {statistics.mean(wall):.3f} s "
+        f"(min {min(wall):.3f}, max {max(wall):.3f})"
+    )
+    print(
+        f"  real-time factor: mean {statistics.mean(rtf):.0f}x "
+        f"(min {min(rtf):.0f}x, max {max(rtf):.0f}x)"
+    )
     print(f"  peak resident memory: {peak_mb:.0f} MB")
     if args.profile:
         import cProfile

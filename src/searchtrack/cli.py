@@ -27,7 +27,7 @@ app = typer.Typer(
 )
 
 
-def _parse_cap(value: str | None) -> float | None | str:
+def _parse_cap(value: str | None) -> float | str | None:
     if value is None:
         return "unset"
     if value.strip().lower() in ("none", "inf", "no"):
@@ -68,46 +68,66 @@ def _parse_set(items: list[str]) -> dict[str, Any]:
 
 @app.command()
 def run(
-    env: Annotated[str | None, typer.Option(help="Built-in environment: open, city1, city2.")] = None,
+    env: Annotated[
+        str | None, typer.Option(help="Built-in environment: open, city1, city2.")
+    ] = None,
     map_file: Annotated[
         Path | None,
-        typer.Option("--map", help="Map file: MovingAI .map, ROS map_server .yaml, or PNG/PGM image."),
+        typer.Option(
+            "--map", help="Map file: MovingAI .map, ROS map_server .yaml, or PNG/PGM image."
+        ),
     ] = None,
     resolution: Annotated[
-        float | None, typer.Option(help="Cell size of --map in metres (MovingAI default 0.4, images 0.1).")
+        float | None,
+        typer.Option(help="Cell size of --map in metres (MovingAI default 0.4, images 0.1)."),
     ] = None,
     agents: Annotated[int | None, typer.Option(help="Number of agents (default 4).")] = None,
     targets: Annotated[int | None, typer.Option(help="Number of targets (default 5).")] = None,
-    method: Annotated[str | None, typer.Option(help="Method name (see 'searchtrack methods').")] = None,
+    method: Annotated[
+        str | None, typer.Option(help="Method name (see 'searchtrack methods').")
+    ] = None,
     seed: Annotated[int | None, typer.Option(help="Scenario seed (default 0).")] = None,
     cap_s: Annotated[
-        str | None, typer.Option("--cap-s", help="Mission time cap in seconds, or 'none' (default 300).")
+        str | None,
+        typer.Option("--cap-s", help="Mission time cap in seconds, or 'none' (default 300)."),
     ] = None,
-    reporters: Annotated[int | None, typer.Option(help="Number of third-party reporters (default 2).")] = None,
+    reporters: Annotated[
+        int | None, typer.Option(help="Number of third-party reporters (default 2).")
+    ] = None,
     p_cf: Annotated[
-        float | None, typer.Option("--p-cf", help="Agent<->HQ message loss probability (default 0).")
+        float | None,
+        typer.Option("--p-cf", help="Agent<->HQ message loss probability (default 0)."),
     ] = None,
     p_ef: Annotated[
-        float | None, typer.Option("--p-ef", help="Third-party report loss probability (default 0).")
+        float | None,
+        typer.Option("--p-ef", help="Third-party report loss probability (default 0)."),
     ] = None,
     false_positive: Annotated[
         float | None, typer.Option(help="Per-step false-positive probability beta (default 0).")
     ] = None,
     no_occlusion: Annotated[
-        bool, typer.Option("--no-occlusion", help="Sensors see through obstacles (range-only sensing).")
+        bool,
+        typer.Option("--no-occlusion", help="Sensors see through obstacles (range-only sensing)."),
     ] = False,
     unknown_count: Annotated[
-        bool, typer.Option("--unknown-count", help="The team does not know how many targets there are.")
+        bool,
+        typer.Option("--unknown-count", help="The team does not know how many targets there are."),
     ] = False,
     scenario: Annotated[
         Path | None, typer.Option(help="Scenario TOML file; the options above override it.")
     ] = None,
     set_: Annotated[
         list[str] | None,
-        typer.Option("--set", help="Override any scenario field, e.g. --set belief.resolution_m=0.5."),
+        typer.Option(
+            "--set", help="Override any scenario field, e.g. --set belief.resolution_m=0.5."
+        ),
     ] = None,
-    render: Annotated[Path | None, typer.Option(help="Write a picture of the mission (PNG/PDF/SVG).")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the metrics as one JSON object.")] = False,
+    render: Annotated[
+        Path | None, typer.Option(help="Write a picture of the mission (PNG/PDF/SVG).")
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the metrics as one JSON object.")
+    ] = False,
 ) -> None:
     """Run one mission and print its metrics."""
     from searchtrack.sim.engine import run_mission
@@ -170,7 +190,10 @@ def _print_metrics(metrics: dict[str, Any]) -> None:
     from rich.table import Table
 
     m = metrics
-    table = Table(title=f"{m['method']} on {m['env']}: {m['agents']} agents, {m['targets']} targets, seed {m['seed']}")
+    table = Table(
+        title=f"{m['method']} on {m['env']}: {m['agents']} agents, {m['targets']} targets, "
+        f"seed {m['seed']}"
+    )
     table.add_column("metric")
     table.add_column("value", justify="right")
 
@@ -231,8 +254,12 @@ def maps(as_json: Annotated[bool, typer.Option("--json", help="Print as JSON.")]
         table.add_column(col)
     for r in rows:
         table.add_row(
-            r["name"], f"{r['width_m']:.1f} x {r['height_m']:.1f} m", r["cells"], f"{r['resolution_m']}",
-            f"{100 * r['obstacle_share']:.1f} %", r["description"],
+            r["name"],
+            f"{r['width_m']:.1f} x {r['height_m']:.1f} m",
+            r["cells"],
+            f"{r['resolution_m']}",
+            f"{100 * r['obstacle_share']:.1f} %",
+            r["description"],
         )
     Console().print(table)
 

@@ -56,9 +56,13 @@ def test_clamp_bounds_the_belief():
 def test_relaxation_formulas_both_branches():
     r = 1 / 90
     # Below 0.5: p = min(0.5, p_last e^{r dt})
-    assert relaxed(np.array([0.1]), np.array([0.0]), 30.0, r)[0] == pytest.approx(0.1 * math.exp(30 / 90))
+    assert relaxed(np.array([0.1]), np.array([0.0]), 30.0, r)[0] == pytest.approx(
+        0.1 * math.exp(30 / 90)
+    )
     # Above 0.5: p = max(0.5, 1 - (1 - p_last) e^{r dt})
-    assert relaxed(np.array([0.9]), np.array([0.0]), 30.0, r)[0] == pytest.approx(1 - 0.1 * math.exp(30 / 90))
+    assert relaxed(np.array([0.9]), np.array([0.0]), 30.0, r)[0] == pytest.approx(
+        1 - 0.1 * math.exp(30 / 90)
+    )
     # Both converge to exactly 0.5 and never cross it.
     assert relaxed(np.array([0.1, 0.9]), np.zeros(2), 1000.0, r).tolist() == [0.5, 0.5]
 
@@ -118,4 +122,6 @@ def test_entropy_values():
     assert entropy(np.array([0.5]))[0] == pytest.approx(math.log(2))
     assert entropy(np.array([0.0, 1.0])).tolist() == pytest.approx([0.0, 0.0], abs=1e-9)
     p = 0.1
-    assert entropy(np.array([p]))[0] == pytest.approx(-(p * math.log(p) + (1 - p) * math.log(1 - p)))
+    assert entropy(np.array([p]))[0] == pytest.approx(
+        -(p * math.log(p) + (1 - p) * math.log(1 - p))
+    )

@@ -51,7 +51,7 @@ def test_constant_velocity_track_estimates_velocity():
         truth = np.array([0.2 * k * 0.15, -0.2 * k * 0.1])
         z = truth[None] + rng.normal(0, 0.02, (1, 2))
         bank.update(np.array([0]), np.array([0]), z, np.array([0.02**2]), 0.2 * k)
-    (label, x, p), = bank.live(0)
+    ((label, x, _),) = bank.live(0)
     assert label == 0
     assert x[2:] == pytest.approx([0.15, -0.1], abs=0.03)
 
@@ -68,7 +68,9 @@ def test_clearing_distance_calibration_pinned():
         for k in range(max_steps):
             bank.predict()
             if rng.random() >= 0.1:
-                bank.update(np.array([0]), np.array([0]), np.zeros((1, 2)), np.array([var]), 0.2 * k)
+                bank.update(
+                    np.array([0]), np.array([0]), np.zeros((1, 2)), np.array([var]), 0.2 * k
+                )
             if bank.trace_pos()[0, 0] <= 2.0:
                 return k + 1
         return None
@@ -81,7 +83,9 @@ def test_clearing_distance_calibration_pinned():
 def test_track_bank_grows_slots_and_drops():
     bank = TrackBank(2, 0.2, 0.02, 0.04)
     for label in range(9):
-        bank.update(np.array([label % 2]), np.array([label]), np.array([[label, 0.0]]), np.array([1.0]), 0.0)
+        bank.update(
+            np.array([label % 2]), np.array([label]), np.array([[label, 0.0]]), np.array([1.0]), 0.0
+        )
     assert bank.n_slots == 9 and bank.x.shape[1] >= 9
     assert sorted(k for k, _, _ in bank.live(0)) == [0, 2, 4, 6, 8]
     bank.drop(np.array([0]), np.array([bank.slot(4)]))

@@ -16,7 +16,15 @@ def test_registered_and_parameters_validated():
 
 
 def test_first_goal_is_a_frontier_near_the_agent():
-    sc = Scenario.build({"map": {"env": "open"}, "agents": {"count": 1}, "targets": {"count": 1}, "cap_s": 2.0, "seed": 3})
+    sc = Scenario.build(
+        {
+            "map": {"env": "open"},
+            "agents": {"count": 1},
+            "targets": {"count": 1},
+            "cap_s": 2.0,
+            "seed": 3,
+        }
+    )
     mission = Mission(sc)
     mission.run()
     meth = mission.method
@@ -29,7 +37,15 @@ def test_first_goal_is_a_frontier_near_the_agent():
 
 
 def test_completes_an_open_mission_and_clears_by_approaching():
-    sc = Scenario.build({"map": {"env": "open"}, "agents": {"count": 3}, "targets": {"count": 2}, "cap_s": 300.0, "seed": 1})
+    sc = Scenario.build(
+        {
+            "map": {"env": "open"},
+            "agents": {"count": 3},
+            "targets": {"count": 2},
+            "cap_s": 300.0,
+            "seed": 1,
+        }
+    )
     r = Mission(sc).run()
     assert r.metrics["completed"]
     # Clearing needs tr(P) <= 2 m^2: the clearing agent is close to the target then.

@@ -87,7 +87,9 @@ def test_measurement_noise_grows_linearly_with_distance():
     for d in (1.0, 4.0):
         agent = np.array([[10.0, 10.0]])
         target = np.array([[10.0 + d, 10.0]])
-        z = np.array([sensor.sense(agent, target, np.array([True]), rng).det_z[0] for _ in range(3000)])
+        z = np.array(
+            [sensor.sense(agent, target, np.array([True]), rng).det_z[0] for _ in range(3000)]
+        )
         err = z - target[0]
         assert err.mean(axis=0) == pytest.approx([0, 0], abs=4 * 0.5 * d / np.sqrt(3000))
         assert err.std(axis=0) == pytest.approx([0.5 * d, 0.5 * d], rel=0.06)
@@ -113,7 +115,7 @@ def test_wall_blocks_detection_and_view_but_not_without_occlusion():
 def test_view_respects_each_agents_range():
     params = TeamParams(np.array([5.0, 8.0]), np.full(2, 0.1), np.ones(2), 0.0, 0.0, 0.4)
     sensor = make_sensor(open_map(), params)
-    agents, cells = sensor.view(np.array([[25.0, 25.0], [25.0, 25.0]]))
+    agents, _ = sensor.view(np.array([[25.0, 25.0], [25.0, 25.0]]))
     n5, n8 = (agents == 0).sum(), (agents == 1).sum()
     assert n5 == pytest.approx(np.pi * 25, rel=0.15)
     assert n8 == pytest.approx(np.pi * 64, rel=0.15)
@@ -131,9 +133,7 @@ def test_channel_loss_rate():
 def test_reporters_rate_noise_loss_and_unreliability():
     rng = np.random.default_rng(6)
     free = np.array([[40.0, 40.0]])
-    reps = Reporters(
-        np.array([0.5, 1.0]), np.array([False, True]), 10.0, 1.0, 0.25, free, rng
-    )
+    reps = Reporters(np.array([0.5, 1.0]), np.array([False, True]), 10.0, 1.0, 0.25, free, rng)
     target = np.array([[5.0, 5.0]])
     out = []
     for k in range(1, 50001):

@@ -95,7 +95,7 @@ def test_targets_move_the_same_whatever_the_method():
     b = Mission(sc).run()
     first_clear = np.nanmin(np.concatenate([a.clear_s, b.clear_s, [np.inf]]))
     steps = min(len(a.times), len(b.times))
-    until = (a.times[:steps] <= first_clear)
+    until = a.times[:steps] <= first_clear
     assert until.sum() > 50
     np.testing.assert_array_equal(a.target_xy[:steps][until], b.target_xy[:steps][until])
     # Same team, same start.
@@ -164,7 +164,15 @@ def test_methods_cannot_reach_ground_truth():
 
 
 def test_agents_stay_in_free_space_and_apart_on_a_city_map():
-    sc = Scenario.build({"map": {"env": "city1"}, "agents": {"count": 6}, "targets": {"count": 4}, "cap_s": 150.0, "seed": 2})
+    sc = Scenario.build(
+        {
+            "map": {"env": "city1"},
+            "agents": {"count": 6},
+            "targets": {"count": 4},
+            "cap_s": 150.0,
+            "seed": 2,
+        }
+    )
     mission = Mission(sc)
     r = mission.run()
     pts = r.agent_xy.reshape(-1, 2)
@@ -182,7 +190,11 @@ def test_lost_messages_do_not_stop_the_team():
 
 
 def test_stationary_targets_do_not_move_and_get_cleared():
-    r = run_mission(small(targets={"motion": "stationary", "count": 2}, cap_s=300.0), method="nearest-frontier", seed=1)
+    r = run_mission(
+        small(targets={"motion": "stationary", "count": 2}, cap_s=300.0),
+        method="nearest-frontier",
+        seed=1,
+    )
     live = np.isfinite(r.target_xy[:, :, 0])
     first = r.target_xy[0]
     for k in range(2):

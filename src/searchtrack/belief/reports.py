@@ -49,7 +49,9 @@ class Hypotheses:
     def empty(target_speed_mps: float = 0.2) -> Hypotheses:
         """No hypotheses."""
         z = np.zeros(0)
-        return Hypotheses(np.zeros((0, 2)), z, z, z, np.zeros(0, dtype=np.int64), 0.0, target_speed_mps)
+        return Hypotheses(
+            np.zeros((0, 2)), z, z, z, np.zeros(0, dtype=np.int64), 0.0, target_speed_mps
+        )
 
 
 class ReportBelief:

@@ -69,7 +69,9 @@ def relaxed(
     t_low = np.minimum(t, freeze_t)
     dt = np.where(low, t_low - t_last, t - t_last)
     growth = np.exp(rate_per_s * np.maximum(dt, 0.0))
-    return np.where(low, np.minimum(0.5, p_last * growth), np.maximum(0.5, 1.0 - (1.0 - p_last) * growth))
+    return np.where(
+        low, np.minimum(0.5, p_last * growth), np.maximum(0.5, 1.0 - (1.0 - p_last) * growth)
+    )
 
 
 class SearchGrid:
@@ -103,7 +105,9 @@ class SearchGrid:
     def values(self, row: int, t: float, cells: np.ndarray | None = None) -> np.ndarray:
         """Current probabilities of ``row`` at time ``t`` (all cells, or ``cells``)."""
         if cells is None:
-            return relaxed(self.p_last[row], self.t_last[row], t, self.rate_per_s, self.freeze_t[row])
+            return relaxed(
+                self.p_last[row], self.t_last[row], t, self.rate_per_s, self.freeze_t[row]
+            )
         return relaxed(
             self.p_last[row, cells], self.t_last[row, cells], t, self.rate_per_s, self.freeze_t[row]
         )

@@ -20,9 +20,7 @@ def cv_matrices(dt_s: float, q: float) -> tuple[np.ndarray, np.ndarray]:
     """Transition F and process noise Q of the constant-velocity model for a step ``dt_s``."""
     eye = np.eye(2)
     f = np.block([[eye, dt_s * eye], [np.zeros((2, 2)), eye]])
-    qm = q * np.block(
-        [[dt_s**3 / 3 * eye, dt_s**2 / 2 * eye], [dt_s**2 / 2 * eye, dt_s * eye]]
-    )
+    qm = q * np.block([[dt_s**3 / 3 * eye, dt_s**2 / 2 * eye], [dt_s**2 / 2 * eye, dt_s * eye]])
     return f, qm
 
 

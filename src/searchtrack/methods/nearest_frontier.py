@@ -112,7 +112,9 @@ class NearestFrontierMethod(Method):
         for limit in (*self.params.search_radii_m, np.inf):
             dist, pred = self.graph.distances(np.array([start]), limit, predecessors=True)
             reached = np.flatnonzero(np.isfinite(dist))
-            cand = reached[self._is_frontier(belief, reached) & (self.banned_until[a, reached] <= t)]
+            cand = reached[
+                self._is_frontier(belief, reached) & (self.banned_until[a, reached] <= t)
+            ]
             if cand.size:
                 goal = int(cand[np.argmin(dist[cand])])
                 return self.graph.path(pose, pred, goal), goal

@@ -7,18 +7,14 @@ observed point and augmented by rotations about it.
 
 Data sets (names used by the training config and ``eval-predictors``):
 
-============== ============================================ ===================================
-name           source                                       role
-============== ============================================ ===================================
-eth            ETH/BIWI ``biwi_eth.txt``                    pedestrian train
-hotel          ETH/BIWI ``biwi_hotel.txt``                  pedestrian test (held out)
-univ           UCY ``students001.txt`` + ``students003.txt`` pedestrian train
-zara01         UCY ``crowds_zara01.txt``                    pedestrian train
-zara03         UCY ``crowds_zara03.txt``                    pedestrian train
-uni_examples   UCY ``uni_examples.txt``                     pedestrian train
-synthetic-*    random waypoints on Berlin_1_256 (train/test) pedestrian-model train / test
-drift-*        OpenDrift Leeway, rescaled (train/test/exp)  drift-model train / test / replay
-============== ============================================ ===================================
+- ``eth`` (``biwi_eth.txt``), ``univ`` (``students001.txt`` + ``students003.txt``),
+  ``zara01`` (``crowds_zara01.txt``), ``zara03`` (``crowds_zara03.txt``), ``uni_examples``:
+  ETH/UCY pedestrians, training;
+- ``hotel`` (``biwi_hotel.txt``): ETH pedestrians, held-out test;
+- ``synthetic-train`` / ``synthetic-test``: random waypoints on Berlin_1_256, split by track
+  (:mod:`searchtrack.prediction.synthetic_data`);
+- ``drift-train`` / ``drift-test``: OpenDrift Leeway drift, rescaled, split by object
+  (:mod:`searchtrack.prediction.drift_data`); its ``experiment`` part is kept for replays.
 
 ETH/UCY files are sampled every 0.4 s; each pedestrian's track is linearly interpolated to
 0.2 s (one midpoint between consecutive samples). A pedestrian whose frames are not 10 apart

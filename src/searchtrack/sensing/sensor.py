@@ -23,7 +23,9 @@ from searchtrack.world.visibility import BeliefGeometry, segments_clear
 MIN_NOISE_DISTANCE_M = 0.5
 
 
-def measurement_std(noise_at_1m_m: np.ndarray | float, distance_m: np.ndarray | float) -> np.ndarray:
+def measurement_std(
+    noise_at_1m_m: np.ndarray | float, distance_m: np.ndarray | float
+) -> np.ndarray:
     """σ(d) = σ_o · max(d, 0.5 m) / 1 m [m]."""
     return np.asarray(noise_at_1m_m) * np.maximum(distance_m, MIN_NOISE_DISTANCE_M)
 
@@ -140,7 +142,10 @@ class Sensor:
         hit = rng.random(ai.size) >= p.miss_prob[ai]
         ai, ti = ai[hit], ti[hit]
         d = dist[ai, ti]
-        z = target_xy[ti] + rng.normal(size=(ai.size, 2)) * measurement_std(p.noise_at_1m_m[ai], d)[:, None]
+        z = (
+            target_xy[ti]
+            + rng.normal(size=(ai.size, 2)) * measurement_std(p.noise_at_1m_m[ai], d)[:, None]
+        )
         z += loc_err[ai]
         labels = ti.astype(np.int64)
 
@@ -167,6 +172,10 @@ class Sensor:
         # near the agent look precise, and clear targets from afar by luck. False positives
         # come with the covariance of their apparent range.
         fake = labels < 0
-        d_all = np.concatenate([d, np.hypot(*(z[len(d):] - pose[ai[len(d):]]).T)]) if fake.any() else d
+        d_all = (
+            np.concatenate([d, np.hypot(*(z[len(d) :] - pose[ai[len(d) :]]).T)])
+            if fake.any()
+            else d
+        )
         var = p.measurement_var(ai, d_all)
         return Readings(pose, view_agent, view_cell, ai, labels, z, var)

@@ -106,7 +106,9 @@ class Mission:
 
     def __init__(self, scenario: Scenario, method: Method | None = None) -> None:
         self.scenario = sc = scenario
-        self.method = method if method is not None else make_method(sc.method.name, sc.method.params)
+        self.method = (
+            method if method is not None else make_method(sc.method.name, sc.method.params)
+        )
         self.map = scenario_map(sc)
         self.planner: GridPlanner = planner_for(self.map, sc.agents.radius_m)
         seed = sc.seed
@@ -147,15 +149,28 @@ class Mission:
         self.channel = Channel(sc.comm.loss_prob, stream(seed, "comm"))
         free_pts = self.planner.node_xy[self.planner.main_nodes]
         self.reporters = Reporters(
-            reporter_sigma, unreliable, rp.mean_period_s, rp.unreliable_prob, rp.loss_prob,
-            free_pts, stream(seed, "reports"),
+            reporter_sigma,
+            unreliable,
+            rp.mean_period_s,
+            rp.unreliable_prob,
+            rp.loss_prob,
+            free_pts,
+            stream(seed, "reports"),
         )
         self.sensor = Sensor(self.map, self.geometry, self.team, sc.sensor.occlusion)
-        time_varying = sc.belief.time_varying if self.method.time_varying is None else self.method.time_varying
+        time_varying = (
+            sc.belief.time_varying if self.method.time_varying is None else self.method.time_varying
+        )
         n_known = m if sc.targets.known_count else None
         self.perception = TeamPerception(
-            sc, self.geometry, self.team, reporter_sigma, self.channel,
-            sharing=self.method.sharing, time_varying=time_varying, n_targets=n_known,
+            sc,
+            self.geometry,
+            self.team,
+            reporter_sigma,
+            self.channel,
+            sharing=self.method.sharing,
+            time_varying=time_varying,
+            n_targets=n_known,
         )
         self.ctx = MissionContext(
             map=self.map,
@@ -186,7 +201,9 @@ class Mission:
             return StationaryMotion()
         if t.motion == "replay":
             assert t.replay_file is not None
-            return ReplayMotion(self.planner, load_trajectories(t.replay_file), t.speed_mps, self.scenario.dt_s)
+            return ReplayMotion(
+                self.planner, load_trajectories(t.replay_file), t.speed_mps, self.scenario.dt_s
+            )
         return RandomWaypointMotion(self.planner, t.speed_mps)
 
     # ------------------------------------------------------------------ agent motion
@@ -216,9 +233,9 @@ class Mission:
         vel = [a for a in moved if a in self.velocity]
         if vel:
             free = self.planner.is_free(cand[vel])
-            for a, ok in zip(vel, free, strict=True):
+            for who, ok in zip(vel, free, strict=True):
                 if not ok:
-                    cand[a] = old[a]
+                    cand[who] = old[who]
         final = self._separate(old, cand)
         for a, (seg, pos, done) in saved.items():
             if not np.array_equal(final[a], cand[a]):
@@ -268,7 +285,11 @@ class Mission:
             if path.ndim != 2 or path.shape[1] != 2 or len(path) == 0:
                 raise ValueError(f"method {self.method.name}: agent {a} got a malformed path")
             # A path starts where the agent believes it is; join it from where it really is.
-            path = np.vstack([self.agent_xy[a][None], path[1:]]) if len(path) > 1 else np.vstack([self.agent_xy[a][None], path])
+            path = (
+                np.vstack([self.agent_xy[a][None], path[1:]])
+                if len(path) > 1
+                else np.vstack([self.agent_xy[a][None], path])
+            )
             self.followers[a] = PathFollower(path)
         self.velocity = {a: np.asarray(v, dtype=float) for a, v in cmds.velocities.items()}
 
@@ -279,8 +300,8 @@ class Mission:
         wall0 = time.perf_counter()
         dt = sc.dt_s
         cap = sc.cap_s if sc.cap_s is not None else UNCAPPED_LIMIT_S
-        max_steps = int(round(cap / dt))
-        hq_every = max(1, int(round(sc.hq_period_s / dt)))
+        max_steps = round(cap / dt)
+        hq_every = max(1, round(sc.hq_period_s / dt))
         n, m = self.team.n, len(self.targets.positions)
         self.method.reset(self.ctx)
 
@@ -291,7 +312,9 @@ class Mission:
         step = 0
         t = 0.0
         while True:
-            readings = self.sensor.sense(self.agent_xy, self.targets.positions, self.targets.active, self.sense_rng)
+            readings = self.sensor.sense(
+                self.agent_xy, self.targets.positions, self.targets.active, self.sense_rng
+            )
             events = self.perception.step(t, readings, step)
             self._record_detections(t, readings)
             for _, label in events.cleared:
@@ -315,7 +338,13 @@ class Mission:
                 path_done=np.array([f is None or f.done for f in self.followers]),
                 detections=[
                     Detection(int(a), int(k), z, float(v))
-                    for a, k, z, v in zip(readings.det_agent, readings.det_label, readings.det_z, readings.det_var, strict=True)
+                    for a, k, z, v in zip(
+                        readings.det_agent,
+                        readings.det_label,
+                        readings.det_z,
+                        readings.det_var,
+                        strict=True,
+                    )
                 ],
                 perception=self.perception,
             )
@@ -334,7 +363,11 @@ class Mission:
 
         cleared = np.isfinite(self.clear_time)
         completed = bool(cleared.all())
-        mission_time = float(self.clear_time.max()) if completed else float(step * dt if sc.cap_s is None else sc.cap_s)
+        mission_time = (
+            float(self.clear_time.max())
+            if completed
+            else float(step * dt if sc.cap_s is None else sc.cap_s)
+        )
         track_time = self.clear_time[cleared] - self.first_detection[cleared]
         metrics: dict[str, Any] = {
             "mission_time_s": round(mission_time, 6),
@@ -409,7 +442,10 @@ def run_mission(
     if seed is not None:
         changes["seed"] = seed
     if isinstance(method, str):
-        changes["method"] = {"name": method, "params": sc.method.params if sc.method.name == method else {}}
+        changes["method"] = {
+            "name": method,
+            "params": sc.method.params if sc.method.name == method else {},
+        }
     if changes:
         sc = sc.replace(**changes)
     meth = method if isinstance(method, Method) else None

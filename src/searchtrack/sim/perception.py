@@ -12,7 +12,8 @@ Per step (SPEC 6, 9):
 4. with belief sharing on, each agent collects its evidence (per cell: steps in view without and
    with a detection) and its detections for its next message to HQ;
 5. on an HQ tick, the agents' messages travel over the lossy channel; HQ adds the evidence of
-   those that arrive, tempered by the agent's reliability w̃_a, then fuses the agents' tracks it received (covariance intersection) and sends the
+   those that arrive, tempered by the agent's reliability w̃_a, then fuses the agents' tracks it
+   received (covariance intersection) and sends the
    team belief back; an agent that receives it adopts the cells where HQ's information is newer,
    HQ's fused tracks (as *team tracks*, separate from its own), the report hypotheses, and the
    list of cleared targets.
@@ -103,7 +104,9 @@ class TeamPerception:
         self.confirm_hits, self.confirm_window = tr.confirm_hits, tr.confirm_window
         self.miss_limit = tr.miss_limit
         self.gate2 = tr.gate_sigma**2
-        self.miss_inc, self.hit_inc = detection_increments(params.miss_prob, params.false_positive_prob)
+        self.miss_inc, self.hit_inc = detection_increments(
+            params.miss_prob, params.false_positive_prob
+        )
         self.weight = reliability_weights(params.noise_at_1m_m, params.localization_sigma_m)
         self.avg_weight = average_weights(params.noise_at_1m_m, params.localization_sigma_m)
         self.cleared: list[set[int]] = [set() for _ in range(self.n + 1)]
@@ -160,7 +163,9 @@ class TeamPerception:
                     events.new_tracks.append((int(ai), int(ki)))
                 self.detected[ai].add(int(ki))
         if (~lab).any():
-            self._tentative_step(r.det_agent[~lab], r.det_z[~lab], r.det_var[~lab], t, step_index, events)
+            self._tentative_step(
+                r.det_agent[~lab], r.det_z[~lab], r.det_var[~lab], t, step_index, events
+            )
         for tlist in self.tentative:
             tlist[:] = [c for c in tlist if step_index - c.hits[-1] < self.confirm_window]
         self._count_misses(r)
@@ -181,7 +186,7 @@ class TeamPerception:
         step_index: int,
         events: PerceptionEvents,
     ) -> None:
-        """Unlabelled detections: update a gated live unlabelled track, a tentative, or start one."""
+        """Unlabelled detections: update a gated unlabelled track or a tentative, or start one."""
         tb = self.tracks
         for a, zi, vi in zip(agents, z, var, strict=True):
             # An existing confirmed unlabelled track within the gate takes the measurement.
@@ -234,7 +239,8 @@ class TeamPerception:
         if r.det_agent.size:
             got = set(zip(r.det_agent.tolist(), r.det_label.tolist(), strict=True))
             fresh = np.array(
-                [(int(a), tb.labels[s]) in got for a, s in zip(a_idx, s_idx, strict=True)], dtype=bool
+                [(int(a), tb.labels[s]) in got for a, s in zip(a_idx, s_idx, strict=True)],
+                dtype=bool,
             )
         miss = seen & ~fresh
         tb.misses[a_idx[miss], s_idx[miss]] += 1
@@ -316,20 +322,22 @@ class TeamPerception:
             miss, hit = self._ev_miss[agents], self._ev_hit[agents]
             ai, cells = np.nonzero((miss > 0) | (hit > 0))
             a = agents[ai]
-            inc = (miss[ai, cells] * self.miss_inc[a] + hit[ai, cells] * self.hit_inc[a]) * self.weight[a]
+            inc = (
+                miss[ai, cells] * self.miss_inc[a] + hit[ai, cells] * self.hit_inc[a]
+            ) * self.weight[a]
             self.grid.observe(np.full(cells.size, self.hq), cells, inc, t)
         if agents.size:
-            seen = (self._ev_miss[agents] > 0).any(axis=0)
+            seen = np.asarray((self._ev_miss[agents] > 0).any(axis=0))
             self.reports.refute_seen(seen, t, self.geo.index_at(self.reports.mean))
-        for a, k, z, v in self._ev_detections:
-            if ok[a] and k >= 0:
+        for sender, k, z, v in self._ev_detections:
+            if ok[sender] and k >= 0:
                 self.detected[self.hq].add(k)
                 self.reports.confirm_near(z, v, t)
-        for a in agents:
-            self.cleared[self.hq] |= self.cleared[a]
-            self._received_tracks[int(a)] = self.tracks.live(int(a))
+        for who in agents.tolist():
+            self.cleared[self.hq] |= self.cleared[who]
+            self._received_tracks[who] = self.tracks.live(who)
             if self.fusion == "average":
-                self._received_avg[int(a)] = (self.grid.values(int(a), t), self.grid.t_last[a].copy())
+                self._received_avg[who] = (self.grid.values(who, t), self.grid.t_last[who].copy())
         self._ev_miss[:] = 0
         self._ev_hit[:] = 0
         self._ev_detections.clear()
@@ -357,7 +365,9 @@ class TeamPerception:
         if self.fusion == "average" and self._received_avg:
             agents = sorted(self._received_avg)
             w = self.avg_weight[agents]
-            p = np.einsum("a,ac->c", w / w.sum(), np.array([self._received_avg[a][0] for a in agents]))
+            p = np.einsum(
+                "a,ac->c", w / w.sum(), np.array([self._received_avg[a][0] for a in agents])
+            )
             tl = np.max([self._received_avg[a][1] for a in agents], axis=0)
             self.grid.set_row(self.hq, p, tl)
             self.grid.t_last[self.hq] = np.where(p == 0.5, self.grid.t_last[self.hq], t)
@@ -392,8 +402,10 @@ class TeamPerception:
                 by_label.setdefault(label, []).append((x, p))
         self._received_tracks.clear()
         tb = self.tracks
-        for label, items in by_label.items():
-            x, p = covariance_intersection(np.array([i[0] for i in items]), np.array([i[1] for i in items]))
+        for label, estimates in by_label.items():
+            x, p = covariance_intersection(
+                np.array([e[0] for e in estimates]), np.array([e[1] for e in estimates])
+            )
             s = tb.slot(label)
             tb.x[self.hq, s], tb.P[self.hq, s] = x, p
             if not tb.alive[self.hq, s]:

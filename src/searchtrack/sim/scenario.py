@@ -38,6 +38,7 @@ from pydantic import (
 
 from searchtrack.errors import ConfigError
 
+
 def _no_bool(value: Any) -> Any:
     """Reject booleans where numbers are expected (pydantic would read true as 1)."""
     if isinstance(value, bool):
@@ -67,7 +68,9 @@ class _Spec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
-def _check_range(value: tuple[float, float], lower: float, upper: float | None, what: str) -> tuple[float, float]:
+def _check_range(
+    value: tuple[float, float], lower: float, upper: float | None, what: str
+) -> tuple[float, float]:
     lo, hi = value
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise ValueError(f"{what} must be finite")
@@ -290,7 +293,9 @@ class Scenario(_Spec):
         try:
             data = tomllib.loads(path.read_text())
         except OSError as exc:
-            raise ConfigError(f"{path}: cannot read scenario file ({exc.strerror or exc})") from None
+            raise ConfigError(
+                f"{path}: cannot read scenario file ({exc.strerror or exc})"
+            ) from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: not valid TOML ({exc})") from None
         if overrides:
@@ -298,8 +303,13 @@ class Scenario(_Spec):
         scenario = cls.build(data, str(path))
         if scenario.map.file is not None and not scenario.map.file.is_absolute():
             scenario = scenario.replace(map={"file": path.parent / scenario.map.file})
-        if scenario.targets.replay_file is not None and not scenario.targets.replay_file.is_absolute():
-            scenario = scenario.replace(targets={"replay_file": path.parent / scenario.targets.replay_file})
+        if (
+            scenario.targets.replay_file is not None
+            and not scenario.targets.replay_file.is_absolute()
+        ):
+            scenario = scenario.replace(
+                targets={"replay_file": path.parent / scenario.targets.replay_file}
+            )
         return scenario
 
     def replace(self, **changes: Any) -> Scenario:

@@ -1,4 +1,4 @@
-"""Target motion models. Targets are points moving at most at s_o; their motion is unknown to agents.
+"""Target motion models: points moving at most at s_o, in ways unknown to the agents.
 
 All models share one interface, :class:`TargetMotion`: ``reset`` places the targets and ``step``
 advances the active ones by one time step; a cleared target is deactivated and stays where it
@@ -17,7 +17,7 @@ from searchtrack.world.planner import GridPlanner
 
 
 class PathFollower:
-    """Moves a point along a polyline at a given distance per step (scalar bookkeeping, no copies)."""
+    """Moves a point along a polyline by a given distance per step (scalar bookkeeping)."""
 
     __slots__ = ("done", "path", "pos", "seg", "seg_len")
 
@@ -25,7 +25,9 @@ class PathFollower:
         self.path = np.asarray(path, dtype=float)
         self.seg = 0
         self.pos = self.path[0].copy()
-        self.seg_len = np.hypot(*np.diff(self.path, axis=0).T) if len(self.path) > 1 else np.zeros(0)
+        self.seg_len = (
+            np.hypot(*np.diff(self.path, axis=0).T) if len(self.path) > 1 else np.zeros(0)
+        )
         self.done = len(self.path) < 2
 
     def advance(self, distance: float) -> np.ndarray:
@@ -197,5 +199,7 @@ def load_trajectories(path: str | Path) -> list[np.ndarray]:
         raise ConfigError(f"{path}: trajectories must be .npz or .csv")
     for k, tr in enumerate(tracks):
         if tr.ndim != 2 or tr.shape[1] != 3 or len(tr) < 2 or np.any(np.diff(tr[:, 0]) <= 0):
-            raise ConfigError(f"{path}: trajectory {k} must be (T>=2, 3) rows of increasing t, x, y")
+            raise ConfigError(
+                f"{path}: trajectory {k} must be (T>=2, 3) rows of increasing t, x, y"
+            )
     return tracks

@@ -36,38 +36,95 @@ def render_mission(result: MissionResult, path: str | Path, dpi: int = 130) -> P
     empty_like = np.where(p <= 0.5, certainty, np.nan)
     gx0, gy0 = grid_map.origin_m
     bext = (gx0, gx0 + geo.shape[1] * geo.resolution_m, gy0, gy0 + geo.shape[0] * geo.resolution_m)
-    ax.imshow(geo.grid_of(empty_like), origin="lower", extent=bext, cmap="Greys_r", vmin=0, vmax=1,
-              interpolation="nearest", alpha=0.9)
-    ax.imshow(geo.grid_of(occupied_like), origin="lower", extent=bext, cmap="Oranges", vmin=0, vmax=1,
-              interpolation="nearest", alpha=0.9)
+    ax.imshow(
+        geo.grid_of(empty_like),
+        origin="lower",
+        extent=bext,
+        cmap="Greys_r",
+        vmin=0,
+        vmax=1,
+        interpolation="nearest",
+        alpha=0.9,
+    )
+    ax.imshow(
+        geo.grid_of(occupied_like),
+        origin="lower",
+        extent=bext,
+        cmap="Oranges",
+        vmin=0,
+        vmax=1,
+        interpolation="nearest",
+        alpha=0.9,
+    )
     obstacles = np.where(grid_map.occupied, 1.0, np.nan)
-    ax.imshow(obstacles, origin="lower", extent=(x0, x1, y0, y1), cmap=ListedColormap(["#3b4a5a"]),
-              interpolation="nearest")
+    ax.imshow(
+        obstacles,
+        origin="lower",
+        extent=(x0, x1, y0, y1),
+        cmap=ListedColormap(["#3b4a5a"]),
+        interpolation="nearest",
+    )
 
     for a in range(result.agent_xy.shape[1]):
         xy = result.agent_xy[:, a]
-        ax.plot(xy[:, 0], xy[:, 1], color="#1f6fff", lw=1.2, alpha=0.9,
-                label="agent paths" if a == 0 else None)
+        ax.plot(
+            xy[:, 0],
+            xy[:, 1],
+            color="#1f6fff",
+            lw=1.2,
+            alpha=0.9,
+            label="agent paths" if a == 0 else None,
+        )
         ax.plot(*xy[0], marker="o", color="#1f6fff", ms=5, mec="white", mew=0.6)
         ax.plot(*xy[-1], marker="^", color="#1f6fff", ms=6, mec="white", mew=0.6)
     for k in range(result.target_xy.shape[1]):
         xy = result.target_xy[:, k]
-        ax.plot(xy[:, 0], xy[:, 1], color="#e8262a", lw=1.0, alpha=0.9,
-                label="target paths" if k == 0 else None)
+        ax.plot(
+            xy[:, 0],
+            xy[:, 1],
+            color="#e8262a",
+            lw=1.0,
+            alpha=0.9,
+            label="target paths" if k == 0 else None,
+        )
         ax.plot(*xy[0], marker="o", color="#e8262a", ms=4)
         if np.isfinite(result.clear_s[k]):
             last = xy[np.isfinite(xy[:, 0])][-1]
-            ax.plot(*last, marker="*", color="magenta", ms=13, mec="white", mew=0.6, ls="none",
-                    label="cleared" if not np.isfinite(result.clear_s[:k]).any() else None)
+            ax.plot(
+                *last,
+                marker="*",
+                color="magenta",
+                ms=13,
+                mec="white",
+                mew=0.6,
+                ls="none",
+                label="cleared" if not np.isfinite(result.clear_s[:k]).any() else None,
+            )
     if result.reports:
         z = np.array([r.z for r in result.reports])
         lost = np.array([r.lost for r in result.reports])
         if (~lost).any():
-            ax.plot(z[~lost, 0], z[~lost, 1], "x", color="#bbbbbb", ms=6, mew=1.5, ls="none",
-                    label="third-party reports")
+            ax.plot(
+                z[~lost, 0],
+                z[~lost, 1],
+                "x",
+                color="#bbbbbb",
+                ms=6,
+                mew=1.5,
+                ls="none",
+                label="third-party reports",
+            )
         if lost.any():
-            ax.plot(z[lost, 0], z[lost, 1], "x", color="#777777", ms=5, mew=0.8, ls="none",
-                    label="lost reports")
+            ax.plot(
+                z[lost, 0],
+                z[lost, 1],
+                "x",
+                color="#777777",
+                ms=5,
+                mew=0.8,
+                ls="none",
+                label="lost reports",
+            )
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
@@ -76,7 +133,8 @@ def render_mission(result: MissionResult, path: str | Path, dpi: int = 130) -> P
     m = result.metrics
     track = m["mean_tracking_time_s"]
     ax.set_title(
-        f"{m['method']} on {m['env']}: {m['agents']} agents, {m['targets']} targets, seed {m['seed']}\n"
+        f"{m['method']} on {m['env']}: {m['agents']} agents, {m['targets']} targets, "
+        f"seed {m['seed']}\n"
         f"mission {m['mission_time_s']:.1f} s ({'complete' if m['completed'] else 'cap reached'}), "
         f"tracked {100 * m['tracked_ratio']:.0f}%, "
         f"tracking {'-' if track is None else f'{track:.1f} s'}, "

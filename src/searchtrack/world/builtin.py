@@ -9,7 +9,7 @@ used whole at 0.4 m per cell (102.4 m square), the scale of the paper's ~100x100
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 
 import numpy as np
@@ -54,7 +54,7 @@ BUILTIN_ENVS: dict[str, EnvInfo] = {
 }
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_env(name: str) -> OccupancyMap:
     """Return the built-in environment ``name`` (cached: the same object on every call)."""
     if name not in BUILTIN_ENVS:

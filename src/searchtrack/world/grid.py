@@ -68,7 +68,7 @@ class OccupancyMap:
         return float(self.occupied.mean())
 
     def to_cell(self, xy: np.ndarray) -> np.ndarray:
-        """World points (..., 2) [m] to integer cells (..., 2) as (row, col); may be out of bounds."""
+        """World points (..., 2) [m] to cells (..., 2) as (row, col); may be out of bounds."""
         xy = np.asarray(xy, dtype=float)
         col = np.floor((xy[..., 0] - self.origin_m[0]) / self.resolution_m).astype(np.int64)
         row = np.floor((xy[..., 1] - self.origin_m[1]) / self.resolution_m).astype(np.int64)
@@ -85,10 +85,12 @@ class OccupancyMap:
         """Mask of cells (..., 2) that lie inside the grid."""
         cells = np.asarray(cells)
         h, w = self.shape
-        return (cells[..., 0] >= 0) & (cells[..., 0] < h) & (cells[..., 1] >= 0) & (cells[..., 1] < w)
+        return (
+            (cells[..., 0] >= 0) & (cells[..., 0] < h) & (cells[..., 1] >= 0) & (cells[..., 1] < w)
+        )
 
     def is_free(self, xy: np.ndarray, grid: np.ndarray | None = None) -> np.ndarray:
-        """Mask of world points (..., 2) that fall in a free cell of ``grid`` (default: this map)."""
+        """Mask of world points (..., 2) in a free cell of ``grid`` (default: this map)."""
         grid = self.occupied if grid is None else grid
         cells = self.to_cell(xy)
         ok = self.in_bounds(cells)

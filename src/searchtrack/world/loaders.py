@@ -37,8 +37,8 @@ def load_movingai(path: str | Path, resolution_m: float, name: str | None = None
     except OSError as exc:
         raise MapError(f"{path}: cannot read map file ({exc.strerror or exc})") from None
     except UnicodeDecodeError as exc:
-        line = path.read_bytes()[: exc.start].count(b"\n") + 1
-        raise MapError(f"{path}:{line}: not a text MovingAI map (non-ASCII byte)") from None
+        bad_line = path.read_bytes()[: exc.start].count(b"\n") + 1
+        raise MapError(f"{path}:{bad_line}: not a text MovingAI map (non-ASCII byte)") from None
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
 
     header: dict[str, tuple[int, str]] = {}
@@ -51,7 +51,9 @@ def load_movingai(path: str | Path, resolution_m: float, name: str | None = None
             break
         parts = line.split()
         if len(parts) != 2 or parts[0] not in ("type", "height", "width"):
-            raise MapError(f"{path}:{lineno}: expected 'type', 'height', 'width' or 'map', got {line!r}")
+            raise MapError(
+                f"{path}:{lineno}: expected 'type', 'height', 'width' or 'map', got {line!r}"
+            )
         header[parts[0]] = (lineno, parts[1])
     else:
         raise MapError(f"{path}: missing the 'map' line that starts the grid")
@@ -78,7 +80,9 @@ def load_movingai(path: str | Path, resolution_m: float, name: str | None = None
     grid = np.empty((height, width), dtype=bool)
     for i, row in enumerate(rows):
         if len(row) != width:
-            raise MapError(f"{path}:{lineno + i + 1}: row has {len(row)} cells, header says {width}")
+            raise MapError(
+                f"{path}:{lineno + i + 1}: row has {len(row)} cells, header says {width}"
+            )
         bad = set(row) - MOVINGAI_KNOWN
         if bad:
             raise MapError(f"{path}:{lineno + i + 1}: unknown map character {sorted(bad)[0]!r}")
@@ -97,8 +101,7 @@ def _read_image(path: Path) -> np.ndarray:
         with Image.open(path) as img:
             img.load()
             if img.mode in ("RGBA", "LA", "PA"):
-                img = img.convert("LA")
-                arr = np.asarray(img, dtype=float)
+                arr = np.asarray(img.convert("LA"), dtype=float)
                 grey, alpha = arr[..., 0], arr[..., 1]
                 # Fully transparent pixels count as free space.
                 return np.where(alpha > 0, grey, 255.0) / 255.0

@@ -171,7 +171,7 @@ class GridPlanner:
         return self.waypoints(start_xy, self.path_from_predecessors(pred, goal))
 
     def waypoints(self, start_xy: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-        """Polyline (K, 2) from ``start_xy`` through the centres of ``nodes``, collinear points dropped."""
+        """Polyline (K, 2) from ``start_xy`` through the ``nodes``, collinear ones dropped."""
         pts = self.node_xy[nodes]
         if len(pts) > 2:
             d = np.diff(pts, axis=0)

@@ -46,7 +46,7 @@ def _crosses_blocked(
         out[inside] = grid[r[inside], c[inside]]
         return out
 
-    hit = blocked_at(row, col).any(axis=1)
+    hit: np.ndarray = np.asarray(blocked_at(row, col).any(axis=1))
     r0, r1, c0, c1 = row[:, :-1], row[:, 1:], col[:, :-1], col[:, 1:]
     diag = (r0 != r1) & (c0 != c1)
     if diag.any():
@@ -140,7 +140,10 @@ class BeliefGeometry:
         self.occlusion = occlusion
         res_map = grid_map.resolution_m
         w_m, h_m = grid_map.size_m
-        rows, cols = int(np.ceil(h_m / resolution_m - 1e-9)), int(np.ceil(w_m / resolution_m - 1e-9))
+        rows, cols = (
+            int(np.ceil(h_m / resolution_m - 1e-9)),
+            int(np.ceil(w_m / resolution_m - 1e-9)),
+        )
         self.shape = (rows, cols)
 
         # Map cells -> belief cells; pick per belief cell the free map cell nearest its centre.
@@ -182,12 +185,15 @@ class BeliefGeometry:
     def _centre(self, cells: np.ndarray) -> np.ndarray:
         x0, y0 = self.map.origin_m
         return np.stack(
-            [x0 + (cells[..., 1] + 0.5) * self.resolution_m, y0 + (cells[..., 0] + 0.5) * self.resolution_m],
+            [
+                x0 + (cells[..., 1] + 0.5) * self.resolution_m,
+                y0 + (cells[..., 0] + 0.5) * self.resolution_m,
+            ],
             axis=-1,
         )
 
     def index_at(self, xy: np.ndarray) -> np.ndarray:
-        """Belief vector index of each world point (..., 2); -1 where the belief cell has no free space."""
+        """Belief index of each world point (..., 2); -1 where the belief cell has no free space."""
         cells = self._cell_of(np.asarray(xy, dtype=float))
         return self.cell_index[cells[..., 0], cells[..., 1]]
 
@@ -244,7 +250,9 @@ class BeliefGeometry:
         if self.occlusion and self.map.occupied.any():
             # A cell is visible when the ray to it is clear up to the cell's own map cell; the
             # representative point is free, so the end sample never blocks by itself.
-            clear = segments_clear(self.map, self.map.occupied, self.cell_xy[src], self.cell_xy[dst])
+            clear = segments_clear(
+                self.map, self.map.occupied, self.cell_xy[src], self.cell_xy[dst]
+            )
             src, dst, dist = src[clear], dst[clear], dist[clear]
         order = np.lexsort((dist, src))
         src, dst, dist = src[order], dst[order], dist[order]
