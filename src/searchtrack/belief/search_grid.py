@@ -151,9 +151,9 @@ class SearchGrid:
         r = flat // self.n_cells
         now = relaxed(p_flat[flat], t_flat[flat], t, self.rate_per_s, self.freeze_t[r])
         lo, hi = self.clamp
-        now = np.clip(now, lo, hi)
+        now = np.minimum(np.maximum(now, lo), hi)
         post = 1.0 / (1.0 + np.exp(-(logit(now) + inc)))
-        p_flat[flat] = np.clip(post, lo, hi)
+        p_flat[flat] = np.minimum(np.maximum(post, lo), hi)
         t_flat[flat] = t
 
     def freeze_low(self, row: int, t: float) -> None:

@@ -1,3 +1,3 @@
 """Importing this module registers every built-in method."""
 
-from searchtrack.methods import nearest_frontier  # noqa: F401
+from searchtrack.methods import nearest_frontier, ours  # noqa: F401

@@ -93,6 +93,7 @@ class TeamPerception:
         self.n_targets = n_targets
         b, tr = scenario.belief, scenario.tracking
         self.fusion = b.fusion
+        self.hq_period_s = scenario.hq_period_s
         rate = b.relax_rate_per_s if time_varying else 0.0
         self.grid = SearchGrid(self.n + 1, geometry.n_cells, b.clamp, rate)
         var_speed = scenario.targets.speed_mps**2
@@ -120,6 +121,8 @@ class TeamPerception:
         self._ev_miss = np.zeros((self.n, geometry.n_cells), dtype=np.int32)
         self._ev_hit = np.zeros((self.n, geometry.n_cells), dtype=np.int32)
         self._ev_detections: list[tuple[int, int, np.ndarray, float]] = []
+        # Which agents reported detecting each label in the last HQ period (as heard by HQ).
+        self.hq_seen_by: dict[int, set[int]] = {}
 
     # ------------------------------------------------------------------ per step
     def step(self, t: float, readings: Readings, step_index: int) -> PerceptionEvents:
@@ -275,16 +278,11 @@ class TeamPerception:
 
     def _forget_cleared(self) -> None:
         """Drop every row's tracks of targets that row knows to be cleared."""
-        tb = self.tracks
-        for row in range(self.n + 1):
-            for label in self.cleared[row]:
-                s = tb.slot_of.get(label)
-                if s is not None and tb.alive[row, s]:
-                    tb.drop(np.array([row]), np.array([s]))
-                if row < self.n and s is not None and self.team_tracks.n_slots > 0:
-                    ts = self.team_tracks.slot_of.get(label)
-                    if ts is not None:
-                        self.team_tracks.drop(np.array([row]), np.array([ts]))
+        for bank, rows in ((self.tracks, self.n + 1), (self.team_tracks, self.n)):
+            for row in range(rows):
+                slots = [bank.slot_of[k] for k in self.cleared[row] if k in bank.slot_of]
+                if slots:
+                    bank.alive[row, slots] = False
 
     def _check_freeze(self, t: float) -> None:
         if self.n_targets is None:
@@ -329,13 +327,21 @@ class TeamPerception:
         if agents.size:
             seen = np.asarray((self._ev_miss[agents] > 0).any(axis=0))
             self.reports.refute_seen(seen, t, self.geo.index_at(self.reports.mean))
+        self.hq_seen_by = {}
         for sender, k, z, v in self._ev_detections:
-            if ok[sender] and k >= 0:
+            if not ok[sender]:
+                continue
+            self.hq_seen_by.setdefault(k, set()).add(sender)
+            if k >= 0:
                 self.detected[self.hq].add(k)
                 self.reports.confirm_near(z, v, t)
+        recent = t - 1.5 * self.hq_period_s
         for who in agents.tolist():
             self.cleared[self.hq] |= self.cleared[who]
             self._received_tracks[who] = self.tracks.live(who)
+            for s in np.flatnonzero(self.tracks.alive[who, : self.tracks.n_slots]):
+                if self.tracks.t_update[who, s] >= recent:
+                    self.hq_seen_by.setdefault(self.tracks.labels[s], set()).add(who)
             if self.fusion == "average":
                 self._received_avg[who] = (self.grid.values(who, t), self.grid.t_last[who].copy())
         self._ev_miss[:] = 0

@@ -100,12 +100,35 @@ def segments_clear(
 
 
 def segment_clear(grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
-    """:func:`segments_clear` for one segment, without the batching overhead."""
-    a = np.asarray(a, dtype=float).reshape(1, 2)
-    d = np.asarray(b, dtype=float).reshape(1, 2) - a
-    n = int(np.ceil(float(np.hypot(d[0, 0], d[0, 1])) / (0.25 * grid_map.resolution_m))) + 1
-    frac = np.linspace(0.0, 1.0, max(n, 2))[None, :]
-    return not bool(_crosses_blocked(grid_map, grid, a, d, frac)[0])
+    """:func:`segments_clear` for one segment: an exact grid traversal (Amanatides & Woo),
+    cell by cell, cheaper than array set-up for the short segments agents check each step."""
+    res = grid_map.resolution_m
+    ox, oy = grid_map.origin_m
+    x, y = (float(a[0]) - ox) / res, (float(a[1]) - oy) / res
+    ex, ey = (float(b[0]) - ox) / res, (float(b[1]) - oy) / res
+    h, w = grid.shape
+    col, row = int(np.floor(x)), int(np.floor(y))
+    end_col, end_row = int(np.floor(ex)), int(np.floor(ey))
+    dx, dy = ex - x, ey - y
+    step_c = 1 if dx > 0 else -1
+    step_r = 1 if dy > 0 else -1
+    inf = float("inf")
+    t_dc = abs(1.0 / dx) if dx != 0 else inf
+    t_dr = abs(1.0 / dy) if dy != 0 else inf
+    t_c = ((col + 1 - x) if dx > 0 else (x - col)) * t_dc if dx != 0 else inf
+    t_r = ((row + 1 - y) if dy > 0 else (y - row)) * t_dr if dy != 0 else inf
+    for _ in range(abs(end_col - col) + abs(end_row - row) + 1):
+        if not (0 <= row < h and 0 <= col < w) or grid[row, col]:
+            return False
+        if col == end_col and row == end_row:
+            return True
+        if t_c < t_r:
+            col += step_c
+            t_c += t_dc
+        else:
+            row += step_r
+            t_r += t_dr
+    return bool(0 <= end_row < h and 0 <= end_col < w and not grid[end_row, end_col])
 
 
 class BeliefGeometry:

@@ -1,0 +1,679 @@
+"""``ours``: information-driven search and track coordinated by HQ auctions (paper §4; SPEC 8–9).
+
+Every agent chooses trajectories that maximise ``w·Ĵ_explore + (1 − w)·Ĵ_exploit`` (Ĵ normalised
+over the candidates), subject to keeping ``D_thre`` from the other agents' plans (relaxed step by
+step when no candidate satisfies it), with w = 0.3 in search and 0.2 in track.
+
+- **Search mode**: candidates are the goals of the frontier clusters of the agent's belief and the
+  third-party report hypotheses, reached along the belief-cell road map; J_explore is the
+  expected entropy reduction along the path up to the look-ahead, J_exploit that of the
+  hypotheses and lost tracks seen on the way, both per second of travel.
+- **Track mode**: candidates are constant-velocity samples (speeds × headings over the 15-step
+  horizon, colliding ones dropped), standing still, and a path-following candidate toward the
+  target's predicted position. The target's future comes from the pluggable predictor (LSTM by
+  default) applied to its recent track estimates; J_exploit simulates Kalman updates whenever
+  the predicted position would be in view.
+- **HQ** (every ``hq_period_s``): track auction first (targets closest to being cleared first,
+  bids from the agents that see them, shared targets, hysteresis), then search auction over the
+  frontiers of the fused belief and the report hypotheses, in order of team utility, among the
+  agents left. Bids and assignments travel over the lossy channel.
+- **Fallback** (Alg. 2): an agent without a fresh assignment picks its own best goal from its own
+  belief; an agent that detects a target switches to track at once and reports to HQ.
+
+Ablations (each a registered method name):
+
+- ``ours-no-tr`` — no third-party reports in the decisions (the paper's "TV, LSTM" column);
+- ``ours-no-tv`` — no time-varying belief (cells never relax; "TR, LSTM");
+- ``ours-lstm-only`` — neither reports nor time-varying belief ("LSTM": only the predictor on);
+- ``ours-no-lstm`` — constant-velocity prediction instead of the LSTM ("TR, TV").
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import Field
+
+from searchtrack.coordination.auction import assign_frontiers, assign_tracks
+from searchtrack.methods.base import (
+    BeliefView,
+    Commands,
+    Method,
+    MethodParams,
+    MissionContext,
+    TeamView,
+    Track,
+    register,
+)
+from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
+from searchtrack.planning.information import explore_gains, exploit_gains, path_samples
+from searchtrack.world.planner import cell_graph_for
+
+#: Steps of the predictor's input history.
+HISTORY_STEPS = 10
+
+
+class OursParams(MethodParams):
+    """Parameters of the proposed method (defaults: the paper's Table 5 and SPEC §2)."""
+
+    w_search: float = Field(0.3, ge=0.0, le=1.0)  # weight of J_explore in search mode
+    w_track: float = Field(0.2, ge=0.0, le=1.0)  # weight of J_explore in track mode
+    d_thre_m: float = Field(3.5, ge=0.0)  # spread distance D_thre [m]
+    predictor: str = "lstm"  # trajectory predictor for J_exploit (lstm, cv, gp-...)
+    third_party: bool = True  # use third-party report hypotheses (TR)
+    horizon_steps: int = Field(15, ge=1, le=100)  # track-mode horizon (15 x 0.2 s = 3 s)
+    headings: int = Field(24, ge=4, le=360)  # velocity samples: headings ...
+    speed_fractions: tuple[float, ...] = (1.0, 0.5)  # ... times these fractions of s_a
+    track_replan_s: float = Field(0.4, gt=0.0)  # track-mode decisions this often [s]
+    lookahead_s: float = Field(60.0, gt=0.0)  # search paths are evaluated this far [s]
+    sample_spacing_m: float = Field(1.5, gt=0.0)  # sensor footprints along search paths [m]
+    time_offset_s: float = Field(2.0, ge=0.0)  # added to travel time in information per second
+    max_goals: int = Field(24, ge=1)  # frontier goals auctioned per HQ tick
+    max_trackers: int = Field(2, ge=1)  # agents sharing one target
+    share_ratio: float = Field(0.8, ge=0.0, le=1.0)
+    hysteresis: float = Field(0.2, ge=0.0)  # margin against assignment oscillation
+    fallback_after_s: float = Field(2.5, gt=0.0)  # act alone when HQ is silent this long [s]
+    lost_trace_m2: float = Field(300.0, gt=0.0)  # a track this uncertain is searched for again
+    blacklist_s: float = Field(30.0, ge=0.0)  # skip a reached goal that stayed a frontier [s]
+
+
+@dataclass
+class _Agent:
+    """One agent's decision state (its own memory, not shared)."""
+
+    mode: str = "search"
+    target: int | None = None  # label tracked
+    goal: int = -1  # belief cell of the search goal
+    goal_t: float = -np.inf  # when the goal was chosen or assigned
+    assigned_target: tuple[int, float] | None = None  # (label, time received) from HQ
+    assigned_goal: tuple[int, np.ndarray, float] | None = None  # (cell, path, time received)
+    velocity: np.ndarray | None = None  # track-mode command held between decisions
+    next_track_decision: float = 0.0
+    next_search_decision: float = 0.0
+    history: dict[int, deque] = field(default_factory=dict)  # label -> recent positions
+    plans: np.ndarray | None = None  # other agents' planned positions, as last heard from HQ
+    banned_until: dict[int, float] = field(default_factory=dict)
+
+
+@register
+class OursMethod(Method):
+    """The proposed method: information-driven search and track with HQ auctions."""
+
+    name = "ours"
+    Params = OursParams
+
+    # ------------------------------------------------------------------ set-up
+    def reset(self, ctx: MissionContext) -> None:
+        from searchtrack.prediction import load_predictor
+
+        self.ctx = ctx
+        p = self.params
+        n = ctx.team.n
+        geo = ctx.geometry
+        self.graph = cell_graph_for(ctx.planner, geo)
+        self.predictor = load_predictor(p.predictor)
+        self.agents = [_Agent() for _ in range(n)]
+        self.u = ctx.scenario.belief.unknown_threshold
+        self.clamp = ctx.scenario.belief.clamp
+        self.q = ctx.scenario.tracking.process_noise
+        self.loc_var = ctx.team.localization_sigma_m**2
+        owner = np.repeat(np.arange(geo.n_cells), np.diff(geo.fp_ptr))
+        self.cut = np.stack(
+            [
+                np.bincount(owner[geo.fp_dist <= np.float32(r)], minlength=geo.n_cells)
+                for r in ctx.team.range_m
+            ]
+        ).astype(np.int64)
+        self.stamp = np.zeros(geo.n_cells, dtype=np.int64)
+        self.epoch = 0
+        self.grid = ctx.map.occupied
+        self.occlusion = ctx.scenario.sensor.occlusion and bool(ctx.map.occupied.any())
+        self.hq_plan = ctx.start.copy()  # HQ's view of where each agent is headed
+        self.hq_track_assign: dict[int, int] = {}
+        self.hq_search_assign: dict[int, int] = {}
+        for a in self.agents:
+            a.plans = ctx.start.copy()
+        # Velocity samples (unit directions x speeds), fixed for the mission.
+        ang = np.arange(p.headings) * (2 * np.pi / p.headings)
+        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        self.velocities = np.concatenate([dirs * f * ctx.team.speed_mps for f in p.speed_fractions])
+        self.steps = np.arange(1, p.horizon_steps + 1) * ctx.dt_s
+
+    # ------------------------------------------------------------------ main loop
+    def act(self, view: TeamView) -> Commands:
+        cmds = Commands()
+        self._remember(view)
+        if view.hq_tick:
+            self._hq(view)
+        for a in range(view.n_agents):
+            st = self.agents[a]
+            if view.synced[a]:
+                st.plans = self.hq_plan.copy()
+            belief = view.belief(a)
+            target = self._pick_target(a, view, belief)
+            if target is not None:
+                if st.mode != "track" or st.target != target.label:
+                    st.next_track_decision = view.t  # switch at once
+                st.mode, st.target = "track", target.label
+                self._track(a, view, belief, target, cmds)
+            else:
+                if st.mode == "track":
+                    st.next_search_decision = view.t
+                    st.goal = -1
+                st.mode, st.target, st.velocity = "search", None, None
+                self._search(a, view, belief, cmds)
+        return cmds
+
+    def _remember(self, view: TeamView) -> None:
+        """Keep the last positions of each agent's own tracks (the predictor's input)."""
+        counts = view.own_track_counts()
+        for a in np.flatnonzero(counts > 0):
+            hist = self.agents[a].history
+            for tr in view.belief(a).tracks():
+                dq = hist.get(tr.label)
+                if dq is None:
+                    dq = hist[tr.label] = deque(maxlen=HISTORY_STEPS)
+                dq.append(tr.position.copy())
+
+    # ------------------------------------------------------------------ target choice
+    def _pick_target(self, a: int, view: TeamView, belief: BeliefView) -> Track | None:
+        """The target agent ``a`` tracks now, if any (HQ's assignment, else its own detection)."""
+        st = self.agents[a]
+        p = self.params
+        cleared = belief.cleared
+        own = {tr.label: tr for tr in belief.tracks() if tr.label not in cleared}
+        if st.assigned_target is not None:
+            label, t_rx = st.assigned_target
+            if label in cleared or view.t - t_rx > p.fallback_after_s:
+                st.assigned_target = None
+            else:
+                tr = own.get(label)
+                if tr is None:
+                    team = {t.label: t for t in belief.team_tracks()}
+                    tr = team.get(label)
+                if tr is not None and tr.trace <= p.lost_trace_m2:
+                    return tr
+        usable = [tr for tr in own.values() if tr.trace <= p.lost_trace_m2]
+        if not usable:
+            return None
+        if st.target is not None:
+            for tr in usable:
+                if tr.label == st.target:
+                    return tr  # keep the current one (no oscillation between own detections)
+        return min(usable, key=lambda tr: tr.trace)
+
+    # ------------------------------------------------------------------ track mode
+    def _predicted(self, a: int, tr: Track) -> np.ndarray:
+        """Predicted positions (H, 2) of a tracked target over the horizon."""
+        dt = self.ctx.dt_s
+        hist = self.agents[a].history.get(tr.label)
+        if hist is not None and len(hist) == HISTORY_STEPS:
+            past = np.array(hist)
+        else:
+            # Too short a history: extend it backwards with the filter's own velocity.
+            back = np.arange(-(HISTORY_STEPS - 1), 1)[:, None] * dt
+            past = tr.x[:2][None] + back * tr.x[2:][None]
+            if hist:
+                h = np.array(hist)
+                past[-len(h) :] = h
+        fut = self.predictor.predict(past[None])[0]
+        h = self.params.horizon_steps
+        if len(fut) >= h:
+            return fut[:h]
+        extra = fut[-1] + (fut[-1] - fut[-2]) * np.arange(1, h - len(fut) + 1)[:, None]
+        return np.vstack([fut, extra])
+
+    def _track_candidates(self, pose: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, list]:
+        """Candidate trajectories (K, H, 2) and, per candidate, the command that produces it."""
+        ctx = self.ctx
+        h = self.params.horizon_steps
+        steps = self.steps
+        traj = pose[None, None, :] + self.velocities[:, None, :] * steps[None, :, None]
+        free = ctx.planner.is_free(traj.reshape(-1, 2)).reshape(traj.shape[:2]).all(axis=1)
+        cands = [traj[i] for i in np.flatnonzero(free)]
+        cmds: list = [("v", self.velocities[i]) for i in np.flatnonzero(free)]
+        cands.append(np.repeat(pose[None], h, axis=0))
+        cmds.append(("v", np.zeros(2)))
+        gap = float(np.hypot(*(goal - pose)))
+        if gap > 0.5:
+            path = ctx.planner.shortest_path(pose, goal, limit_m=3.0 * gap + 10.0)
+            if len(path) >= 2:
+                seg = np.hypot(*np.diff(path, axis=0).T)
+                s = np.concatenate([[0.0], np.cumsum(seg)])
+                want = np.minimum(steps * ctx.team.speed_mps, s[-1])
+                follow = np.stack([np.interp(want, s, path[:, 0]), np.interp(want, s, path[:, 1])], 1)
+                cands.append(follow)
+                cmds.append(("p", path))
+        return np.array(cands), cmds
+
+    def _track(self, a: int, view: TeamView, belief: BeliefView, target: Track, cmds: Commands) -> None:
+        st = self.agents[a]
+        if view.t + 1e-9 < st.next_track_decision:
+            if st.velocity is not None:
+                cmds.velocities[a] = st.velocity
+            return
+        ctx, p = self.ctx, self.params
+        st.next_track_decision = view.t + p.track_replan_s
+        pose = view.pose[a]
+        fut = self._predicted(a, target)
+        cand, how = self._track_candidates(pose, fut[-1])
+        k, h = cand.shape[0], cand.shape[1]
+        times = view.t + self.steps
+        # J_exploit: the target and other known tracks/hypotheses nearby.
+        tgt_xy, tgt_p, tgt_w = [np.repeat(fut[None], k, axis=0).reshape(k * h, 1, 2)], [target.P], [1.0]
+        others = self._exploit_targets(a, belief, view.t, pose, exclude=target.label, times=times)
+        if others is not None:
+            oxy, op, ow = others
+            tgt_xy.append(np.tile(oxy, (k, 1, 1)))
+            tgt_p += list(op)
+            tgt_w += list(ow)
+        j_exploit = self._exploit(
+            a,
+            cand.reshape(-1, 2),
+            np.tile(times, k),
+            np.arange(0, k * h + 1, h),
+            np.concatenate(tgt_xy, axis=1),
+            np.array(tgt_p),
+            np.array(tgt_w),
+            view.t,
+        )
+        # J_explore at three points along each candidate.
+        pick = np.unique(np.linspace(h // 3, h, 3).astype(int) - 1)
+        cells = ctx.geometry.nearest_index(cand[:, pick].reshape(-1, 2))
+        j_explore = self._explore(
+            a, belief, cells, np.tile(times[pick], k), np.arange(0, k * pick.size + 1, pick.size)
+        )
+        spread = self._spread(a, cand)
+        best = self._choose(p.w_track, j_explore, j_exploit, spread)
+        kind, value = how[best]
+        if kind == "v":
+            st.velocity = value
+            cmds.velocities[a] = value
+        else:
+            st.velocity = None
+            cmds.paths[a] = value
+        self.hq_plan[a] = cand[best][-1]
+
+    def _exploit_targets(
+        self, a: int, belief: BeliefView, t: float, pose: np.ndarray, exclude: int | None, times: np.ndarray
+    ) -> tuple[np.ndarray, list, list] | None:
+        """Other tracks and hypotheses within reach, as constant-velocity predictions at ``times``."""
+        ctx, p = self.ctx, self.params
+        reach = 2.0 * float(ctx.team.range_m[a]) + ctx.team.speed_mps * float(times[-1] - t)
+        xs, ps, ws = [], [], []
+        cleared = belief.cleared
+        seen = set()
+        for tr in belief.tracks() + belief.team_tracks():
+            if tr.label == exclude or tr.label in cleared or tr.label in seen:
+                continue
+            seen.add(tr.label)
+            if np.hypot(*(tr.position - pose)) <= reach and tr.trace <= p.lost_trace_m2 * 4:
+                xs.append(tr.x[:2][None] + (times - t)[:, None] * tr.x[2:][None])
+                ps.append(tr.P)
+                ws.append(1.0)
+        if p.third_party:
+            hyp = belief.hypotheses()
+            if len(hyp):
+                var = hyp.var_at(t)
+                near = np.hypot(*(hyp.mean - pose).T) <= reach
+                for i in np.flatnonzero(near):
+                    xs.append(np.repeat(hyp.mean[i][None], len(times), axis=0))
+                    s2 = ctx.scenario.targets.speed_mps**2
+                    ps.append(np.diag([var[i], var[i], s2, s2]))
+                    ws.append(float(hyp.weight[i]))
+        if not xs:
+            return None
+        return np.stack(xs, axis=1), ps, ws
+
+    # ------------------------------------------------------------------ search mode
+    def _search(self, a: int, view: TeamView, belief: BeliefView, cmds: Commands) -> None:
+        st = self.agents[a]
+        p = self.params
+        if st.assigned_goal is not None:
+            cell, path, t_rx = st.assigned_goal
+            st.assigned_goal = None
+            if cell != st.goal or view.path_done[a]:
+                st.goal, st.goal_t = cell, view.t
+                cmds.paths[a] = path
+            st.next_search_decision = view.t + p.fallback_after_s
+            return
+        if view.t + 1e-9 < st.next_search_decision and not view.path_done[a]:
+            return
+        st.next_search_decision = view.t + self.ctx.replan_period_s
+        if st.goal >= 0 and not view.path_done[a] and self._goal_valid(belief, st.goal, view.pose[a], st, view.t):
+            return
+        goals, _, _ = self._goals(belief, view.t, st.banned_until)
+        if goals.size == 0:
+            return
+        util, paths, _ = self._search_utilities(a, view, belief, goals, normalise=True)
+        if util is None:
+            return
+        best = int(np.argmax(util))
+        st.goal, st.goal_t = int(goals[best]), view.t
+        cmds.paths[a] = paths(best)
+        self.hq_plan[a] = self.ctx.geometry.cell_xy[st.goal]
+
+    def _goal_valid(self, belief: BeliefView, goal: int, pose: np.ndarray, st: _Agent, t: float) -> bool:
+        """A goal is still worth going to while it is a frontier and not yet reached."""
+        geo = self.ctx.geometry
+        near = np.hypot(*(geo.cell_xy[goal] - pose)) < geo.resolution_m
+        frontier = self._is_frontier(belief, np.array([goal]))[0]
+        if near and frontier:
+            st.banned_until[goal] = t + self.params.blacklist_s
+            return False
+        return bool(frontier) and not near
+
+    def _is_frontier(self, belief: BeliefView, cells: np.ndarray) -> np.ndarray:
+        nb = self.ctx.geometry.neighbours[cells]
+        need = np.unique(np.concatenate([cells, nb[nb >= 0]]))
+        pv = np.full(self.ctx.geometry.n_cells + 1, np.nan)
+        pv[need] = belief.search_at(need, np.full(need.size, belief.t))
+        known = pv[cells] < 0.5 - self.u
+        unknown = np.abs(pv[nb] - 0.5) <= self.u
+        return known & unknown.any(axis=1)
+
+    def _goals(
+        self, belief: BeliefView, t: float, banned: dict[int, float] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Goal cells: frontier-cluster goals of ``belief`` and, with TR, report hypotheses.
+
+        Returns the cells, a weight per goal (cluster size, or a hypothesis's trust weight) and
+        whether each goal is a hypothesis.
+        """
+        geo = self.ctx.geometry
+        mask = frontier_mask(belief.search(), geo.neighbours, self.u)
+        clusters = frontier_clusters(mask, geo)
+        goals = [c.goal for c in clusters]
+        weight = [float(c.size) for c in clusters]
+        is_hyp = [False] * len(goals)
+        if self.params.third_party:
+            hyp = belief.hypotheses()
+            if len(hyp):
+                cells = geo.nearest_index(hyp.mean)
+                goals += cells.tolist()
+                weight += hyp.weight.tolist()
+                is_hyp += [True] * len(cells)
+        keep = [i for i, g in enumerate(goals) if not banned or banned.get(g, -np.inf) <= t]
+        if not keep:
+            return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=bool)
+        g = np.array(goals, dtype=np.int64)[keep]
+        w = np.array(weight)[keep]
+        hy = np.array(is_hyp)[keep]
+        _, first = np.unique(g, return_index=True)
+        first.sort()
+        return g[first], w[first], hy[first]
+
+    def _search_utilities(
+        self, a: int, view: TeamView, belief: BeliefView, goals: np.ndarray, normalise: bool
+    ):
+        """Utility of each goal for agent ``a``: information per second along its path.
+
+        Returns (utility (G,), path(i) -> waypoints, raw (explore, exploit, travel)); goals the
+        road map cannot reach get −inf.
+        """
+        ctx, p = self.ctx, self.params
+        geo = ctx.geometry
+        pose = view.pose[a]
+        start = int(geo.nearest_index(pose))
+        limit = p.lookahead_s * ctx.team.speed_mps * 2.0
+        dist, pred = self.graph.distances(np.array([start]), limit, predecessors=True)
+        reach = np.isfinite(dist[goals])
+        if not reach.any():
+            dist, pred = self.graph.distances(np.array([start]), np.inf, predecessors=True)
+            reach = np.isfinite(dist[goals])
+            if not reach.any():
+                return None, None, None
+        pred = pred.astype(np.int64)
+        idx = np.flatnonzero(reach)
+        cells, times, ptr, travel, _ = path_samples(
+            pred, goals[idx], geo.cell_xy, p.sample_spacing_m, ctx.team.speed_mps, view.t,
+            p.lookahead_s, pose,
+        )
+        j_explore = self._explore(a, belief, cells, times, ptr)
+        j_exploit = np.zeros(idx.size)
+        if p.third_party or belief.team_tracks():
+            others = self._exploit_targets(a, belief, view.t, pose, exclude=None, times=times)
+            if others is not None:
+                oxy, op, ow = others
+                j_exploit = self._exploit(
+                    a, geo.cell_xy[cells], times, ptr, oxy, np.array(op), np.array(ow), view.t
+                )
+        per_s = 1.0 / (np.minimum(travel, p.lookahead_s) + p.time_offset_s)
+        e, x = j_explore * per_s, j_exploit * per_s
+        util = np.full(goals.size, -np.inf)
+        if normalise:
+            plans = self.agents[a].plans
+            spread = self._spread_goals(a, geo.cell_xy[goals[idx]], plans)
+            util[idx] = self._objective(p.w_search, e, x, spread)
+        else:
+            util[idx] = p.w_search * e + (1 - p.w_search) * x
+
+        def path(i: int) -> np.ndarray:
+            return self.graph.path(pose, pred, int(goals[i]))
+
+        return util, path, (e, x, travel)
+
+    # ------------------------------------------------------------------ utilities
+    def _explore(self, a: int, belief: BeliefView, cells, times, ptr) -> np.ndarray:
+        grid = belief._p.grid
+        row = belief.row
+        gains, self.epoch = explore_gains(
+            self.ctx.geometry.fp_ptr,
+            self.ctx.geometry.fp_cells,
+            self.cut[a],
+            np.asarray(cells, dtype=np.int64),
+            np.asarray(times, dtype=float),
+            np.asarray(ptr, dtype=np.int64),
+            grid.p_last[row],
+            grid.t_last[row],
+            grid.rate_per_s,
+            float(grid.freeze_t[row]),
+            float(self.ctx.team.miss_prob[a]),
+            float(self.ctx.team.false_positive_prob),
+            self.clamp[0],
+            self.clamp[1],
+            self.stamp,
+            self.epoch,
+        )
+        return gains
+
+    def _exploit(self, a, samp_xy, samp_time, ptr, tgt_xy, tgt_p, tgt_w, t0) -> np.ndarray:
+        m = self.ctx.map
+        return exploit_gains(
+            np.ascontiguousarray(samp_xy, dtype=float),
+            np.asarray(samp_time, dtype=float),
+            np.asarray(ptr, dtype=np.int64),
+            np.ascontiguousarray(tgt_xy, dtype=float),
+            np.ascontiguousarray(tgt_p, dtype=float),
+            np.asarray(tgt_w, dtype=float),
+            float(t0),
+            self.q,
+            float(self.ctx.team.range_m[a]),
+            float(self.ctx.team.miss_prob[a]),
+            float(self.ctx.team.noise_at_1m_m[a]),
+            self.loc_var,
+            self.grid,
+            m.origin_m[0],
+            m.origin_m[1],
+            m.resolution_m,
+            self.occlusion,
+        )
+
+    def _spread(self, a: int, cand: np.ndarray) -> np.ndarray:
+        """D(τ): smallest distance over the horizon to the other agents' planned positions."""
+        plans = self.agents[a].plans
+        others = np.delete(plans, a, axis=0)
+        if len(others) == 0:
+            return np.full(len(cand), np.inf)
+        d = np.hypot(*(cand[:, :, None, :] - others[None, None]).transpose(3, 0, 1, 2))
+        return d.min(axis=(1, 2))
+
+    def _spread_goals(self, a: int, goal_xy: np.ndarray, plans: np.ndarray) -> np.ndarray:
+        others = np.delete(plans, a, axis=0)
+        if len(others) == 0:
+            return np.full(len(goal_xy), np.inf)
+        return np.hypot(*(goal_xy[:, None] - others[None]).transpose(2, 0, 1)).min(axis=1)
+
+    def _objective(self, w: float, j_explore: np.ndarray, j_exploit: np.ndarray, spread: np.ndarray) -> np.ndarray:
+        """w Ĵ_explore + (1 − w) Ĵ_exploit with Ĵ = J / max J (0 when all are 0), −inf for
+        candidates that break the spread constraint at the strictest level some candidate meets."""
+
+        def norm(j: np.ndarray) -> np.ndarray:
+            top = float(j.max()) if j.size else 0.0
+            return j / top if top > 0 else np.zeros_like(j)
+
+        value = w * norm(j_explore) + (1 - w) * norm(j_exploit)
+        d = self.params.d_thre_m
+        for level in (d, d / 2, 0.0):
+            ok = spread >= level
+            if ok.any():
+                return np.where(ok, value, -np.inf)
+        return value
+
+    def _choose(self, w: float, j_explore, j_exploit, spread) -> int:
+        return int(np.argmax(self._objective(w, j_explore, j_exploit, spread)))
+
+    # ------------------------------------------------------------------ HQ
+    def _hq(self, view: TeamView) -> None:
+        """Track auction, then search auction (Alg. 1 and 3), over the lossy channel."""
+        ctx, p = self.ctx, self.params
+        chan = ctx.channel
+        hq = view.hq()
+        cleared = hq.cleared
+        perception = view.perception
+        # ---- track auction
+        tracks = [tr for tr in hq.tracks() if tr.label not in cleared]
+        tracks.sort(key=lambda tr: tr.trace)
+        bidders = {tr.label: sorted(perception.hq_seen_by.get(tr.label, ())) for tr in tracks}
+        by_label = {tr.label: tr for tr in tracks}
+        cache: dict[tuple[int, int], float | None] = {}
+
+        def track_bid(a: int, k: int) -> float | None:
+            if (a, k) not in cache:
+                if not (chan.deliver_one() and chan.deliver_one()):
+                    cache[(a, k)] = None
+                else:
+                    cache[(a, k)] = self._track_bid(a, view, by_label[k])
+            return cache[(a, k)]
+
+        current = {a: k for a, k in self.hq_track_assign.items() if k in by_label}
+        assign = assign_tracks(
+            [tr.label for tr in tracks], bidders, track_bid, current,
+            p.hysteresis, p.max_trackers, p.share_ratio,
+        )
+        self.hq_track_assign = assign
+        for a, k in assign.items():
+            self.hq_plan[a] = by_label[k].position
+            if chan.deliver_one():
+                self.agents[a].assigned_target = (k, view.t)
+        # ---- search auction among the others (HQ knows who reported tracking)
+        busy = set(assign)
+        for k, who in perception.hq_seen_by.items():
+            if k not in cleared:
+                busy |= who
+        free = [a for a in range(view.n_agents) if a not in busy]
+        if not free:
+            return
+        goals, weight, is_hyp = self._goals(hq, view.t)
+        if goals.size == 0:
+            return
+        team_util = self._team_utility(hq, goals, weight, is_hyp, view.t)
+        order = np.argsort(-team_util, kind="stable")[: p.max_goals]
+        goals = goals[order]
+        utils: dict[int, tuple] = {}
+
+        def search_bid(a: int, g: int) -> float | None:
+            if a not in utils:
+                if not (chan.deliver_one() and chan.deliver_one()):
+                    utils[a] = (None, None)
+                else:
+                    util, path, _ = self._search_utilities(a, view, view.belief(a), goals, normalise=False)
+                    utils[a] = (util, path)
+            util, _ = utils[a]
+            if util is None:
+                return None
+            i = int(np.flatnonzero(goals == g)[0])
+            return float(util[i]) if np.isfinite(util[i]) else None
+
+        current_goal = {a: self.agents[a].goal for a in free if self.agents[a].goal >= 0}
+        won = assign_frontiers(
+            goals.tolist(), ctx.geometry.cell_xy[goals], free, search_bid, current_goal,
+            p.hysteresis, p.d_thre_m,
+        )
+        self.hq_search_assign = won
+        for a, g in won.items():
+            self.hq_plan[a] = ctx.geometry.cell_xy[g]
+            if chan.deliver_one():
+                util, path = utils[a]
+                i = int(np.flatnonzero(goals == g)[0])
+                self.agents[a].assigned_goal = (g, path(i), view.t)
+
+    def _team_utility(
+        self, hq: BeliefView, goals: np.ndarray, weight: np.ndarray, is_hyp: np.ndarray, t: float
+    ) -> np.ndarray:
+        """Priority of each goal for the team: the expected information seen from the goal
+        (with the median agent's range), plus, for a report hypothesis, its trust weight times
+        the best such information (a trusted report ranks with the best frontier)."""
+        n = goals.size
+        a_med = int(np.argsort(self.ctx.team.range_m)[len(self.ctx.team.range_m) // 2])
+        gain = self._explore(a_med, hq, goals, np.full(n, t), np.arange(n + 1))
+        top = float(gain.max()) if gain.size else 1.0
+        return gain + np.where(is_hyp, weight * top, 0.0)
+
+    def _track_bid(self, a: int, view: TeamView, target: Track) -> float | None:
+        """Agent ``a``'s bid for tracking ``target``: the best expected entropy reduction of it
+        over the horizon among its track candidates."""
+        belief = view.belief(a)
+        own = {tr.label: tr for tr in belief.tracks()}
+        tr = own.get(target.label, target)
+        pose = view.pose[a]
+        fut = self._predicted(a, tr)
+        cand, _ = self._track_candidates(pose, fut[-1])
+        k, h = cand.shape[0], cand.shape[1]
+        times = view.t + self.steps
+        gains = self._exploit(
+            a, cand.reshape(-1, 2), np.tile(times, k), np.arange(0, k * h + 1, h),
+            np.repeat(fut[None], k, axis=0).reshape(k * h, 1, 2), tr.P[None], np.ones(1), view.t,
+        )
+        return float(gains.max())
+
+
+@register
+class OursNoThirdParty(OursMethod):
+    """Ablation: no third-party reports in the decisions (the paper's "TV, LSTM")."""
+
+    name = "ours-no-tr"
+
+    class Params(OursParams):
+        third_party: bool = False
+
+
+@register
+class OursNoTimeVarying(OursMethod):
+    """Ablation: the search belief never relaxes (the paper's "TR, LSTM")."""
+
+    name = "ours-no-tv"
+    time_varying = False
+
+
+@register
+class OursLSTMOnly(OursMethod):
+    """Ablation: neither reports nor time-varying belief (the paper's "LSTM")."""
+
+    name = "ours-lstm-only"
+    time_varying = False
+
+    class Params(OursParams):
+        third_party: bool = False
+
+
+@register
+class OursNoLSTM(OursMethod):
+    """Ablation: constant-velocity prediction instead of the LSTM (the paper's "TR, TV")."""
+
+    name = "ours-no-lstm"
+
+    class Params(OursParams):
+        predictor: str = "cv"
