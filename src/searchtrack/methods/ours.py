@@ -53,6 +53,8 @@ from searchtrack.world.planner import cell_graph_for
 
 #: Steps of the predictor's input history.
 HISTORY_STEPS = 10
+#: Plan label of an agent that tracks nothing.
+NO_TARGET = -(10**9)
 
 
 class OursParams(MethodParams):
@@ -75,8 +77,10 @@ class OursParams(MethodParams):
     share_ratio: float = Field(0.8, ge=0.0, le=1.0)
     hysteresis: float = Field(0.2, ge=0.0)  # margin against assignment oscillation
     fallback_after_s: float = Field(2.5, gt=0.0)  # act alone when HQ is silent this long [s]
+    reauction_s: float = Field(5.0, gt=0.0)  # all search goals are re-auctioned this often [s]
     lost_trace_m2: float = Field(300.0, gt=0.0)  # a track this uncertain is searched for again
     blacklist_s: float = Field(30.0, ge=0.0)  # skip a reached goal that stayed a frontier [s]
+    standoff_m: float = Field(1.0, ge=0.0)  # pursuit stops this short of the target [m]
 
 
 @dataclass
@@ -90,10 +94,12 @@ class _Agent:
     assigned_target: tuple[int, float] | None = None  # (label, time received) from HQ
     assigned_goal: tuple[int, np.ndarray, float] | None = None  # (cell, path, time received)
     velocity: np.ndarray | None = None  # track-mode command held between decisions
+    pursue: tuple[float, np.ndarray] | None = None  # (decision time, predicted positions)
     next_track_decision: float = 0.0
     next_search_decision: float = 0.0
     history: dict[int, deque] = field(default_factory=dict)  # label -> recent positions
     plans: np.ndarray | None = None  # other agents' planned positions, as last heard from HQ
+    plan_labels: np.ndarray | None = None  # the target each agent tracks (NO_TARGET if none)
     banned_until: dict[int, float] = field(default_factory=dict)
 
 
@@ -118,6 +124,7 @@ class OursMethod(Method):
         self.u = ctx.scenario.belief.unknown_threshold
         self.clamp = ctx.scenario.belief.clamp
         self.q = ctx.scenario.tracking.process_noise
+        self.clear_trace = ctx.scenario.tracking.clear_trace_m2
         self.loc_var = ctx.team.localization_sigma_m**2
         owner = np.repeat(np.arange(geo.n_cells), np.diff(geo.fp_ptr))
         self.cut = np.stack(
@@ -131,10 +138,13 @@ class OursMethod(Method):
         self.grid = ctx.map.occupied
         self.occlusion = ctx.scenario.sensor.occlusion and bool(ctx.map.occupied.any())
         self.hq_plan = ctx.start.copy()  # HQ's view of where each agent is headed
+        self.hq_plan_label = np.full(n, NO_TARGET, dtype=np.int64)  # ... and what it tracks
         self.hq_track_assign: dict[int, int] = {}
         self.hq_search_assign: dict[int, int] = {}
+        self.next_full_auction = 0.0
         for a in self.agents:
             a.plans = ctx.start.copy()
+            a.plan_labels = self.hq_plan_label.copy()
         # Velocity samples (unit directions x speeds), fixed for the mission.
         ang = np.arange(p.headings) * (2 * np.pi / p.headings)
         dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
@@ -151,6 +161,7 @@ class OursMethod(Method):
             st = self.agents[a]
             if view.synced[a]:
                 st.plans = self.hq_plan.copy()
+                st.plan_labels = self.hq_plan_label.copy()
             belief = view.belief(a)
             target = self._pick_target(a, view, belief)
             if target is not None:
@@ -162,7 +173,7 @@ class OursMethod(Method):
                 if st.mode == "track":
                     st.next_search_decision = view.t
                     st.goal = -1
-                st.mode, st.target, st.velocity = "search", None, None
+                st.mode, st.target, st.velocity, st.pursue = "search", None, None, None
                 self._search(a, view, belief, cmds)
         return cmds
 
@@ -225,10 +236,16 @@ class OursMethod(Method):
         extra = fut[-1] + (fut[-1] - fut[-2]) * np.arange(1, h - len(fut) + 1)[:, None]
         return np.vstack([fut, extra])
 
-    def _track_candidates(self, pose: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, list]:
-        """Candidate trajectories (K, H, 2) and, per candidate, the command that produces it."""
-        ctx = self.ctx
-        h = self.params.horizon_steps
+    def _track_candidates(self, pose: np.ndarray, fut: np.ndarray) -> tuple[np.ndarray, list]:
+        """Candidate trajectories (K, H, 2) and, per candidate, the command that produces it.
+
+        Velocity samples (kept if collision-free), standing still, and the path-following
+        candidate toward the predicted target: straight pursuit of the predicted positions
+        (stopping ``standoff_m`` short) when the way is clear, else the road map round the
+        obstacles to the predicted end position.
+        """
+        ctx, p = self.ctx, self.params
+        h = p.horizon_steps
         steps = self.steps
         traj = pose[None, None, :] + self.velocities[:, None, :] * steps[None, :, None]
         free = ctx.planner.is_free(traj.reshape(-1, 2)).reshape(traj.shape[:2]).all(axis=1)
@@ -236,9 +253,14 @@ class OursMethod(Method):
         cmds: list = [("v", self.velocities[i]) for i in np.flatnonzero(free)]
         cands.append(np.repeat(pose[None], h, axis=0))
         cmds.append(("v", np.zeros(2)))
-        gap = float(np.hypot(*(goal - pose)))
-        if gap > 0.5:
-            path = ctx.planner.shortest_path(pose, goal, limit_m=3.0 * gap + 10.0)
+        pursuit = self._pursuit(pose, fut)
+        if ctx.planner.is_free(pursuit).all() and ctx.planner.segment_free(pose[None], pursuit[-1:])[0]:
+            cands.append(pursuit)
+            cmds.append(("pursue", fut))
+        else:
+            goal = fut[-1]
+            gap = float(np.hypot(*(goal - pose)))
+            path = self._road_path(pose, goal, 3.0 * gap + 10.0) if gap > 0.5 else np.empty((0, 2))
             if len(path) >= 2:
                 seg = np.hypot(*np.diff(path, axis=0).T)
                 s = np.concatenate([[0.0], np.cumsum(seg)])
@@ -248,27 +270,66 @@ class OursMethod(Method):
                 cmds.append(("p", path))
         return np.array(cands), cmds
 
+    def _pursuit(self, pose: np.ndarray, fut: np.ndarray) -> np.ndarray:
+        """Positions (H, 2) of an agent heading each step for the target's predicted position
+        at full speed, stopping ``standoff_m`` short of it."""
+        step = self.ctx.team.speed_mps * self.ctx.dt_s
+        out = np.empty_like(fut)
+        pos = pose.astype(float).copy()
+        for i, goal in enumerate(fut):
+            d = goal - pos
+            gap = float(np.hypot(d[0], d[1]))
+            move = min(step, max(gap - self.params.standoff_m, 0.0))
+            if gap > 1e-9:
+                pos = pos + d * (move / gap)
+            out[i] = pos
+        return out
+
+    def _pursuit_velocity(self, pose: np.ndarray, fut: np.ndarray, i: int) -> np.ndarray:
+        """Velocity toward the predicted position ``fut[i]``, slowing to stop ``standoff_m`` short."""
+        d = fut[i] - pose
+        gap = float(np.hypot(d[0], d[1]))
+        if gap <= self.params.standoff_m + 1e-9:
+            return np.zeros(2)
+        speed = min(self.ctx.team.speed_mps, (gap - self.params.standoff_m) / self.ctx.dt_s)
+        return d / gap * speed
+
+    def _road_path(self, start: np.ndarray, goal: np.ndarray, limit_m: float) -> np.ndarray:
+        """Road-map path from ``start`` to the cell of ``goal`` (empty if out of reach)."""
+        geo = self.ctx.geometry
+        src, dst = int(geo.nearest_index(start)), int(geo.nearest_index(goal))
+        dist, pred = self.graph.distances(np.array([src]), limit_m, predecessors=True)
+        if not np.isfinite(dist[dst]):
+            return np.empty((0, 2))
+        return self.graph.path(start, pred, dst)
+
     def _track(self, a: int, view: TeamView, belief: BeliefView, target: Track, cmds: Commands) -> None:
         st = self.agents[a]
         if view.t + 1e-9 < st.next_track_decision:
             if st.velocity is not None:
                 cmds.velocities[a] = st.velocity
+            elif st.pursue is not None:
+                t0, fut = st.pursue
+                i = min(round((view.t - t0) / self.ctx.dt_s), len(fut) - 1)
+                cmds.velocities[a] = self._pursuit_velocity(view.pose[a], fut, i)
             return
         ctx, p = self.ctx, self.params
         st.next_track_decision = view.t + p.track_replan_s
         pose = view.pose[a]
         fut = self._predicted(a, target)
-        cand, how = self._track_candidates(pose, fut[-1])
+        cand, how = self._track_candidates(pose, fut)
         k, h = cand.shape[0], cand.shape[1]
         times = view.t + self.steps
         # J_exploit: the target and other known tracks/hypotheses nearby.
-        tgt_xy, tgt_p, tgt_w = [np.repeat(fut[None], k, axis=0).reshape(k * h, 1, 2)], [target.P], [1.0]
+        tgt_xy = [np.repeat(fut[None], k, axis=0).reshape(k * h, 1, 2)]
+        tgt_p, tgt_w, tgt_c = [target.P], [1.0], [self.clear_trace]
         others = self._exploit_targets(a, belief, view.t, pose, exclude=target.label, times=times)
         if others is not None:
-            oxy, op, ow = others
+            oxy, op, ow, oc = others
             tgt_xy.append(np.tile(oxy, (k, 1, 1)))
             tgt_p += list(op)
             tgt_w += list(ow)
+            tgt_c += list(oc)
         j_exploit = self._exploit(
             a,
             cand.reshape(-1, 2),
@@ -278,6 +339,7 @@ class OursMethod(Method):
             np.array(tgt_p),
             np.array(tgt_w),
             view.t,
+            np.array(tgt_c),
         )
         # J_explore at three points along each candidate.
         pick = np.unique(np.linspace(h // 3, h, 3).astype(int) - 1)
@@ -285,12 +347,17 @@ class OursMethod(Method):
         j_explore = self._explore(
             a, belief, cells, np.tile(times[pick], k), np.arange(0, k * pick.size + 1, pick.size)
         )
-        spread = self._spread(a, cand)
+        spread = self._spread(a, cand, target.label)
         best = self._choose(p.w_track, j_explore, j_exploit, spread)
         kind, value = how[best]
+        st.pursue = None
         if kind == "v":
             st.velocity = value
             cmds.velocities[a] = value
+        elif kind == "pursue":
+            st.velocity = None
+            st.pursue = (view.t, value)
+            cmds.velocities[a] = self._pursuit_velocity(pose, value, 0)
         else:
             st.velocity = None
             cmds.paths[a] = value
@@ -298,11 +365,12 @@ class OursMethod(Method):
 
     def _exploit_targets(
         self, a: int, belief: BeliefView, t: float, pose: np.ndarray, exclude: int | None, times: np.ndarray
-    ) -> tuple[np.ndarray, list, list] | None:
-        """Other tracks and hypotheses within reach, as constant-velocity predictions at ``times``."""
+    ) -> tuple[np.ndarray, list, list, list] | None:
+        """Other tracks and hypotheses within reach, as constant-velocity predictions at
+        ``times``: positions (len(times), T, 2), covariances, weights and clear thresholds."""
         ctx, p = self.ctx, self.params
         reach = 2.0 * float(ctx.team.range_m[a]) + ctx.team.speed_mps * float(times[-1] - t)
-        xs, ps, ws = [], [], []
+        xs, ps, ws, cs = [], [], [], []
         cleared = belief.cleared
         seen = set()
         for tr in belief.tracks() + belief.team_tracks():
@@ -313,6 +381,7 @@ class OursMethod(Method):
                 xs.append(tr.x[:2][None] + (times - t)[:, None] * tr.x[2:][None])
                 ps.append(tr.P)
                 ws.append(1.0)
+                cs.append(self.clear_trace)
         if p.third_party:
             hyp = belief.hypotheses()
             if len(hyp):
@@ -323,9 +392,10 @@ class OursMethod(Method):
                     s2 = ctx.scenario.targets.speed_mps**2
                     ps.append(np.diag([var[i], var[i], s2, s2]))
                     ws.append(float(hyp.weight[i]))
+                    cs.append(0.0)  # a report is never cleared
         if not xs:
             return None
-        return np.stack(xs, axis=1), ps, ws
+        return np.stack(xs, axis=1), ps, ws, cs
 
     # ------------------------------------------------------------------ search mode
     def _search(self, a: int, view: TeamView, belief: BeliefView, cmds: Commands) -> None:
@@ -417,7 +487,7 @@ class OursMethod(Method):
         geo = ctx.geometry
         pose = view.pose[a]
         start = int(geo.nearest_index(pose))
-        limit = p.lookahead_s * ctx.team.speed_mps * 2.0
+        limit = p.lookahead_s * ctx.team.speed_mps * 1.25
         dist, pred = self.graph.distances(np.array([start]), limit, predecessors=True)
         reach = np.isfinite(dist[goals])
         if not reach.any():
@@ -436,9 +506,10 @@ class OursMethod(Method):
         if p.third_party or belief.team_tracks():
             others = self._exploit_targets(a, belief, view.t, pose, exclude=None, times=times)
             if others is not None:
-                oxy, op, ow = others
+                oxy, op, ow, oc = others
                 j_exploit = self._exploit(
-                    a, geo.cell_xy[cells], times, ptr, oxy, np.array(op), np.array(ow), view.t
+                    a, geo.cell_xy[cells], times, ptr, oxy, np.array(op), np.array(ow), view.t,
+                    np.array(oc),
                 )
         per_s = 1.0 / (np.minimum(travel, p.lookahead_s) + p.time_offset_s)
         e, x = j_explore * per_s, j_exploit * per_s
@@ -479,7 +550,7 @@ class OursMethod(Method):
         )
         return gains
 
-    def _exploit(self, a, samp_xy, samp_time, ptr, tgt_xy, tgt_p, tgt_w, t0) -> np.ndarray:
+    def _exploit(self, a, samp_xy, samp_time, ptr, tgt_xy, tgt_p, tgt_w, t0, tgt_clear) -> np.ndarray:
         m = self.ctx.map
         return exploit_gains(
             np.ascontiguousarray(samp_xy, dtype=float),
@@ -499,12 +570,15 @@ class OursMethod(Method):
             m.origin_m[1],
             m.resolution_m,
             self.occlusion,
+            np.asarray(tgt_clear, dtype=float),
         )
 
-    def _spread(self, a: int, cand: np.ndarray) -> np.ndarray:
-        """D(τ): smallest distance over the horizon to the other agents' planned positions."""
-        plans = self.agents[a].plans
-        others = np.delete(plans, a, axis=0)
+    def _spread(self, a: int, cand: np.ndarray, label: int) -> np.ndarray:
+        """D(τ): smallest distance over the horizon to the other agents' planned positions
+        (agents tracking the same target are left out: they are meant to close in on it)."""
+        st = self.agents[a]
+        mask = (np.arange(len(st.plans)) != a) & (st.plan_labels != label)
+        others = st.plans[mask]
         if len(others) == 0:
             return np.full(len(cand), np.inf)
         d = np.hypot(*(cand[:, :, None, :] - others[None, None]).transpose(3, 0, 1, 2))
@@ -564,8 +638,10 @@ class OursMethod(Method):
             p.hysteresis, p.max_trackers, p.share_ratio,
         )
         self.hq_track_assign = assign
+        self.hq_plan_label[:] = NO_TARGET
         for a, k in assign.items():
             self.hq_plan[a] = by_label[k].position
+            self.hq_plan_label[a] = k
             if chan.deliver_one():
                 self.agents[a].assigned_target = (k, view.t)
         # ---- search auction among the others (HQ knows who reported tracking)
@@ -573,10 +649,29 @@ class OursMethod(Method):
         for k, who in perception.hq_seen_by.items():
             if k not in cleared:
                 busy |= who
-        free = [a for a in range(view.n_agents) if a not in busy]
+        searching = [a for a in range(view.n_agents) if a not in busy]
+        # Agents still on the way to a goal that is still a frontier keep it; every
+        # ``reauction_s`` all goals go up for auction again.
+        keep: dict[int, int] = {}
+        if view.t < self.next_full_auction:
+            for a in searching:
+                g = self.hq_search_assign.get(a, -1)
+                if g >= 0 and self._is_frontier(hq, np.array([g]))[0]:
+                    far = np.hypot(*(ctx.geometry.cell_xy[g] - view.pose[a])) > ctx.geometry.resolution_m
+                    if far:
+                        keep[a] = g
+        else:
+            self.next_full_auction = view.t + p.reauction_s
+        free = [a for a in searching if a not in keep]
+        self.hq_search_assign = dict(keep)
         if not free:
             return
         goals, weight, is_hyp = self._goals(hq, view.t)
+        if keep:
+            taken = ctx.geometry.cell_xy[list(keep.values())]
+            far = np.hypot(*(ctx.geometry.cell_xy[goals][:, None] - taken[None]).transpose(2, 0, 1))
+            ok = far.min(axis=1) >= p.d_thre_m
+            goals, weight, is_hyp = goals[ok], weight[ok], is_hyp[ok]
         if goals.size == 0:
             return
         team_util = self._team_utility(hq, goals, weight, is_hyp, view.t)
@@ -602,7 +697,7 @@ class OursMethod(Method):
             goals.tolist(), ctx.geometry.cell_xy[goals], free, search_bid, current_goal,
             p.hysteresis, p.d_thre_m,
         )
-        self.hq_search_assign = won
+        self.hq_search_assign.update(won)
         for a, g in won.items():
             self.hq_plan[a] = ctx.geometry.cell_xy[g]
             if chan.deliver_one():
@@ -630,12 +725,13 @@ class OursMethod(Method):
         tr = own.get(target.label, target)
         pose = view.pose[a]
         fut = self._predicted(a, tr)
-        cand, _ = self._track_candidates(pose, fut[-1])
+        cand, _ = self._track_candidates(pose, fut)
         k, h = cand.shape[0], cand.shape[1]
         times = view.t + self.steps
         gains = self._exploit(
             a, cand.reshape(-1, 2), np.tile(times, k), np.arange(0, k * h + 1, h),
             np.repeat(fut[None], k, axis=0).reshape(k * h, 1, 2), tr.P[None], np.ones(1), view.t,
+            np.array([self.clear_trace]),
         )
         return float(gains.max())
 

@@ -250,12 +250,17 @@ def exploit_gains(
     oy: float,
     res: float,
     occlusion: bool,
+    tgt_clear: np.ndarray,
 ) -> np.ndarray:
     """J_exploit of K candidates given as samples (position, time) grouped by ``cand_ptr``.
 
     ``tgt_xy`` (M, T, 2) holds each target's predicted position at each sample's time,
     ``tgt_p0`` (T, 4, 4) the targets' covariances at ``t0``, ``tgt_weight`` (T,) their weights
-    (1 for tracks, the trust weight for report hypotheses).
+    (1 for tracks, the trust weight for report hypotheses), ``tgt_clear`` (T,) the clear
+    threshold on tr(Σ_pos) [m²] (0 for hypotheses, which only a detection can turn into a
+    track). A track that would reach its threshold along the candidate is worth the whole
+    reduction to that level, more the earlier it gets there (the rest of the samples are free
+    for other work): ``(H_nominal − H_clear) · (1 + remaining / samples)``.
     """
     k_count = cand_ptr.size - 1
     n_t = tgt_p0.shape[0]
@@ -270,6 +275,8 @@ def exploit_gains(
             pn[:, :] = tgt_p0[tt]
             t_prev = t0
             seen = False
+            cleared_at = -1
+            n_s = cand_ptr[k + 1] - cand_ptr[k]
             for s in range(cand_ptr[k], cand_ptr[k + 1]):
                 dt = samp_time[s] - t_prev
                 if dt > 0:
@@ -286,7 +293,17 @@ def exploit_gains(
                 sd = noise_at_1m * max(d, 0.5)
                 _update(p, (sd * sd + loc_var) / det_prob)
                 seen = True
-            if seen:
+                if cleared_at < 0 and p[0, 0] + p[1, 1] <= tgt_clear[tt]:
+                    cleared_at = s - cand_ptr[k]
+            if cleared_at >= 0:
+                # Propagate the nominal covariance to the end, for a like-for-like comparison.
+                dt = samp_time[cand_ptr[k + 1] - 1] - t_prev
+                if dt > 0:
+                    _predict(pn, dt, q)
+                h_clear = math.log(0.5 * tgt_clear[tt])  # ½ log det of (clear/2) I
+                bonus = 1.0 + (n_s - 1 - cleared_at) / max(n_s, 1)
+                total += tgt_weight[tt] * max(_half_logdet_pos(pn) - h_clear, 0.0) * bonus
+            elif seen:
                 total += tgt_weight[tt] * (_half_logdet_pos(pn) - _half_logdet_pos(p))
         out[k] = total
     return out
