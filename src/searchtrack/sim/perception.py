@@ -116,6 +116,7 @@ class TeamPerception:
         self._next_fp_label = -1
         self.in_view = np.zeros((self.n, geometry.n_cells), dtype=bool)
         self.last_sync = np.full(self.n, -np.inf)  # when each agent last heard from HQ
+        self._freeze_seen = -1
         self._received_avg: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._received_tracks: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
         self._ev_miss = np.zeros((self.n, geometry.n_cells), dtype=np.int32)
@@ -255,7 +256,7 @@ class TeamPerception:
     def _drop_diffuse(self) -> None:
         """Forget tracks so uncertain (tr Σ_pos > MAX_TRACK_TRACE_M2) that they say nothing."""
         for bank in (self.tracks, self.team_tracks):
-            if bank.n_slots:
+            if bank.n_slots and bank.alive.any():
                 tr = bank.trace_pos()
                 rows, slots = np.nonzero(np.isfinite(tr) & (tr > MAX_TRACK_TRACE_M2))
                 if rows.size:
@@ -287,6 +288,10 @@ class TeamPerception:
     def _check_freeze(self, t: float) -> None:
         if self.n_targets is None:
             return
+        size = sum(len(x) for x in self.detected) + sum(len(x) for x in self.cleared)
+        if size == self._freeze_seen:
+            return  # nothing new was detected or cleared
+        self._freeze_seen = size
         for row in range(self.n + 1):
             known = {k for k in self.detected[row] | self.cleared[row] if k >= 0}
             if len(known) >= self.n_targets:

@@ -188,6 +188,8 @@ class BeliefGeometry:
         self.cell_index.ravel()[self.cell_flat] = np.arange(self.n_cells)
         _, near = ndimage.distance_transform_edt(self.cell_index < 0, return_indices=True)
         self._nearest_cell = self.cell_index[near[0], near[1]]
+        self._nearest_flat = self._nearest_cell.ravel()
+        self._index_flat = self.cell_index.ravel()
         # Share of each belief cell that is free (for plots and for weighting, if wanted).
         counts = np.bincount(bflat, minlength=rows * cols)
         per_cell = (resolution_m / res_map) ** 2
@@ -215,15 +217,26 @@ class BeliefGeometry:
             axis=-1,
         )
 
+    def _flat_of(self, xy: np.ndarray) -> np.ndarray:
+        """Flat belief-grid index (row * cols + col) of points, clipped onto the grid."""
+        xy = np.asarray(xy, dtype=float)
+        x0, y0 = self.map.origin_m
+        inv = 1.0 / self.resolution_m
+        rows, cols = self.shape
+        # Truncation equals floor for x >= 0; points further left are clipped anyway.
+        col = ((xy[..., 0] - x0) * inv).astype(np.int64)
+        row = ((xy[..., 1] - y0) * inv).astype(np.int64)
+        col = np.minimum(np.maximum(col, 0), cols - 1)
+        row = np.minimum(np.maximum(row, 0), rows - 1)
+        return row * cols + col
+
     def index_at(self, xy: np.ndarray) -> np.ndarray:
         """Belief index of each world point (..., 2); -1 where the belief cell has no free space."""
-        cells = self._cell_of(np.asarray(xy, dtype=float))
-        return self.cell_index[cells[..., 0], cells[..., 1]]
+        return self._index_flat[self._flat_of(xy)]
 
     def nearest_index(self, xy: np.ndarray) -> np.ndarray:
         """Belief index of each point, falling back to the nearest cell with free space."""
-        cells = self._cell_of(np.asarray(xy, dtype=float))
-        return self._nearest_cell[cells[..., 0], cells[..., 1]]
+        return self._nearest_flat[self._flat_of(xy)]
 
     def _neighbours(self) -> np.ndarray:
         rows, cols = self.shape
