@@ -1,0 +1,423 @@
+"""The proposed method (``ours``) and its ablations at mission level (SPEC 8–10).
+
+Missions use ``ours-no-lstm`` (constant-velocity predictor) so that they run without the shipped
+LSTM weights; ``ours`` itself is exercised too when :func:`load_predictor` can load them.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from searchtrack import Scenario, run_mission
+from searchtrack.methods import make_method, method_names
+from searchtrack.methods.base import TeamView
+from searchtrack.methods.ours import OursMethod, OursNoLSTM, OursParams
+from searchtrack.sensing.reporters import Report, Reporters
+from searchtrack.sim.engine import Mission
+from searchtrack.targets.motion import TargetMotion
+
+NAMES = ["ours", "ours-no-tr", "ours-no-tv", "ours-lstm-only", "ours-no-lstm"]
+#: What each ablation changes: parameter overrides and the class's ``time_varying``.
+ABLATIONS = {
+    "ours": ({}, None),
+    "ours-no-tr": ({"third_party": False}, None),
+    "ours-no-tv": ({}, False),
+    "ours-lstm-only": ({"third_party": False}, False),
+    "ours-no-lstm": ({"predictor": "cv"}, None),
+}
+
+
+def lstm_available() -> bool:
+    from searchtrack.prediction import load_predictor
+
+    try:
+        load_predictor("lstm")
+    except Exception:  # weights not shipped yet
+        return False
+    return True
+
+
+def open_scenario(**changes):
+    base = {
+        "map": {"env": "open"},
+        "agents": {"count": 2},
+        "targets": {"count": 2},
+        "cap_s": 300.0,
+        "method": {"name": "ours-no-lstm"},
+    }
+    return Scenario.build(base).replace(**changes) if changes else Scenario.build(base)
+
+
+# ---------------------------------------------------------------------------- registry
+
+
+def test_all_five_names_are_registered_as_ours():
+    names = method_names()
+    for name in NAMES:
+        assert name in names
+        m = make_method(name)
+        assert isinstance(m, OursMethod)
+        assert m.name == name
+        assert isinstance(m.params, OursParams)
+        assert type(m).sharing is True
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_ablations_differ_in_exactly_the_documented_mechanism(name):
+    overrides, time_varying = ABLATIONS[name]
+    ref = OursParams().model_dump()
+    assert ref["third_party"] is True and ref["predictor"] == "lstm"
+    got = make_method(name).params.model_dump()
+    assert {k for k in ref if got[k] != ref[k]} == set(overrides)
+    for k, v in overrides.items():
+        assert got[k] == v
+    assert type(make_method(name)).time_varying is time_varying
+
+
+def test_defaults_are_the_papers():
+    p = OursParams()
+    assert p.w_search == 0.3
+    assert p.w_track == 0.2
+    assert p.d_thre_m == 3.5
+    assert p.horizon_steps == 15
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_time_varying_ablations_freeze_the_perception_grid(name):
+    _, time_varying = ABLATIONS[name]
+    mission = Mission(open_scenario(method={"name": name}))
+    rate = mission.perception.grid.rate_per_s
+    if time_varying is False:
+        assert rate == 0.0
+    else:
+        assert rate == pytest.approx(1.0 / 90.0)
+    # A method that leaves it to the scenario follows the scenario's switch.
+    static = Mission(open_scenario(method={"name": name}, belief={"time_varying": False}))
+    assert static.perception.grid.rate_per_s == 0.0
+
+
+def test_parameters_are_validated():
+    m = make_method("ours-no-lstm", {"third_party": False, "d_thre_m": 2.0})
+    assert m.params.predictor == "cv" and m.params.third_party is False and m.params.d_thre_m == 2.0
+    with pytest.raises(Exception, match="no_such_key"):
+        make_method("ours", {"no_such_key": 1})
+
+
+# ---------------------------------------------------------------------------- the objective
+
+
+def test_spread_constraint_rules_out_close_candidates_when_some_are_far():
+    m = make_method("ours-no-lstm")
+    je = np.array([1.0, 2.0, 4.0, 3.0])
+    jx = np.zeros(4)
+    spread = np.array([5.0, 1.0, 2.0, 4.0])  # D(τ) [m]; D_thre = 3.5
+    v = m._objective(0.3, je, jx, spread)
+    assert np.isneginf(v[[1, 2]]).all()
+    np.testing.assert_allclose(v[[0, 3]], 0.3 * je[[0, 3]] / 4.0)
+    assert int(np.argmax(v)) == 3  # the best of the spread-out ones, not the best overall (2)
+
+
+def test_spread_constraint_relaxes_when_no_candidate_meets_it():
+    m = make_method("ours-no-lstm")
+    je = np.array([1.0, 2.0, 4.0, 3.0])
+    jx = np.array([0.0, 1.0, 0.0, 2.0])
+    value = 0.3 * je / 4.0 + 0.7 * jx / 2.0
+    # None at 3.5 m: the relaxed level keeps those that are farthest apart, never all −inf.
+    v = m._objective(0.3, je, jx, np.array([1.0, 2.0, 0.5, 3.0]))
+    assert np.isfinite(v).any()
+    assert np.isneginf(v[[0, 2]]).all()
+    np.testing.assert_allclose(v[[1, 3]], value[[1, 3]])
+    # All crowded: no constraint left, the plain objective decides.
+    v = m._objective(0.3, je, jx, np.array([0.1, 0.2, 1.0, 0.0]))
+    assert np.isfinite(v).all()
+    np.testing.assert_allclose(v, value)
+    # Alone (D = ∞): unconstrained.
+    v = m._objective(0.3, je, jx, np.full(4, np.inf))
+    np.testing.assert_allclose(v, value)
+
+
+def test_objective_normalises_and_handles_all_zero_terms():
+    m = make_method("ours-no-lstm")
+    far = np.full(3, 10.0)
+    v = m._objective(0.2, np.zeros(3), np.array([1.0, 4.0, 2.0]), far)
+    np.testing.assert_allclose(v, 0.8 * np.array([0.25, 1.0, 0.5]))
+    v = m._objective(0.2, np.zeros(3), np.zeros(3), far)
+    np.testing.assert_array_equal(v, np.zeros(3))
+    # Scaling one term does not change the choice (Ĵ = J / max J).
+    je, jx = np.array([3.0, 1.0, 2.0]), np.array([0.5, 2.0, 1.0])
+    a = m._objective(0.3, je, jx, far)
+    b = m._objective(0.3, 1000 * je, 0.001 * jx, far)
+    np.testing.assert_allclose(a, b)
+
+
+# ---------------------------------------------------------------------------- missions
+
+
+def test_cut_off_agents_still_search_and_clear_on_their_own():
+    results = [run_mission(open_scenario(comm={"loss_prob": 1.0}), seed=s) for s in (0, 3, 4)]
+    for r in results:
+        m = r.metrics
+        assert m["messages_sent"] > 0
+        assert m["messages_lost"] == m["messages_sent"]
+        # Every agent moved, on its own belief: nobody waits for an HQ that never answers.
+        per_agent = np.hypot(*np.diff(r.agent_xy, axis=0).transpose(2, 0, 1)).sum(axis=0)
+        assert per_agent.min() > 20.0
+    assert max(r.metrics["tracked_ratio"] for r in results) > 0
+    assert sum(r.metrics["completed"] for r in results) >= 1
+
+
+def test_missions_complete_with_heavy_message_loss():
+    sc = open_scenario(agents={"count": 4}, targets={"count": 3}, comm={"loss_prob": 0.8})
+    results = [run_mission(sc, seed=s) for s in (1, 3, 0)]
+    for r in results:
+        assert r.metrics["messages_lost"] > 0.6 * r.metrics["messages_sent"]
+        assert r.metrics["tracked_ratio"] > 0
+    assert any(r.metrics["completed"] for r in results)
+
+
+def test_lossless_open_missions_complete():
+    sc = open_scenario(agents={"count": 4}, targets={"count": 3})
+    for s in (0, 2):
+        r = run_mission(sc, seed=s)
+        assert r.metrics["completed"], r.metrics
+        assert r.metrics["messages_lost"] == 0
+
+
+@pytest.mark.skipif(not lstm_available(), reason="LSTM weights not shipped")
+@pytest.mark.parametrize("name", ["ours", "ours-no-tv", "ours-no-tr", "ours-lstm-only"])
+def test_lstm_variants_complete_an_open_mission(name):
+    r = run_mission(open_scenario(agents={"count": 4}, targets={"count": 3}), method=name, seed=0)
+    assert r.metrics["tracked_ratio"] > 0
+
+
+@pytest.mark.parametrize("name", ["ours-no-tv", "ours-lstm-only", "ours-no-tr"])
+def test_ablations_run_with_the_cv_predictor(name):
+    sc = open_scenario(method={"name": name, "params": {"predictor": "cv"}}, cap_s=200.0, seed=2)
+    mission = Mission(sc)
+    r = mission.run()
+    assert r.metrics["tracked_ratio"] > 0
+    if ABLATIONS[name][1] is False:
+        # The static belief never relaxes: an explored cell keeps its value forever.
+        grid = mission.perception.grid
+        hq = mission.perception.hq
+        seen = grid.t_last[hq] > 0
+        assert seen.any()
+        np.testing.assert_array_equal(grid.values(hq, 1e6)[seen], grid.p_last[hq][seen])
+
+
+# ---------------------------------------------------------------------------- third-party reports
+
+REPORT_SCENARIO = {
+    "map": {"env": "open"},
+    "agents": {"count": 1},
+    "targets": {"count": 1, "motion": "stationary"},
+    "reporters": {"count": 1, "mean_period_s": 2.0, "noise_m": 0.5},
+    "cap_s": 30.0,
+}
+
+
+def _start_distance(seed):
+    m = Mission(
+        Scenario.build({**REPORT_SCENARIO, "seed": seed, "method": {"name": "ours-no-lstm"}})
+    )
+    return float(np.hypot(*(m.agent_xy[0] - m.targets.positions[0])))
+
+
+def _seeds_with_target_at(lo, hi, n, search=80):
+    out = [s for s in range(search) if lo < _start_distance(s) < hi][:n]
+    assert len(out) == n, f"only {len(out)} seeds put the target {lo}-{hi} m away"
+    return out
+
+
+def _run_report_mission(seed, third_party, cap_s):
+    """Distance agent–target after 30 s [m] and the first detection time (``cap_s`` if none)."""
+    sc = Scenario.build(
+        {
+            **REPORT_SCENARIO,
+            "seed": seed,
+            "cap_s": cap_s,
+            "method": {"name": "ours-no-lstm", "params": {"third_party": third_party}},
+        }
+    )
+    r = Mission(sc).run()
+    i = min(int(np.searchsorted(r.times, 30.0 - 1e-9)), len(r.times) - 1)
+    dist = float(np.hypot(*(r.agent_xy[i, 0] - r.target_xy[0, 0])))
+    first = r.first_detection_s[0]
+    return dist, float(cap_s if np.isnan(first) else first)
+
+
+def _report_pull(lo, hi, cap_s, n=6):
+    seeds = _seeds_with_target_at(lo, hi, n)
+    start = np.array([_start_distance(s) for s in seeds])
+    with_tr = np.array([_run_report_mission(s, True, cap_s) for s in seeds])
+    without = np.array([_run_report_mission(s, False, cap_s) for s in seeds])
+    return start, with_tr, without
+
+
+def test_third_party_reports_pull_a_searching_agent_toward_the_target():
+    # One agent, one stationary target 25-29 m away, a reporter every 2 s with σ_e = 0.5 m.
+    start, with_tr, without = _report_pull(25.0, 29.0, cap_s=100.0)
+    assert start.min() > 25.0
+    d_tr, d_no = with_tr[:, 0], without[:, 0]
+    # After 30 s (at most 12 m of travel) the agent with reports has closed most of that;
+    # without them it explores the frontiers around it.
+    assert d_tr.mean() < start.mean() - 6.0
+    assert d_tr.mean() < d_no.mean() - 4.0
+    assert np.all(d_tr <= d_no + 0.5)
+    # And it finds the target much earlier.
+    t_tr, t_no = with_tr[:, 1], without[:, 1]
+    assert (t_tr < 100.0).sum() >= 5
+    assert t_tr.mean() < t_no.mean() - 20.0
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="BUG: OursMethod._search_utilities cuts its Dijkstra at lookahead_s * s_a * 1.25 (30 m) "
+    "and gives every goal beyond it -inf, though its docstring reserves -inf for goals the road "
+    "map cannot reach; a report hypothesis 33-45 m away, ranked first by HQ's team utility, can "
+    "then never be bid for, so the agent behaves exactly as without reports",
+)
+def test_far_third_party_reports_also_lead_to_the_target():
+    # Targets 33-45 m away, beyond the first search paths' look-ahead.
+    start, with_tr, without = _report_pull(33.0, 45.0, cap_s=150.0)
+    assert start.min() > 33.0
+    t_tr, t_no = with_tr[:, 1], without[:, 1]
+    assert (t_tr < 150.0).sum() >= 4
+    assert t_tr.mean() < t_no.mean() - 20.0
+    assert with_tr[:, 0].mean() < start.mean() - 4.0
+
+
+# ---------------------------------------------------------------------------- coordination
+
+
+class RecordingOurs(OursNoLSTM):
+    """``ours-no-lstm`` that records HQ's search assignments."""
+
+    name = "test-ours-recording"
+
+    def act(self, view: TeamView):
+        cmds = super().act(view)
+        if view.hq_tick:
+            self.log = getattr(self, "log", [])
+            self.log.append(dict(self.hq_search_assign))
+        return cmds
+
+
+def test_hq_search_goals_are_distinct_and_spread():
+    sc = open_scenario(agents={"count": 4}, targets={"count": 3}, cap_s=40.0, seed=2)
+    meth = RecordingOurs()
+    mission = Mission(sc, meth)
+    mission.run()
+    geo = mission.geometry
+    assert len(meth.log) >= 30
+    multi = 0
+    for assign in meth.log:
+        goals = list(assign.values())
+        assert len(set(goals)) == len(goals)
+        if len(goals) >= 2:
+            multi += 1
+            xy = geo.cell_xy[goals]
+            d = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
+            np.fill_diagonal(d, np.inf)
+            assert d.min() >= meth.params.d_thre_m
+    assert multi > 0
+
+
+# ---------------------------------------------------------------------------- determinism
+
+
+def test_same_seed_same_trajectories():
+    sc = open_scenario(agents={"count": 3}, targets={"count": 2}, cap_s=120.0)
+    a = run_mission(sc, seed=7)
+    b = run_mission(sc, seed=7)
+    np.testing.assert_array_equal(a.agent_xy, b.agent_xy)
+    np.testing.assert_array_equal(a.target_xy, b.target_xy)
+    np.testing.assert_array_equal(a.clear_s, b.clear_s)
+    np.testing.assert_array_equal(a.detections, b.detections)
+    c = run_mission(sc, seed=8)
+    assert a.agent_xy.shape != c.agent_xy.shape or not np.array_equal(a.agent_xy, c.agent_xy)
+
+
+# ---------------------------------------------------------------------------- honesty
+
+_TRUTH: list = []  # the running mission, kept where the method cannot reach it
+
+
+def _reachable(root, limit=200_000):
+    """Every object reachable from ``root`` through attributes, containers and dataclass fields."""
+    seen, stack, out = set(), [root], []
+    while stack and len(out) < limit:
+        obj = stack.pop()
+        if id(obj) in seen or isinstance(obj, str | bytes | int | float | bool | type(None)):
+            continue
+        seen.add(id(obj))
+        out.append(obj)
+        if isinstance(obj, dict):
+            stack.extend(obj.keys())
+            stack.extend(obj.values())
+        elif isinstance(obj, list | tuple | set | frozenset):
+            stack.extend(obj)
+        elif hasattr(obj, "__len__") and hasattr(obj, "maxlen"):  # deque
+            stack.extend(obj)
+        elif isinstance(obj, np.ndarray | np.random.Generator):
+            continue
+        else:
+            if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+                stack.extend(getattr(obj, f.name) for f in dataclasses.fields(obj))
+            stack.extend(getattr(obj, "__dict__", {}).values())
+            for slot in getattr(type(obj), "__slots__", ()):
+                if hasattr(obj, slot):
+                    stack.append(getattr(obj, slot))
+    return out
+
+
+def _check_honest(objs, truth):
+    arrays = 0
+    for o in objs:
+        assert not isinstance(o, TargetMotion | Mission | Reporters | Report), type(o)
+        if isinstance(o, np.ndarray):
+            arrays += 1
+            assert not np.shares_memory(o, truth)
+    return arrays
+
+
+class SpyOurs(OursNoLSTM):
+    """``ours-no-lstm`` that walks its own state and its view at some steps."""
+
+    name = "test-ours-spy"
+
+    def act(self, view: TeamView):
+        cmds = super().act(view)
+        if view.step in (0, 6, 40, 150, 400):
+            truth = _TRUTH[0].targets.positions
+            self.checked = getattr(self, "checked", 0) + _check_honest(
+                _reachable((self, view)), truth
+            )
+        return cmds
+
+
+def test_ours_cannot_reach_ground_truth():
+    sc = open_scenario(
+        agents={"count": 3},
+        targets={"count": 3},
+        cap_s=90.0,
+        seed=4,
+        reporters={"mean_period_s": 3.0},
+    )
+    spy = SpyOurs()
+    mission = Mission(sc, spy)
+    _TRUTH[:] = [mission]
+    try:
+        r = mission.run()
+    finally:
+        _TRUTH.clear()
+    assert getattr(spy, "checked", 0) > 50  # many arrays were looked at
+    # After the mission: the method's whole state.
+    assert _check_honest(_reachable(spy), mission.targets.positions) > 10
+    # The method kept track histories: estimates, never the truth itself.
+    hist = [np.array(d) for st in spy.agents for d in st.history.values() if len(d)]
+    assert hist, "no agent ever tracked a target"
+    assert r.metrics["tracked_ratio"] > 0
+    assert not math.isnan(r.metrics["mean_distance_m"])
