@@ -272,13 +272,6 @@ def test_third_party_reports_pull_a_searching_agent_toward_the_target():
     assert t_tr.mean() < t_no.mean() - 20.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: OursMethod._search_utilities cuts its Dijkstra at lookahead_s * s_a * 1.25 (30 m) "
-    "and gives every goal beyond it -inf, though its docstring reserves -inf for goals the road "
-    "map cannot reach; a report hypothesis 33-45 m away, ranked first by HQ's team utility, can "
-    "then never be bid for, so the agent behaves exactly as without reports",
-)
 def test_far_third_party_reports_also_lead_to_the_target():
     # Targets 33-45 m away, beyond the first search paths' look-ahead.
     start, with_tr, without = _report_pull(33.0, 45.0, cap_s=150.0)

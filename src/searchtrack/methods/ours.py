@@ -77,10 +77,12 @@ class OursParams(MethodParams):
     share_ratio: float = Field(0.8, ge=0.0, le=1.0)
     hysteresis: float = Field(0.2, ge=0.0)  # margin against assignment oscillation
     fallback_after_s: float = Field(2.5, gt=0.0)  # act alone when HQ is silent this long [s]
-    reauction_s: float = Field(5.0, gt=0.0)  # all search goals are re-auctioned this often [s]
+    commit_s: float = Field(8.0, ge=0.0)  # keep a goal this long even once it is seen [s]
+    max_commit_s: float = Field(30.0, gt=0.0)  # re-auction any goal held this long [s]
     lost_trace_m2: float = Field(300.0, gt=0.0)  # a track this uncertain is searched for again
     blacklist_s: float = Field(30.0, ge=0.0)  # skip a reached goal that stayed a frontier [s]
     standoff_m: float = Field(1.0, ge=0.0)  # pursuit stops this short of the target [m]
+    cluster_extent_m: float = Field(8.0, gt=0.0)  # frontier clusters are cut into tiles this big
 
 
 @dataclass
@@ -141,7 +143,7 @@ class OursMethod(Method):
         self.hq_plan_label = np.full(n, NO_TARGET, dtype=np.int64)  # ... and what it tracks
         self.hq_track_assign: dict[int, int] = {}
         self.hq_search_assign: dict[int, int] = {}
-        self.next_full_auction = 0.0
+        self.hq_search_t: dict[int, float] = {}  # when each agent's search goal was given
         for a in self.agents:
             a.plans = ctx.start.copy()
             a.plan_labels = self.hq_plan_label.copy()
@@ -414,10 +416,10 @@ class OursMethod(Method):
         st.next_search_decision = view.t + self.ctx.replan_period_s
         if st.goal >= 0 and not view.path_done[a] and self._goal_valid(belief, st.goal, view.pose[a], st, view.t):
             return
-        goals, _, _ = self._goals(belief, view.t, st.banned_until)
+        goals, _, is_hyp = self._goals(belief, view.t, st.banned_until)
         if goals.size == 0:
             return
-        util, paths, _ = self._search_utilities(a, view, belief, goals, normalise=True)
+        util, paths, _ = self._search_utilities(a, view, belief, goals, True, is_hyp)
         if util is None:
             return
         best = int(np.argmax(util))
@@ -425,15 +427,26 @@ class OursMethod(Method):
         cmds.paths[a] = paths(best)
         self.hq_plan[a] = self.ctx.geometry.cell_xy[st.goal]
 
+    def _committed(self, belief: BeliefView, goal: int, pose: np.ndarray, age_s: float) -> bool:
+        """Whether to keep heading for ``goal``, chosen ``age_s`` ago: until it is reached, and
+        while it is still a frontier or was chosen less than ``commit_s`` ago (a frontier at the
+        edge of the sensor range stops being one as soon as the agent moves toward it; dropping
+        it then would make the agent turn at every step), but never beyond ``max_commit_s``."""
+        geo = self.ctx.geometry
+        p = self.params
+        if np.hypot(*(geo.cell_xy[goal] - pose)) < geo.resolution_m or age_s > p.max_commit_s:
+            return False
+        return age_s < p.commit_s or bool(self._is_frontier(belief, np.array([goal]))[0])
+
     def _goal_valid(self, belief: BeliefView, goal: int, pose: np.ndarray, st: _Agent, t: float) -> bool:
-        """A goal is still worth going to while it is a frontier and not yet reached."""
+        """Agent side of :meth:`_committed`; a goal reached while still a frontier (its unknown
+        side hidden from there) is banned for ``blacklist_s``."""
         geo = self.ctx.geometry
         near = np.hypot(*(geo.cell_xy[goal] - pose)) < geo.resolution_m
-        frontier = self._is_frontier(belief, np.array([goal]))[0]
-        if near and frontier:
+        if near and self._is_frontier(belief, np.array([goal]))[0]:
             st.banned_until[goal] = t + self.params.blacklist_s
             return False
-        return bool(frontier) and not near
+        return self._committed(belief, goal, pose, t - st.goal_t)
 
     def _is_frontier(self, belief: BeliefView, cells: np.ndarray) -> np.ndarray:
         nb = self.ctx.geometry.neighbours[cells]
@@ -454,7 +467,7 @@ class OursMethod(Method):
         """
         geo = self.ctx.geometry
         mask = frontier_mask(belief.search(), geo.neighbours, self.u)
-        clusters = frontier_clusters(mask, geo)
+        clusters = frontier_clusters(mask, geo, self.params.cluster_extent_m)
         goals = [c.goal for c in clusters]
         weight = [float(c.size) for c in clusters]
         is_hyp = [False] * len(goals)
@@ -476,12 +489,19 @@ class OursMethod(Method):
         return g[first], w[first], hy[first]
 
     def _search_utilities(
-        self, a: int, view: TeamView, belief: BeliefView, goals: np.ndarray, normalise: bool
+        self,
+        a: int,
+        view: TeamView,
+        belief: BeliefView,
+        goals: np.ndarray,
+        normalise: bool,
+        must_reach: np.ndarray | None = None,
     ):
         """Utility of each goal for agent ``a``: information per second along its path.
 
         Returns (utility (G,), path(i) -> waypoints, raw (explore, exploit, travel)); goals the
-        road map cannot reach get −inf.
+        road map cannot reach get −inf. The road-map search stops a little beyond the look-ahead
+        distance, unless a goal in ``must_reach`` (report hypotheses) lies further.
         """
         ctx, p = self.ctx, self.params
         geo = ctx.geometry
@@ -490,7 +510,7 @@ class OursMethod(Method):
         limit = p.lookahead_s * ctx.team.speed_mps * 1.25
         dist, pred = self.graph.distances(np.array([start]), limit, predecessors=True)
         reach = np.isfinite(dist[goals])
-        if not reach.any():
+        if not reach.any() or (must_reach is not None and (must_reach & ~reach).any()):
             dist, pred = self.graph.distances(np.array([start]), np.inf, predecessors=True)
             reach = np.isfinite(dist[goals])
             if not reach.any():
@@ -651,17 +671,12 @@ class OursMethod(Method):
                 busy |= who
         searching = [a for a in range(view.n_agents) if a not in busy]
         # Agents still on the way to a goal that is still a frontier keep it; every
-        # ``reauction_s`` all goals go up for auction again.
+        # goals held too long go up for auction again (see _committed).
         keep: dict[int, int] = {}
-        if view.t < self.next_full_auction:
-            for a in searching:
-                g = self.hq_search_assign.get(a, -1)
-                if g >= 0 and self._is_frontier(hq, np.array([g]))[0]:
-                    far = np.hypot(*(ctx.geometry.cell_xy[g] - view.pose[a])) > ctx.geometry.resolution_m
-                    if far:
-                        keep[a] = g
-        else:
-            self.next_full_auction = view.t + p.reauction_s
+        for a in searching:
+            g = self.hq_search_assign.get(a, -1)
+            if g >= 0 and self._committed(hq, g, view.pose[a], view.t - self.hq_search_t.get(a, -np.inf)):
+                keep[a] = g
         free = [a for a in searching if a not in keep]
         self.hq_search_assign = dict(keep)
         if not free:
@@ -676,7 +691,7 @@ class OursMethod(Method):
             return
         team_util = self._team_utility(hq, goals, weight, is_hyp, view.t)
         order = np.argsort(-team_util, kind="stable")[: p.max_goals]
-        goals = goals[order]
+        goals, is_hyp = goals[order], is_hyp[order]
         utils: dict[int, tuple] = {}
 
         def search_bid(a: int, g: int) -> float | None:
@@ -684,7 +699,9 @@ class OursMethod(Method):
                 if not (chan.deliver_one() and chan.deliver_one()):
                     utils[a] = (None, None)
                 else:
-                    util, path, _ = self._search_utilities(a, view, view.belief(a), goals, normalise=False)
+                    util, path, _ = self._search_utilities(
+                        a, view, view.belief(a), goals, False, is_hyp
+                    )
                     utils[a] = (util, path)
             util, _ = utils[a]
             if util is None:
@@ -699,6 +716,7 @@ class OursMethod(Method):
         )
         self.hq_search_assign.update(won)
         for a, g in won.items():
+            self.hq_search_t[a] = view.t
             self.hq_plan[a] = ctx.geometry.cell_xy[g]
             if chan.deliver_one():
                 util, path = utils[a]

@@ -37,8 +37,15 @@ class FrontierCluster:
         return int(self.cells.size)
 
 
-def frontier_clusters(mask: np.ndarray, geometry: BeliefGeometry) -> list[FrontierCluster]:
-    """Cluster frontier cells by 8-connectivity on the belief grid."""
+def frontier_clusters(
+    mask: np.ndarray, geometry: BeliefGeometry, max_extent_m: float | None = None
+) -> list[FrontierCluster]:
+    """Cluster frontier cells by 8-connectivity on the belief grid.
+
+    With ``max_extent_m``, connected clusters are also cut along a square tiling of that side,
+    so a long frontier (the ring round an explored disc is one connected cluster) gives several
+    goals along it rather than one goal at its far-off centroid.
+    """
     idx = np.flatnonzero(mask)
     if idx.size == 0:
         return []
@@ -47,6 +54,14 @@ def frontier_clusters(mask: np.ndarray, geometry: BeliefGeometry) -> list[Fronti
     grid[rc[:, 0], rc[:, 1]] = True
     labels, n = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
     lab = labels[rc[:, 0], rc[:, 1]]
+    if max_extent_m is not None:
+        tile = max(1, int(round(max_extent_m / geometry.resolution_m)))
+        tiles_per_row = geometry.shape[1] // tile + 1
+        key = (lab.astype(np.int64) * (geometry.shape[0] // tile + 1) + rc[:, 0] // tile) * tiles_per_row
+        key += rc[:, 1] // tile
+        _, lab = np.unique(key, return_inverse=True)
+        lab = lab + 1
+        n = int(lab.max())
     order = np.argsort(lab, kind="stable")
     lab_sorted, idx_sorted = lab[order], idx[order]
     bounds = np.searchsorted(lab_sorted, np.arange(1, n + 2))

@@ -229,13 +229,16 @@ class Mission:
         moved = np.flatnonzero(np.any(cand != old, axis=1))
         if moved.size == 0:
             return
-        # Velocity moves must land in free space (paths are free by construction).
-        vel = [a for a in moved if a in self.velocity]
-        if vel:
-            free = self.planner.is_free(cand[vel])
-            for who, ok in zip(vel, free, strict=True):
-                if not ok:
-                    cand[who] = old[who]
+        # Every move must land in free space. Paths are planned free, but from the agent's
+        # estimated pose; a step that would still end in an obstacle is not taken, and the path
+        # is dropped so that the method plans again from where the agent really is.
+        free = self.planner.is_free(cand[moved])
+        for who, ok in zip(moved, free, strict=True):
+            if not ok:
+                cand[who] = old[who]
+                if who in saved:
+                    del saved[who]
+                    self.followers[who] = None
         final = self._separate(old, cand)
         for a, (seg, pos, done) in saved.items():
             if not np.array_equal(final[a], cand[a]):
@@ -284,12 +287,13 @@ class Mission:
             path = np.asarray(path, dtype=float)
             if path.ndim != 2 or path.shape[1] != 2 or len(path) == 0:
                 raise ValueError(f"method {self.method.name}: agent {a} got a malformed path")
-            # A path starts where the agent believes it is; join it from where it really is.
-            path = (
-                np.vstack([self.agent_xy[a][None], path[1:]])
-                if len(path) > 1
-                else np.vstack([self.agent_xy[a][None], path])
-            )
+            # A path starts where the agent believes it is; join it from where it really is
+            # (through the believed start when the direct join is not clear).
+            here = self.agent_xy[a][None]
+            if len(path) > 1 and self.planner.segment_free(here, path[1:2])[0]:
+                path = np.vstack([here, path[1:]])
+            else:
+                path = np.vstack([here, path])
             self.followers[a] = PathFollower(path)
         self.velocity = {a: np.asarray(v, dtype=float) for a, v in cmds.velocities.items()}
 

@@ -249,6 +249,8 @@ class CellGraph:
             cells.append(int(pred[cells[-1]]))
         pts = self.geometry.cell_xy[np.array(cells[::-1])]
         start = np.asarray(start_xy, dtype=float)
+        if len(pts) >= 2 and self.planner.segment_free(start[None], pts[1:2])[0]:
+            pts = pts[1:]  # the start cell's point may lie behind the agent: skip it
         if not self.planner.segment_free(start[None], pts[:1])[0]:
             # The start cell's representative point is round a corner: reach it on the map grid.
             lead = self.planner.shortest_path(start, pts[0], limit_m=10.0)
