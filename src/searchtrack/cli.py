@@ -275,6 +275,60 @@ def methods() -> None:
         typer.echo(f"{name:20s} {doc}")
 
 
+experiment_app = typer.Typer(
+    help="Controlled experiments of the paper.",
+    no_args_is_help=True,
+)
+app.add_typer(experiment_app, name="experiment")
+
+
+@experiment_app.command("lstm-vs-kf")
+def experiment_lstm_vs_kf(
+    runs: Annotated[int, typer.Option(min=2, help="Missions per case and predictor.")] = 50,
+    case: Annotated[
+        list[str] | None, typer.Option(help="Cases to run: crossing, overtaking, drift (default all).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the results as JSON.")] = False,
+) -> None:
+    """Tracking time with LSTM vs Kalman-filter prediction: one agent, one target, no search."""
+    from searchtrack.experiments.lstm_vs_kf import CASES, run_case
+
+    cases = tuple(case) if case else CASES
+    for c in cases:
+        if c not in CASES:
+            raise ConfigError(f"unknown case {c!r}; known: {', '.join(CASES)}")
+    rows = [run_case(c, runs).row() for c in cases]
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"tracking time (s), {runs} runs per case and predictor, Welch t-test")
+    for col in ("case", "LSTM", "KF", "t", "p", "cleared (LSTM / KF)"):
+        table.add_column(col, justify="right" if col != "case" else "left")
+    for r in rows:
+        table.add_row(
+            str(r["case"]),
+            f"{r['lstm_mean_s']:.2f} ± {r['lstm_std_s']:.2f}",
+            f"{r['kf_mean_s']:.2f} ± {r['kf_std_s']:.2f}",
+            f"{r['t']:.2f}",
+            f"{r['p']:.2g}",
+            f"{r['lstm_cleared']} / {r['kf_cleared']} of {r['runs']}",
+        )
+    Console().print(table)
+
+
+def _mount_prediction_commands() -> None:
+    # train-predictor and eval-predictors live with the predictors; they are top-level commands.
+    from searchtrack.prediction.cli import app as prediction_app
+
+    app.registered_commands.extend(prediction_app.registered_commands)
+
+
+_mount_prediction_commands()
+
+
 def _is_usage_error(exc: BaseException) -> bool:
     # Typer raises click's UsageError family (vendored in recent Typer releases, so matched by
     # class name rather than imported).

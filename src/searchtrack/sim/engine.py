@@ -104,7 +104,14 @@ class Mission:
         method: a :class:`Method` instance, or None to build ``scenario.method``.
     """
 
-    def __init__(self, scenario: Scenario, method: Method | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        method: Method | None = None,
+        agent_start: np.ndarray | None = None,
+        target_start: np.ndarray | None = None,
+        target_motion: TargetMotion | None = None,
+    ) -> None:
         self.scenario = sc = scenario
         self.method = (
             method if method is not None else make_method(sc.method.name, sc.method.params)
@@ -141,9 +148,16 @@ class Mission:
         )
         pos_rng = stream(sc.effective_positions_seed, "positions")
         self.agent_xy = self.planner.sample_free(pos_rng, n, SPAWN_SEPARATION_M)
-        target_start = self.planner.sample_free(pos_rng, m, SPAWN_SEPARATION_M, avoid=self.agent_xy)
+        drawn = self.planner.sample_free(pos_rng, m, SPAWN_SEPARATION_M, avoid=self.agent_xy)
+        # Controlled experiments may place the agents and targets themselves.
+        if agent_start is not None:
+            self.agent_xy = self._placed(agent_start, n, "agent")
+        if target_start is None:
+            target_start = drawn
+        else:
+            target_start = self._placed(target_start, m, "target")
 
-        self.targets = self._target_motion()
+        self.targets = target_motion if target_motion is not None else self._target_motion()
         self.targets.reset(target_start, [stream(seed, "targets", k) for k in range(m)])
         self.sense_rng = stream(seed, "sensing")
         self.channel = Channel(sc.comm.loss_prob, stream(seed, "comm"))
@@ -194,6 +208,14 @@ class Mission:
         self.clear_time = np.full(m, np.nan)
         self.detections: list[tuple[float, int, int, float, float]] = []
         self.reports: list[Report] = []
+
+    def _placed(self, xy: np.ndarray, count: int, what: str) -> np.ndarray:
+        xy = np.array(xy, dtype=float).reshape(-1, 2)
+        if len(xy) != count:
+            raise ConfigError(f"{len(xy)} {what} start positions given for {count} {what}s")
+        if not self.planner.is_free(xy).all():
+            raise ConfigError(f"a {what} start position lies in an obstacle or off the map")
+        return xy
 
     def _target_motion(self) -> TargetMotion:
         t = self.scenario.targets
