@@ -1,3 +1,3 @@
 """Importing this module registers every built-in method."""
 
-from searchtrack.methods import nearest_frontier, ours  # noqa: F401
+from searchtrack.methods import exhaustive, nearest_frontier, ours, swarm  # noqa: F401

@@ -1,0 +1,198 @@
+"""``exhaustive``: multi-robot coverage search (the paper's *Exhaustive* baseline; SPEC 10.4).
+
+Class of approach: coverage path planning — search by sweeping all of the free space, blind to
+the search belief, the reports and the other agents once the space is divided.
+
+What it does:
+
+- **Partition** (once, in :meth:`~ExhaustiveMethod.reset`): the free space is split into
+  geodesic Voronoi cells of the agents' start positions (distance along the map grid).
+- **Coverage**: each agent sweeps its cell with a boustrophedon (lawnmower) tour: lanes along the
+  cell's longer axis, ``spacing_factor`` × its sensor range apart, the free parts of each lane
+  visited in order and joined by grid shortest paths, plus waypoints for what the lanes miss
+  (see :mod:`searchtrack.planning.coverage`). Having finished, it sweeps the tour backwards, and
+  so on until the mission ends.
+- **Track**: an agent holding a live track of its own (an uncleared target it detects) follows
+  the constant-velocity Kalman prediction of the nearest one — it heads for where the filter
+  says the target will be when the agent gets there (at most ``horizon_s`` ahead), straight
+  when the way is clear, along the grid otherwise, and stops ``standoff_m`` short of it — until
+  the target is cleared or the track is lost.
+- **Resume**: it then goes back along the grid to the point of its tour where it left off and
+  carries on from there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field
+
+from searchtrack.methods.base import (
+    Commands,
+    Method,
+    MethodParams,
+    MissionContext,
+    TeamView,
+    register,
+)
+from searchtrack.planning.coverage import coverage_path, voronoi_partition
+
+#: An agent within this of its tour counts as on it (progress is measured there) [m].
+ON_TOUR_M = 1.0
+#: Progress along the tour is searched this far behind and ahead of the last estimate [m].
+PROGRESS_WINDOW_M = (0.5, 3.0)
+
+
+class ExhaustiveParams(MethodParams):
+    """Parameters of ``exhaustive``."""
+
+    spacing_factor: float = Field(1.5, gt=0.0)  # lane spacing / sensor range
+    standoff_m: float = Field(1.0, ge=0.0)  # stop this close to the predicted target [m]
+    horizon_s: float = Field(2.0, ge=0.0)  # furthest Kalman prediction the agent aims at [s]
+
+
+@register
+class ExhaustiveMethod(Method):
+    """Sweep a geodesic Voronoi cell with a lawnmower tour; on detection follow the target's
+    Kalman prediction until cleared, then resume the tour where it was left."""
+
+    name = "exhaustive"
+    Params = ExhaustiveParams
+    params: ExhaustiveParams
+
+    def reset(self, ctx: MissionContext) -> None:
+        self.ctx = ctx
+        n = ctx.team.n
+        self.tours = _tours_for(ctx, self.params.spacing_factor)
+        self.arc = [_arc_length(t) for t in self.tours]
+        self.done_m = np.zeros(n)  # progress along each tour [m]
+        self.mode = ["resume"] * n  # "cover", "track" or "resume" (needs a path to its tour)
+        self.next_replan = np.zeros(n)
+
+    def act(self, view: TeamView) -> Commands:
+        cmds = Commands()
+        counts = view.own_track_counts()
+        for a in range(view.n_agents):
+            if counts[a] > 0:
+                belief = view.belief(a)
+                tracks = [tr for tr in belief.tracks() if tr.label not in belief.cleared]
+                if tracks:
+                    self._track(a, view, tracks, cmds)
+                    continue
+            self._cover(a, view, cmds)
+        return cmds
+
+    # ------------------------------------------------------------------ coverage
+    def _cover(self, a: int, view: TeamView, cmds: Commands) -> None:
+        pose = view.pose[a]
+        if self.mode[a] != "cover":
+            self.mode[a] = "cover"
+            cmds.paths[a] = self._resume_path(a, pose)
+            return
+        self._progress(a, pose)
+        if view.path_done[a]:
+            if self.arc[a][-1] - self.done_m[a] <= 2.0 * ON_TOUR_M:
+                # Tour finished: sweep it again, backwards, from where the agent stands.
+                self.tours[a] = self.tours[a][::-1].copy()
+                self.arc[a] = _arc_length(self.tours[a])
+                self.done_m[a] = 0.0
+            cmds.paths[a] = self._resume_path(a, pose)
+
+    def _progress(self, a: int, pose: np.ndarray) -> None:
+        """Advance ``done_m[a]`` to the nearest point of the tour near the last progress."""
+        tour, s = self.tours[a], self.arc[a]
+        if len(tour) < 2:
+            return
+        lo = max(int(np.searchsorted(s, self.done_m[a] - PROGRESS_WINDOW_M[0])) - 1, 0)
+        hi = min(int(np.searchsorted(s, self.done_m[a] + PROGRESS_WINDOW_M[1])) + 1, len(tour))
+        a0, b0 = tour[lo : hi - 1], tour[lo + 1 : hi]
+        if len(a0) == 0:
+            return
+        d = b0 - a0
+        seg = np.hypot(d[:, 0], d[:, 1])
+        f = np.clip(((pose - a0) * d).sum(axis=1) / np.maximum(seg, 1e-12) ** 2, 0.0, 1.0)
+        near = a0 + f[:, None] * d
+        gap = np.hypot(*(near - pose).T)
+        i = int(np.argmin(gap))
+        if gap[i] <= ON_TOUR_M:
+            self.done_m[a] = max(self.done_m[a], float(s[lo + i] + f[i] * seg[i]))
+
+    def _resume_path(self, a: int, pose: np.ndarray) -> np.ndarray:
+        """Path from ``pose`` back onto the tour where it was left, then the rest of the tour."""
+        tour, s = self.tours[a], self.arc[a]
+        j = min(int(np.searchsorted(s, self.done_m[a], side="right")) - 1, len(tour) - 1)
+        if j < len(tour) - 1:
+            f = (self.done_m[a] - s[j]) / max(s[j + 1] - s[j], 1e-12)
+            join = tour[j] + f * (tour[j + 1] - tour[j])
+        else:
+            join = tour[-1]
+        planner = self.ctx.planner
+        if planner.segment_free(pose[None], join[None])[0]:
+            lead = np.stack([pose, join])
+        else:
+            lead = planner.shortest_path(pose, join)
+            if len(lead) == 0:
+                lead = pose[None]
+        return np.vstack([lead, tour[j + 1 :]])
+
+    # ------------------------------------------------------------------ tracking
+    def _track(self, a: int, view: TeamView, tracks, cmds: Commands) -> None:
+        ctx, p = self.ctx, self.params
+        planner, speed = ctx.planner, ctx.team.speed_mps
+        pose = view.pose[a]
+        if self.mode[a] != "track":
+            self.mode[a] = "track"
+            self.next_replan[a] = view.t
+            cmds.stop.add(a)  # drop the tour; it is resumed from ``done_m`` later
+        gaps = [float(np.hypot(*(tr.position - pose))) for tr in tracks]
+        tr = tracks[int(np.argmin(gaps))]
+        lead_s = min(min(gaps) / speed, p.horizon_s)
+        aim = tr.position + tr.x[2:] * lead_s
+        if not planner.is_free(aim[None])[0]:
+            aim = planner.node_xy[planner.node_at(aim)]
+        gap = float(np.hypot(*(aim - pose)))
+        if gap <= p.standoff_m:
+            cmds.stop.add(a)
+            cmds.velocities[a] = np.zeros(2)
+        elif planner.segment_free(pose[None], aim[None])[0]:
+            v = min(speed, (gap - p.standoff_m) / ctx.dt_s)
+            cmds.velocities[a] = (aim - pose) / gap * v
+            self.next_replan[a] = view.t  # a path is needed at once if the view closes
+        elif view.t >= self.next_replan[a] or view.path_done[a]:
+            path = planner.shortest_path(pose, aim, limit_m=3.0 * gap + 10.0)
+            if len(path):
+                cmds.paths[a] = path
+            self.next_replan[a] = view.t + ctx.replan_period_s
+
+
+def _arc_length(path: np.ndarray) -> np.ndarray:
+    """Cumulative length (K,) [m] at each vertex of a polyline (K, 2)."""
+    if len(path) < 2:
+        return np.zeros(len(path))
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+
+
+def _tours_for(ctx: MissionContext, spacing_factor: float) -> list[np.ndarray]:
+    """Each agent's coverage tour (cached on the map per start positions and team)."""
+    key = (
+        "exhaustive-tours",
+        ctx.planner.radius_m,
+        id(ctx.geometry),
+        ctx.start.tobytes(),
+        ctx.team.range_m.tobytes(),
+        float(spacing_factor),
+    )
+    cache = ctx.map._cache
+    if key not in cache:
+        owner = voronoi_partition(ctx.planner, ctx.start)
+        cache[key] = [
+            coverage_path(
+                ctx.planner,
+                np.flatnonzero(owner == a),
+                spacing_factor * float(r),
+                float(r),
+                ctx.start[a],
+                ctx.geometry if ctx.scenario.sensor.occlusion else None,
+            )
+            for a, r in enumerate(ctx.team.range_m)
+        ]
+    return [t.copy() for t in cache[key]]

@@ -1,0 +1,184 @@
+"""The coverage geometry and the two baselines built on forces and coverage (SPEC 10.4-10.5)."""
+
+import numpy as np
+import pytest
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from searchtrack import Scenario
+from searchtrack.methods import Commands, TeamView
+from searchtrack.methods.exhaustive import ExhaustiveMethod
+from searchtrack.planning.coverage import (
+    coverage_path,
+    lawnmower_lanes,
+    sample_polyline,
+    sweep,
+    voronoi_partition,
+)
+from searchtrack.sim.engine import Mission
+from searchtrack.world.builtin import load_env
+from searchtrack.world.planner import planner_for
+from searchtrack.world.visibility import geometry_for
+
+
+def _starts(planner, n, seed):
+    return planner.sample_free(np.random.default_rng(seed), n, 1.0)
+
+
+@pytest.fixture(scope="module")
+def city():
+    planner = planner_for(load_env("city2"), 0.2)
+    return planner, geometry_for(planner.map, 1.0, 8.0, True)
+
+
+def test_voronoi_cells_cover_the_free_space_without_overlap(city):
+    planner, _ = city
+    starts = _starts(planner, 4, seed=5)
+    owner = voronoi_partition(planner, starts)
+    # The main component of the grid graph (``planner.in_main`` is 8-connected on the raw grid
+    # and holds a few nodes reachable only by corner cutting, which the graph forbids).
+    _, label = connected_components(planner.graph, directed=False)
+    in_main = label == label[planner.node_at(starts[0])]
+    main = np.flatnonzero(in_main)
+    # Every free node of the main component has exactly one owner, one of the agents.
+    assert owner.shape == (planner.n_nodes,)
+    assert np.all((owner[main] >= 0) & (owner[main] < 4))
+    assert np.all(owner[~in_main] == -1)
+    assert set(np.unique(owner[main])) == {0, 1, 2, 3}
+    # The owner is the geodesically nearest start (up to ties).
+    dist = np.stack([planner.distances(planner.node_at(s)) for s in starts])
+    mine = dist[owner[main], main]
+    assert np.all(mine <= dist[:, main].min(axis=0) + 1e-9)
+    # Each cell is connected on the grid.
+    for a in range(4):
+        nodes = np.flatnonzero(owner == a)
+        sub = planner.graph[nodes][:, nodes]
+        assert connected_components(sub, directed=False)[0] == 1
+
+
+def test_lanes_run_along_the_longer_axis_and_sweep_back_and_forth():
+    planner = planner_for(load_env("open"), 0.2)
+    xy = planner.node_xy
+    box = (xy[:, 0] >= 10) & (xy[:, 0] <= 40) & (xy[:, 1] >= 5) & (xy[:, 1] <= 17)  # 30 x 12 m
+    lanes = lawnmower_lanes(planner, np.flatnonzero(box), spacing_m=5.0)
+    assert len(lanes) == 3  # ceil(12 / 5)
+    ys = [lane[0][0, 1] for lane in lanes]
+    for lane in lanes:
+        assert len(lane) == 1
+        (run,) = lane
+        assert run[0, 1] == run[1, 1]  # along x, the longer side
+        assert run[0, 0] < 10.5 and run[1, 0] > 39.5
+    gaps = np.diff(ys)
+    assert np.all(gaps <= 5.0) and ys[0] - 5.0 <= 2.5 and 17.0 - ys[-1] <= 2.5
+    runs = sweep(lanes)
+    assert runs[0][0, 0] < runs[0][1, 0] and runs[1][0, 0] > runs[1][1, 0]  # back and forth
+    assert sweep(lanes, reverse=True, flip=True)[0][0, 1] == ys[-1]
+
+
+@pytest.mark.parametrize("env", ["open", "city2"])
+def test_lawnmower_path_covers_its_cell_in_free_space(env, city):
+    planner = planner_for(load_env(env), 0.2)
+    geometry = city[1] if env == "city2" else None
+    starts = _starts(planner, 3, seed=2)
+    owner = voronoi_partition(planner, starts)
+    for a, range_m in enumerate((5.0, 6.5, 8.0)):
+        nodes = np.flatnonzero(owner == a)
+        path = coverage_path(planner, nodes, 1.5 * range_m, range_m, starts[a], geometry)
+        np.testing.assert_array_equal(path[0], starts[a])
+        samples = sample_polyline(path, 0.1)
+        # Every free node of the cell is within the sensor range of some point of the path ...
+        d, _ = cKDTree(samples).query(planner.node_xy[nodes])
+        assert d.max() <= range_m
+        # ... and the path keeps to free space.
+        assert planner.is_free(samples).all()
+        assert planner.segment_free(path[:-1], path[1:]).all()
+
+
+class _Recording(ExhaustiveMethod):
+    """``exhaustive``, keeping each step's mode and tour progress."""
+
+    def reset(self, ctx):
+        super().reset(ctx)
+        self.log = []
+
+    def act(self, view: TeamView) -> Commands:
+        cmds = super().act(view)
+        self.log.append((view.t, list(self.mode), self.done_m.copy(), view.pose.copy()))
+        return cmds
+
+
+def test_exhaustive_resumes_its_tour_where_it_left_after_a_clear():
+    sc = Scenario.build(
+        {
+            "map": {"env": "open"},
+            "agents": {"count": 2},
+            "targets": {"count": 2},
+            "cap_s": 160.0,
+            "seed": 3,  # agent 1 meets a target 40 m into its tour, at about 100 s
+        }
+    )
+    method = _Recording()
+    r = Mission(sc, method).run()
+    modes = np.array([row[1] for row in method.log])
+    done = np.array([row[2] for row in method.log])
+    pose = np.array([row[3] for row in method.log])
+    a = 1
+    track = modes[:, a] == "track"
+    first = int(np.flatnonzero(track)[0])
+    last = first + int(np.flatnonzero(~track[first:])[0]) - 1  # last step of the spell
+    t_resume = method.log[last + 1][0]
+    assert np.nanmin(np.abs(r.clear_s - t_resume)) < 1e-9  # the spell ended with a clear
+    left = done[first, a]
+    assert left > 20.0  # it was well into its tour ...
+    np.testing.assert_array_equal(done[first : last + 2, a], left)  # ... kept while tracking
+    # Back on its tour where it left it (the tour point at arc length ``left``) ...
+    tour, arc = method.tours[a], method.arc[a]
+    j = int(np.searchsorted(arc, left, side="right")) - 1
+    p = tour[j] + (left - arc[j]) / (arc[j + 1] - arc[j]) * (tour[j + 1] - tour[j])
+    back = last + 1 + int(np.flatnonzero(done[last + 1 :, a] > left)[0])
+    assert np.hypot(*(pose[back, a] - p)) <= 1.5
+    # ... and on along it, never starting over.
+    assert done[-1, a] > left + 10.0
+    assert np.all(np.diff(done[last:, a]) >= 0.0)
+
+
+def test_swarm_spreads_out_but_stays_a_group():
+    sc = Scenario.build(
+        {
+            "map": {"env": "open"},
+            "agents": {"count": 4},
+            "targets": {"count": 5},
+            "cap_s": 60.0,
+            "seed": 3,
+            "method": {"name": "swarm"},
+        }
+    )
+    r = Mission(sc).run()
+    assert r.times[-1] == pytest.approx(60.0)
+    xy = r.agent_xy[-1]
+    d = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))[np.triu_indices(4, 1)]
+    assert d.min() >= 2.0  # spacing kept
+    assert d.max() <= 40.0  # not scattered over the whole map
+    assert np.ptp(xy, axis=0).max() >= 8.0  # not all in one spot
+    assert r.metrics["mean_distance_m"] >= 15.0  # they move
+
+
+def test_swarm_does_not_get_stuck_on_a_city_map():
+    sc = Scenario.build(
+        {
+            "map": {"env": "city2"},
+            "agents": {"count": 4},
+            "targets": {"count": 5},
+            "cap_s": 90.0,
+            "seed": 1,
+            "method": {"name": "swarm"},
+        }
+    )
+    mission = Mission(sc)
+    r = mission.run()
+    assert mission.planner.is_free(r.agent_xy.reshape(-1, 2)).all()
+    # Over every 20 s window each agent gets at least a metre away from where it was.
+    w = round(20.0 / sc.dt_s)
+    win = np.lib.stride_tricks.sliding_window_view(r.agent_xy, w, axis=0)  # (T-w+1, n, 2, w)
+    reach = np.hypot(*(win - win[..., :1]).transpose(2, 0, 1, 3)).max(axis=-1)
+    assert reach.min() >= 1.0
