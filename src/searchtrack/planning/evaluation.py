@@ -1,0 +1,267 @@
+"""Small shared pieces for evaluating search goals and closing in on targets (SPEC 8, 10).
+
+Used by the baselines (and available to any method):
+
+- :func:`is_frontier` — the frontier test of a few cells, reading only them and their
+  neighbours (SPEC 8: known cell, p < 0.5 − u, with an unknown 8-neighbour, |p − 0.5| ≤ u);
+- :func:`frontier_goals` — the goal cells of the frontier clusters of a belief;
+- :class:`ExploreEvaluator` — J_explore (:func:`~searchtrack.planning.information.explore_gains`)
+  of road-map paths to goal cells, sampled every ``spacing_m`` up to a look-ahead, on a belief
+  given as its stored arrays (:class:`BeliefArrays`); and the *expected* belief after an agent
+  has followed a path (:meth:`ExploreEvaluator.assume_seen`), for team-level greedy assignment
+  where a goal is worth only what earlier assignments leave of it;
+- :func:`approach_velocity` — the velocity that heads straight for a point at full speed and stops
+  ``standoff_m`` short of it, or None when the straight line is blocked.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from searchtrack.belief.search_grid import SearchGrid, detection_increments, logit, relaxed
+from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
+from searchtrack.planning.information import explore_gains, path_samples
+from searchtrack.sensing.sensor import TeamParams
+from searchtrack.world.planner import CellGraph, GridPlanner
+from searchtrack.world.visibility import BeliefGeometry
+
+
+class SupportsSearchAt(Protocol):
+    """A belief that can be read at a few cells (e.g. a method's ``BeliefView``)."""
+
+    t: float
+
+    def search_at(self, cells: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """Search probabilities of ``cells`` at ``times``."""
+        ...
+
+
+def is_frontier(
+    belief: SupportsSearchAt, cells: np.ndarray, neighbours: np.ndarray, unknown_threshold: float
+) -> np.ndarray:
+    """Frontier test of ``cells`` (bool, len(cells)) at the belief's time; ``neighbours`` is the
+    geometry's (n_cells, 8) neighbour table (−1: none)."""
+    cells = np.asarray(cells, dtype=np.int64)
+    nb = neighbours[cells]
+    need = np.unique(np.concatenate([cells, nb[nb >= 0]]))
+    p = np.full(neighbours.shape[0] + 1, np.nan)  # index −1 (no neighbour) reads NaN
+    p[need] = belief.search_at(need, np.full(need.size, belief.t))
+    known = p[cells] < 0.5 - unknown_threshold
+    unknown = np.abs(p[nb] - 0.5) <= unknown_threshold
+    return known & unknown.any(axis=1)
+
+
+def frontier_goals(
+    p: np.ndarray,
+    geometry: BeliefGeometry,
+    unknown_threshold: float,
+    max_extent_m: float | None = None,
+) -> np.ndarray:
+    """Goal cells (int64) of the frontier clusters of belief ``p`` (n_cells,), in cluster order;
+    with ``max_extent_m``, clusters are cut into tiles that big (several goals along a long
+    frontier, see :func:`~searchtrack.planning.frontiers.frontier_clusters`)."""
+    mask = frontier_mask(p, geometry.neighbours, unknown_threshold)
+    clusters = frontier_clusters(mask, geometry, max_extent_m)
+    return np.array([c.goal for c in clusters], dtype=np.int64)
+
+
+@dataclass
+class BeliefArrays:
+    """One owner's search belief as stored: the value at the last update and its time."""
+
+    p_last: np.ndarray  # (n_cells,)
+    t_last: np.ndarray  # (n_cells,) [s]
+    rate_per_s: float  # relaxation rate r (0: static belief) [1/s]
+    freeze_t: float  # cells below 0.5 stop relaxing from this time on [s]
+
+    @classmethod
+    def of(cls, grid: SearchGrid, row: int, copy: bool = False) -> BeliefArrays:
+        """Row ``row`` of ``grid`` (views, or copies that may be changed freely)."""
+        p, tl = grid.p_last[row], grid.t_last[row]
+        if copy:
+            p, tl = p.copy(), tl.copy()
+        return cls(p, tl, grid.rate_per_s, float(grid.freeze_t[row]))
+
+
+@dataclass(frozen=True)
+class GoalPaths:
+    """Road-map paths from one agent to the goals it can reach, and their J_explore.
+
+    Attributes:
+        index: (G,) positions of the reachable goals in the goals passed in.
+        goals: (G,) their cells.
+        explore: (G,) J_explore along each path within the look-ahead [nats].
+        travel_s: (G,) travel time of each whole path [s].
+        cells, times, ptr: the path samples (cells seen from, visit times), grouped by ``ptr``.
+    """
+
+    index: np.ndarray
+    goals: np.ndarray
+    explore: np.ndarray
+    travel_s: np.ndarray
+    cells: np.ndarray
+    times: np.ndarray
+    ptr: np.ndarray
+    pose: np.ndarray
+    pred: np.ndarray
+    graph: CellGraph
+
+    def path(self, i: int) -> np.ndarray:
+        """Waypoints (K, 2) of the path to ``goals[i]``."""
+        return self.graph.path(self.pose, self.pred, int(self.goals[i]))
+
+    def samples(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """The (cells, times) sampled along the path to ``goals[i]``."""
+        lo, hi = self.ptr[i], self.ptr[i + 1]
+        return self.cells[lo:hi], self.times[lo:hi]
+
+
+class ExploreEvaluator:
+    """J_explore of candidate paths for each agent of a team (SPEC 8; paper Eq. 6).
+
+    Args:
+        geometry: the belief grid and its footprints.
+        graph: the belief-cell road map.
+        team: the team's parameters (ranges, miss probabilities, β, speed).
+        clamp: the belief's clamp bounds.
+        lookahead_s: paths are evaluated this far ahead [s].
+        spacing_m: sensor footprints are taken this far apart along a path [m].
+    """
+
+    def __init__(
+        self,
+        geometry: BeliefGeometry,
+        graph: CellGraph,
+        team: TeamParams,
+        clamp: tuple[float, float],
+        lookahead_s: float = 60.0,
+        spacing_m: float = 1.5,
+    ) -> None:
+        self.geometry, self.graph, self.team = geometry, graph, team
+        self.clamp = (float(clamp[0]), float(clamp[1]))
+        self.lookahead_s, self.spacing_m = float(lookahead_s), float(spacing_m)
+        owner = np.repeat(np.arange(geometry.n_cells), np.diff(geometry.fp_ptr))
+        # cut[a, c]: how many of cell c's footprint entries (sorted by distance) agent a sees.
+        self.cut = np.stack(
+            [
+                np.bincount(owner[geometry.fp_dist <= np.float32(r)], minlength=geometry.n_cells)
+                for r in team.range_m
+            ]
+        ).astype(np.int64)
+        self._stamp = np.zeros(geometry.n_cells, dtype=np.int64)
+        self._epoch = 0
+        self._miss_inc, _ = detection_increments(team.miss_prob, team.false_positive_prob)
+
+    def gains(
+        self,
+        agent: int,
+        belief: BeliefArrays,
+        cells: np.ndarray,
+        times: np.ndarray,
+        ptr: np.ndarray,
+    ) -> np.ndarray:
+        """J_explore [nats] of candidates given as samples (cell, time) grouped by ``ptr``."""
+        gains, self._epoch = explore_gains(
+            self.geometry.fp_ptr,
+            self.geometry.fp_cells,
+            self.cut[agent],
+            np.asarray(cells, dtype=np.int64),
+            np.asarray(times, dtype=float),
+            np.asarray(ptr, dtype=np.int64),
+            belief.p_last,
+            belief.t_last,
+            belief.rate_per_s,
+            belief.freeze_t,
+            float(self.team.miss_prob[agent]),
+            float(self.team.false_positive_prob),
+            self.clamp[0],
+            self.clamp[1],
+            self._stamp,
+            self._epoch,
+        )
+        return gains
+
+    def paths(
+        self,
+        agent: int,
+        belief: BeliefArrays,
+        pose: np.ndarray,
+        goals: np.ndarray,
+        t: float,
+        limit_m: float = np.inf,
+    ) -> GoalPaths | None:
+        """Shortest road-map paths from ``pose`` to ``goals`` and their J_explore.
+
+        Goals farther than ``limit_m`` along the road map are left out; if that leaves none,
+        the search is repeated without a limit. Returns None when no goal can be reached.
+        """
+        goals = np.asarray(goals, dtype=np.int64)
+        start = np.array([int(self.geometry.nearest_index(pose))])
+        dist, pred = self.graph.distances(start, limit_m, predecessors=True)
+        reach = np.isfinite(dist[goals])
+        if not reach.any() and np.isfinite(limit_m):
+            dist, pred = self.graph.distances(start, np.inf, predecessors=True)
+            reach = np.isfinite(dist[goals])
+        if not reach.any():
+            return None
+        pred = pred.astype(np.int64)
+        idx = np.flatnonzero(reach)
+        cells, times, ptr, travel, _ = path_samples(
+            pred,
+            goals[idx],
+            self.geometry.cell_xy,
+            self.spacing_m,
+            self.team.speed_mps,
+            t,
+            self.lookahead_s,
+            np.asarray(pose, dtype=float),
+        )
+        explore = self.gains(agent, belief, cells, times, ptr)
+        return GoalPaths(
+            idx, goals[idx], explore, travel, cells, times, ptr, np.asarray(pose), pred, self.graph
+        )
+
+    def assume_seen(self, agent: int, belief: BeliefArrays, cells: np.ndarray, t: float) -> None:
+        """In place: the expected belief after ``agent`` has looked from ``cells`` at time ``t``.
+
+        Every cell in those footprints takes one no-detection update (the likely outcome when
+        searching), so that what is left to gain there is what a second look would add. Only
+        meaningful on copies (:meth:`BeliefArrays.of` with ``copy=True``).
+        """
+        if len(cells) == 0:
+            return
+        fp_ptr, cut = self.geometry.fp_ptr, self.cut[agent]
+        cells = np.unique(np.asarray(cells, dtype=np.int64))
+        seen = np.unique(
+            np.concatenate([self.geometry.fp_cells[fp_ptr[c] : fp_ptr[c] + cut[c]] for c in cells])
+        )
+        lo, hi = self.clamp
+        now = relaxed(
+            belief.p_last[seen], belief.t_last[seen], t, belief.rate_per_s, belief.freeze_t
+        )
+        p = np.clip(now, lo, hi)
+        post = 1.0 / (1.0 + np.exp(-(logit(p) + self._miss_inc[agent])))
+        belief.p_last[seen] = np.clip(post, lo, hi)
+        belief.t_last[seen] = t
+
+
+def approach_velocity(
+    planner: GridPlanner,
+    pose: np.ndarray,
+    point: np.ndarray,
+    standoff_m: float,
+    speed_mps: float,
+    dt_s: float,
+) -> np.ndarray | None:
+    """Velocity (2,) [m/s] heading straight for ``point``, slowing to stop ``standoff_m`` short
+    of it (zero once there); None when the straight segment leaves free space."""
+    d = np.asarray(point, dtype=float) - pose
+    gap = float(np.hypot(d[0], d[1]))
+    if gap <= standoff_m:
+        return np.zeros(2)
+    if not planner.segment_free(pose[None], np.asarray(point, dtype=float)[None])[0]:
+        return None
+    return d / gap * min(speed_mps, (gap - standoff_m) / dt_s)
