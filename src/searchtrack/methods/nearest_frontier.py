@@ -22,6 +22,7 @@ from searchtrack.methods.base import (
     TeamView,
     register,
 )
+from searchtrack.planning.evaluation import is_frontier
 from searchtrack.world.planner import cell_graph_for
 
 
@@ -94,14 +95,7 @@ class NearestFrontierMethod(Method):
             self.next_replan[a] = view.t + ctx.replan_period_s
 
     def _is_frontier(self, belief: BeliefView, cells: np.ndarray) -> np.ndarray:
-        """Frontier test of ``cells`` reading only them and their neighbours."""
-        nb = self.ctx.geometry.neighbours[cells]
-        need = np.unique(np.concatenate([cells, nb[nb >= 0]]))
-        p = np.full(self.ctx.geometry.n_cells + 1, np.nan)  # index -1 (no neighbour) stays NaN
-        p[need] = belief.search_at(need, np.full(need.size, belief.t))
-        known = p[cells] < 0.5 - self.u
-        unknown = np.abs(p[nb] - 0.5) <= self.u
-        return known & unknown.any(axis=1)
+        return is_frontier(belief, cells, self.ctx.geometry.neighbours, self.u)
 
     def _nearest(
         self, a: int, pose: np.ndarray, belief: BeliefView, t: float

@@ -47,6 +47,7 @@ from searchtrack.methods.base import (
     Track,
     register,
 )
+from searchtrack.planning.evaluation import is_frontier
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
 from searchtrack.planning.information import explore_gains, exploit_gains, path_samples
 from searchtrack.world.planner import cell_graph_for
@@ -449,13 +450,7 @@ class OursMethod(Method):
         return self._committed(belief, goal, pose, t - st.goal_t)
 
     def _is_frontier(self, belief: BeliefView, cells: np.ndarray) -> np.ndarray:
-        nb = self.ctx.geometry.neighbours[cells]
-        need = np.unique(np.concatenate([cells, nb[nb >= 0]]))
-        pv = np.full(self.ctx.geometry.n_cells + 1, np.nan)
-        pv[need] = belief.search_at(need, np.full(need.size, belief.t))
-        known = pv[cells] < 0.5 - self.u
-        unknown = np.abs(pv[nb] - 0.5) <= self.u
-        return known & unknown.any(axis=1)
+        return is_frontier(belief, cells, self.ctx.geometry.neighbours, self.u)
 
     def _goals(
         self, belief: BeliefView, t: float, banned: dict[int, float] | None = None
