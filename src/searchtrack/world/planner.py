@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from scipy import ndimage
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from searchtrack.errors import ConfigError
 from searchtrack.world.grid import OccupancyMap
@@ -67,10 +67,11 @@ class GridPlanner:
         # obstacle (localisation noise, a target replay) back onto the graph.
         _, nearest = ndimage.distance_transform_edt(self.blocked, return_indices=True)
         self._nearest_free = self.node_of[nearest[0], nearest[1]]
-        main = grid_map.largest_component(self.blocked)
-        self.main_nodes = self.node_of[main]
-        self.in_main = np.zeros(self.n_nodes, dtype=bool)
-        self.in_main[self.main_nodes] = True
+        # The largest component of the graph itself (diagonals that would cut a corner are
+        # not edges, so 8-connected labelling of the grid would join what the graph does not).
+        _, comp = connected_components(self.graph, directed=False)
+        self.in_main = comp == np.argmax(np.bincount(comp))
+        self.main_nodes = np.flatnonzero(self.in_main)
 
     # ------------------------------------------------------------------ nodes and points
     def node_at(self, xy: np.ndarray) -> np.ndarray:
