@@ -14,7 +14,7 @@ from searchtrack import Scenario
 from searchtrack.methods import Commands, MissionContext, TeamView, make_method, method_names
 from searchtrack.sim.engine import Mission, MissionResult
 from searchtrack.targets.motion import TargetMotion
-from tests.sim.test_engine import _reachable
+from tests.honesty import reachable
 
 EASY = {"map": {"env": "open"}, "agents": {"count": 2}, "targets": {"count": 2}, "cap_s": 300.0}
 #: A seed on which every method completes the easy mission (chosen once over seeds 0-4: it is
@@ -79,7 +79,7 @@ def test_never_reaches_ground_truth(name):
             cmds = super().act(view)
             if view.step in steps:
                 truth = (mission.targets.positions, mission.agent_xy)
-                walks.append((_reachable((view, self)), truth))
+                walks.append((reachable((view, self)), truth))
             return cmds
 
     mission = Mission(_scenario(name, cap_s=30.0), Spied())

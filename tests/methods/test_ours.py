@@ -4,7 +4,6 @@ Missions use ``ours-no-lstm`` (constant-velocity predictor) so that they run wit
 LSTM weights; ``ours`` itself is exercised too when :func:`load_predictor` can load them.
 """
 
-import dataclasses
 import math
 
 import numpy as np
@@ -17,6 +16,7 @@ from searchtrack.methods.ours import OursMethod, OursNoLSTM, OursParams
 from searchtrack.sensing.reporters import Report, Reporters
 from searchtrack.sim.engine import Mission
 from searchtrack.targets.motion import TargetMotion
+from tests.honesty import reachable
 
 NAMES = ["ours", "ours-no-tr", "ours-no-tv", "ours-lstm-only", "ours-no-lstm"]
 #: What each ablation changes: parameter overrides and the class's ``time_varying``.
@@ -338,34 +338,6 @@ def test_same_seed_same_trajectories():
 _TRUTH: list = []  # the running mission, kept where the method cannot reach it
 
 
-def _reachable(root, limit=200_000):
-    """Every object reachable from ``root`` through attributes, containers and dataclass fields."""
-    seen, stack, out = set(), [root], []
-    while stack and len(out) < limit:
-        obj = stack.pop()
-        if id(obj) in seen or isinstance(obj, str | bytes | int | float | bool | type(None)):
-            continue
-        seen.add(id(obj))
-        out.append(obj)
-        if isinstance(obj, dict):
-            stack.extend(obj.keys())
-            stack.extend(obj.values())
-        elif isinstance(obj, list | tuple | set | frozenset):
-            stack.extend(obj)
-        elif hasattr(obj, "__len__") and hasattr(obj, "maxlen"):  # deque
-            stack.extend(obj)
-        elif isinstance(obj, np.ndarray | np.random.Generator):
-            continue
-        else:
-            if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-                stack.extend(getattr(obj, f.name) for f in dataclasses.fields(obj))
-            stack.extend(getattr(obj, "__dict__", {}).values())
-            for slot in getattr(type(obj), "__slots__", ()):
-                if hasattr(obj, slot):
-                    stack.append(getattr(obj, slot))
-    return out
-
-
 def _check_honest(objs, truth):
     arrays = 0
     for o in objs:
@@ -386,7 +358,7 @@ class SpyOurs(OursNoLSTM):
         if view.step in (0, 6, 40, 150, 400):
             truth = _TRUTH[0].targets.positions
             self.checked = getattr(self, "checked", 0) + _check_honest(
-                _reachable((self, view)), truth
+                reachable((self, view)), truth
             )
         return cmds
 
@@ -408,7 +380,7 @@ def test_ours_cannot_reach_ground_truth():
         _TRUTH.clear()
     assert getattr(spy, "checked", 0) > 50  # many arrays were looked at
     # After the mission: the method's whole state.
-    assert _check_honest(_reachable(spy), mission.targets.positions) > 10
+    assert _check_honest(reachable(spy), mission.targets.positions) > 10
     # The method kept track histories: estimates, never the truth itself.
     hist = [np.array(d) for st in spy.agents for d in st.history.values() if len(d)]
     assert hist, "no agent ever tracked a target"

@@ -1,6 +1,5 @@
 """The engine: metrics, determinism, common random numbers, ground-truth isolation."""
 
-import dataclasses
 import hashlib
 import subprocess
 import sys
@@ -13,6 +12,7 @@ from searchtrack.methods.base import Commands, Method, MissionContext, TeamView
 from searchtrack.sim.engine import Mission
 from searchtrack.targets.motion import TargetMotion
 from searchtrack.world.planner import path_length
+from tests.honesty import reachable
 
 SMALL = {"map": {"env": "open"}, "agents": {"count": 3}, "targets": {"count": 3}, "cap_s": 120.0}
 
@@ -121,33 +121,8 @@ class SpyMethod(Method):
 
     def act(self, view: TeamView) -> Commands:
         if view.step in (0, 7, 30):
-            self.seen_objects.append(_reachable((view, self.ctx)))
+            self.seen_objects.append(reachable((view, self.ctx)))
         return Commands()
-
-
-def _reachable(root, limit=20000):
-    """Every object reachable from ``root`` through attributes, containers and dataclass fields."""
-    seen, stack, out = set(), [root], []
-    while stack and len(out) < limit:
-        obj = stack.pop()
-        if id(obj) in seen or isinstance(obj, str | bytes | int | float | bool | type(None)):
-            continue
-        seen.add(id(obj))
-        out.append(obj)
-        if isinstance(obj, dict):
-            stack.extend(obj.values())
-        elif isinstance(obj, list | tuple | set | frozenset):
-            stack.extend(obj)
-        elif isinstance(obj, np.ndarray | np.random.Generator):
-            continue
-        else:
-            if dataclasses.is_dataclass(obj):
-                stack.extend(getattr(obj, f.name) for f in dataclasses.fields(obj))
-            stack.extend(getattr(obj, "__dict__", {}).values())
-            for slot in getattr(type(obj), "__slots__", ()):
-                if hasattr(obj, slot):
-                    stack.append(getattr(obj, slot))
-    return out
 
 
 def test_methods_cannot_reach_ground_truth():
