@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 
 from searchtrack import Scenario, run_mission
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--envs", nargs="+", default=["open", "city2"])
     ap.add_argument("--methods", nargs="+", default=["ours", "nearest-frontier"])
     ap.add_argument("--agents", type=int, default=4)
@@ -22,13 +23,15 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--p-cf", type=float, default=0.0)
     args = ap.parse_args()
-    print(f"{args.agents} agents, {args.targets} targets, p_cf = {args.p_cf}, seeds 0..{args.seeds - 1}")
+    print(
+        f"{args.agents} agents, {args.targets} targets, p_cf = {args.p_cf}, "
+        f"seeds 0..{args.seeds - 1}"
+    )
     print("| env | method | mission time [s] | completed | tracked | tracking time [s] | RTF |")
     print("|---|---|---|---|---|---|---|")
     for env in args.envs:
         for method in args.methods:
             times, done, tracked, track_t, rtf = [], 0, [], [], []
-            t0 = time.perf_counter()
             for seed in range(args.seeds):
                 sc = Scenario.build(
                     {
@@ -49,11 +52,11 @@ def main() -> None:
             sd = statistics.stdev(times) if len(times) > 1 else 0.0
             tt = f"{statistics.mean(track_t):.1f}" if track_t else "-"
             print(
-                f"| {env} | {method} | {statistics.mean(times):.1f} ± {sd:.1f} | {done}/{args.seeds} "
+                f"| {env} | {method} | {statistics.mean(times):.1f} ± {sd:.1f} "
+                f"| {done}/{args.seeds} "
                 f"| {100 * statistics.mean(tracked):.0f}% | {tt} | {statistics.median(rtf):.0f} |",
                 flush=True,
             )
-            del t0
 
 
 if __name__ == "__main__":

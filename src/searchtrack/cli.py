@@ -286,7 +286,8 @@ app.add_typer(experiment_app, name="experiment")
 def experiment_lstm_vs_kf(
     runs: Annotated[int, typer.Option(min=2, help="Missions per case and predictor.")] = 50,
     case: Annotated[
-        list[str] | None, typer.Option(help="Cases to run: crossing, overtaking, drift (default all).")
+        list[str] | None,
+        typer.Option(help="Cases to run: crossing, overtaking, drift (default all)."),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the results as JSON.")] = False,
 ) -> None:

@@ -145,7 +145,9 @@ def run_case(case: str, runs: int = 50, seed0: int = 0) -> CaseResult:
             )
             r = mission.run(record=False)
             first, clear = r.first_detection_s[0], r.clear_s[0]
-            out[arm].append(float(clear - first) if np.isfinite(clear) and np.isfinite(first) else CAP_S)
+            out[arm].append(
+                float(clear - first) if np.isfinite(clear) and np.isfinite(first) else CAP_S
+            )
     lstm, kf = np.array(out["lstm"]), np.array(out["kf"])
     t, p = stats.ttest_ind(lstm, kf, equal_var=False)
     return CaseResult(case, lstm, kf, float(t), float(p))

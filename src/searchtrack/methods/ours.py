@@ -49,7 +49,7 @@ from searchtrack.methods.base import (
 )
 from searchtrack.planning.evaluation import is_frontier
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
-from searchtrack.planning.information import explore_gains, exploit_gains, path_samples
+from searchtrack.planning.information import exploit_gains, explore_gains, path_samples
 from searchtrack.world.planner import cell_graph_for
 
 #: Steps of the predictor's input history.
@@ -257,7 +257,10 @@ class OursMethod(Method):
         cands.append(np.repeat(pose[None], h, axis=0))
         cmds.append(("v", np.zeros(2)))
         pursuit = self._pursuit(pose, fut)
-        if ctx.planner.is_free(pursuit).all() and ctx.planner.segment_free(pose[None], pursuit[-1:])[0]:
+        if (
+            ctx.planner.is_free(pursuit).all()
+            and ctx.planner.segment_free(pose[None], pursuit[-1:])[0]
+        ):
             cands.append(pursuit)
             cmds.append(("pursue", fut))
         else:
@@ -268,7 +271,9 @@ class OursMethod(Method):
                 seg = np.hypot(*np.diff(path, axis=0).T)
                 s = np.concatenate([[0.0], np.cumsum(seg)])
                 want = np.minimum(steps * ctx.team.speed_mps, s[-1])
-                follow = np.stack([np.interp(want, s, path[:, 0]), np.interp(want, s, path[:, 1])], 1)
+                follow = np.stack(
+                    [np.interp(want, s, path[:, 0]), np.interp(want, s, path[:, 1])], 1
+                )
                 cands.append(follow)
                 cmds.append(("p", path))
         return np.array(cands), cmds
@@ -289,7 +294,7 @@ class OursMethod(Method):
         return out
 
     def _pursuit_velocity(self, pose: np.ndarray, fut: np.ndarray, i: int) -> np.ndarray:
-        """Velocity toward the predicted position ``fut[i]``, slowing to stop ``standoff_m`` short."""
+        """Velocity toward the predicted ``fut[i]``, slowing to stop ``standoff_m`` short."""
         d = fut[i] - pose
         gap = float(np.hypot(d[0], d[1]))
         if gap <= self.params.standoff_m + 1e-9:
@@ -306,7 +311,9 @@ class OursMethod(Method):
             return np.empty((0, 2))
         return self.graph.path(start, pred, dst)
 
-    def _track(self, a: int, view: TeamView, belief: BeliefView, target: Track, cmds: Commands) -> None:
+    def _track(
+        self, a: int, view: TeamView, belief: BeliefView, target: Track, cmds: Commands
+    ) -> None:
         st = self.agents[a]
         if view.t + 1e-9 < st.next_track_decision:
             if st.velocity is not None:
@@ -367,7 +374,13 @@ class OursMethod(Method):
         self.hq_plan[a] = cand[best][-1]
 
     def _exploit_targets(
-        self, a: int, belief: BeliefView, t: float, pose: np.ndarray, exclude: int | None, times: np.ndarray
+        self,
+        a: int,
+        belief: BeliefView,
+        t: float,
+        pose: np.ndarray,
+        exclude: int | None,
+        times: np.ndarray,
     ) -> tuple[np.ndarray, list, list, list] | None:
         """Other tracks and hypotheses within reach, as constant-velocity predictions at
         ``times``: positions (len(times), T, 2), covariances, weights and clear thresholds."""
@@ -405,7 +418,7 @@ class OursMethod(Method):
         st = self.agents[a]
         p = self.params
         if st.assigned_goal is not None:
-            cell, path, t_rx = st.assigned_goal
+            cell, path, _ = st.assigned_goal
             st.assigned_goal = None
             if cell != st.goal or view.path_done[a]:
                 st.goal, st.goal_t = cell, view.t
@@ -415,7 +428,11 @@ class OursMethod(Method):
         if view.t + 1e-9 < st.next_search_decision and not view.path_done[a]:
             return
         st.next_search_decision = view.t + self.ctx.replan_period_s
-        if st.goal >= 0 and not view.path_done[a] and self._goal_valid(belief, st.goal, view.pose[a], st, view.t):
+        if (
+            st.goal >= 0
+            and not view.path_done[a]
+            and self._goal_valid(belief, st.goal, view.pose[a], st, view.t)
+        ):
             return
         goals, _, is_hyp = self._goals(belief, view.t, st.banned_until)
         if goals.size == 0:
@@ -439,7 +456,9 @@ class OursMethod(Method):
             return False
         return age_s < p.commit_s or bool(self._is_frontier(belief, np.array([goal]))[0])
 
-    def _goal_valid(self, belief: BeliefView, goal: int, pose: np.ndarray, st: _Agent, t: float) -> bool:
+    def _goal_valid(
+        self, belief: BeliefView, goal: int, pose: np.ndarray, st: _Agent, t: float
+    ) -> bool:
         """Agent side of :meth:`_committed`; a goal reached while still a frontier (its unknown
         side hidden from there) is banned for ``blacklist_s``."""
         geo = self.ctx.geometry
@@ -513,8 +532,14 @@ class OursMethod(Method):
         pred = pred.astype(np.int64)
         idx = np.flatnonzero(reach)
         cells, times, ptr, travel, _ = path_samples(
-            pred, goals[idx], geo.cell_xy, p.sample_spacing_m, ctx.team.speed_mps, view.t,
-            p.lookahead_s, pose,
+            pred,
+            goals[idx],
+            geo.cell_xy,
+            p.sample_spacing_m,
+            ctx.team.speed_mps,
+            view.t,
+            p.lookahead_s,
+            pose,
         )
         j_explore = self._explore(a, belief, cells, times, ptr)
         j_exploit = np.zeros(idx.size)
@@ -523,7 +548,14 @@ class OursMethod(Method):
             if others is not None:
                 oxy, op, ow, oc = others
                 j_exploit = self._exploit(
-                    a, geo.cell_xy[cells], times, ptr, oxy, np.array(op), np.array(ow), view.t,
+                    a,
+                    geo.cell_xy[cells],
+                    times,
+                    ptr,
+                    oxy,
+                    np.array(op),
+                    np.array(ow),
+                    view.t,
                     np.array(oc),
                 )
         per_s = 1.0 / (np.minimum(travel, p.lookahead_s) + p.time_offset_s)
@@ -565,7 +597,9 @@ class OursMethod(Method):
         )
         return gains
 
-    def _exploit(self, a, samp_xy, samp_time, ptr, tgt_xy, tgt_p, tgt_w, t0, tgt_clear) -> np.ndarray:
+    def _exploit(
+        self, a, samp_xy, samp_time, ptr, tgt_xy, tgt_p, tgt_w, t0, tgt_clear
+    ) -> np.ndarray:
         m = self.ctx.map
         return exploit_gains(
             np.ascontiguousarray(samp_xy, dtype=float),
@@ -605,7 +639,9 @@ class OursMethod(Method):
             return np.full(len(goal_xy), np.inf)
         return np.hypot(*(goal_xy[:, None] - others[None]).transpose(2, 0, 1)).min(axis=1)
 
-    def _objective(self, w: float, j_explore: np.ndarray, j_exploit: np.ndarray, spread: np.ndarray) -> np.ndarray:
+    def _objective(
+        self, w: float, j_explore: np.ndarray, j_exploit: np.ndarray, spread: np.ndarray
+    ) -> np.ndarray:
         """w Ĵ_explore + (1 − w) Ĵ_exploit with Ĵ = J / max J (0 when all are 0), −inf for
         candidates that break the spread constraint at the strictest level some candidate meets."""
 
@@ -649,8 +685,13 @@ class OursMethod(Method):
 
         current = {a: k for a, k in self.hq_track_assign.items() if k in by_label}
         assign = assign_tracks(
-            [tr.label for tr in tracks], bidders, track_bid, current,
-            p.hysteresis, p.max_trackers, p.share_ratio,
+            [tr.label for tr in tracks],
+            bidders,
+            track_bid,
+            current,
+            p.hysteresis,
+            p.max_trackers,
+            p.share_ratio,
         )
         self.hq_track_assign = assign
         self.hq_plan_label[:] = NO_TARGET
@@ -670,7 +711,9 @@ class OursMethod(Method):
         keep: dict[int, int] = {}
         for a in searching:
             g = self.hq_search_assign.get(a, -1)
-            if g >= 0 and self._committed(hq, g, view.pose[a], view.t - self.hq_search_t.get(a, -np.inf)):
+            if g >= 0 and self._committed(
+                hq, g, view.pose[a], view.t - self.hq_search_t.get(a, -np.inf)
+            ):
                 keep[a] = g
         free = [a for a in searching if a not in keep]
         self.hq_search_assign = dict(keep)
@@ -706,15 +749,20 @@ class OursMethod(Method):
 
         current_goal = {a: self.agents[a].goal for a in free if self.agents[a].goal >= 0}
         won = assign_frontiers(
-            goals.tolist(), ctx.geometry.cell_xy[goals], free, search_bid, current_goal,
-            p.hysteresis, p.d_thre_m,
+            goals.tolist(),
+            ctx.geometry.cell_xy[goals],
+            free,
+            search_bid,
+            current_goal,
+            p.hysteresis,
+            p.d_thre_m,
         )
         self.hq_search_assign.update(won)
         for a, g in won.items():
             self.hq_search_t[a] = view.t
             self.hq_plan[a] = ctx.geometry.cell_xy[g]
             if chan.deliver_one():
-                util, path = utils[a]
+                _, path = utils[a]
                 i = int(np.flatnonzero(goals == g)[0])
                 self.agents[a].assigned_goal = (g, path(i), view.t)
 
@@ -742,8 +790,14 @@ class OursMethod(Method):
         k, h = cand.shape[0], cand.shape[1]
         times = view.t + self.steps
         gains = self._exploit(
-            a, cand.reshape(-1, 2), np.tile(times, k), np.arange(0, k * h + 1, h),
-            np.repeat(fut[None], k, axis=0).reshape(k * h, 1, 2), tr.P[None], np.ones(1), view.t,
+            a,
+            cand.reshape(-1, 2),
+            np.tile(times, k),
+            np.arange(0, k * h + 1, h),
+            np.repeat(fut[None], k, axis=0).reshape(k * h, 1, 2),
+            tr.P[None],
+            np.ones(1),
+            view.t,
             np.array([self.clear_trace]),
         )
         return float(gains.max())

@@ -55,9 +55,11 @@ def frontier_clusters(
     labels, n = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
     lab = labels[rc[:, 0], rc[:, 1]]
     if max_extent_m is not None:
-        tile = max(1, int(round(max_extent_m / geometry.resolution_m)))
+        tile = max(1, round(max_extent_m / geometry.resolution_m))
         tiles_per_row = geometry.shape[1] // tile + 1
-        key = (lab.astype(np.int64) * (geometry.shape[0] // tile + 1) + rc[:, 0] // tile) * tiles_per_row
+        key = (
+            lab.astype(np.int64) * (geometry.shape[0] // tile + 1) + rc[:, 0] // tile
+        ) * tiles_per_row
         key += rc[:, 1] // tile
         _, lab = np.unique(key, return_inverse=True)
         lab = lab + 1

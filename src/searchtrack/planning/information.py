@@ -140,17 +140,19 @@ def explore_gains(
 
 
 @njit(cache=True)
-def _clear(grid: np.ndarray, ox: float, oy: float, res: float, ax: float, ay: float, bx: float, by: float) -> bool:
+def _clear(
+    grid: np.ndarray, ox: float, oy: float, res: float, ax: float, ay: float, bx: float, by: float
+) -> bool:
     """Exact grid traversal from a to b (both in metres) on ``grid`` (True = blocked)."""
     h, w = grid.shape
     x = (ax - ox) / res
     y = (ay - oy) / res
     ex = (bx - ox) / res
     ey = (by - oy) / res
-    col = int(math.floor(x))
-    row = int(math.floor(y))
-    end_col = int(math.floor(ex))
-    end_row = int(math.floor(ey))
+    col = math.floor(x)
+    row = math.floor(y)
+    end_col = math.floor(ex)
+    end_row = math.floor(ey)
     dx = ex - x
     dy = ey - y
     step_c = 1 if dx > 0 else -1
