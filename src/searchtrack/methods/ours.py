@@ -226,18 +226,23 @@ class OursMethod(Method):
         if hist is not None and len(hist) == HISTORY_STEPS:
             past = np.array(hist)
         else:
-            # Too short a history: extend it backwards with the filter's own velocity.
+            # A young track: its few estimates jump by metres; the filter's own velocity is the
+            # better summary, so the history is drawn back along it.
             back = np.arange(-(HISTORY_STEPS - 1), 1)[:, None] * dt
             past = tr.x[:2][None] + back * tr.x[2:][None]
-            if hist:
-                h = np.array(hist)
-                past[-len(h) :] = h
         fut = self.predictor.predict(past[None])[0]
         h = self.params.horizon_steps
-        if len(fut) >= h:
-            return fut[:h]
-        extra = fut[-1] + (fut[-1] - fut[-2]) * np.arange(1, h - len(fut) + 1)[:, None]
-        return np.vstack([fut, extra])
+        if len(fut) < h:
+            extra = fut[-1] + (fut[-1] - fut[-2]) * np.arange(1, h - len(fut) + 1)[:, None]
+            fut = np.vstack([fut, extra])
+        fut = fut[:h]
+        # Targets are known to move no faster than s_o: cap each predicted step at that speed
+        # (with 25 % slack), so a noisy history cannot send the agent after a phantom.
+        steps = np.diff(np.vstack([past[-1:], fut]), axis=0)
+        norm = np.hypot(steps[:, 0], steps[:, 1])
+        cap = 1.25 * self.ctx.scenario.targets.speed_mps * dt
+        steps *= np.minimum(1.0, cap / np.maximum(norm, 1e-12))[:, None]
+        return past[-1] + np.cumsum(steps, axis=0)
 
     def _track_candidates(self, pose: np.ndarray, fut: np.ndarray) -> tuple[np.ndarray, list]:
         """Candidate trajectories (K, H, 2) and, per candidate, the command that produces it.
