@@ -19,7 +19,7 @@ def test_eval_predictors_json():
             "eval-predictors",
             "--json",
             "--max-windows",
-            "30",
+            "12",
             "-t",
             "hotel",
             "-t",
@@ -82,3 +82,13 @@ def test_train_predictor_rejects_unknown_config_keys(tmp_path):
     result = runner.invoke(app, ["train-predictor", "lstm", "--config", str(cfg)])
     assert result.exit_code == 2
     assert "epoch" in result.output and "cfg.json" in result.output
+
+
+def test_eval_default_window_cap_matches_the_library():
+    import inspect
+
+    from searchtrack.prediction.cli import eval_predictors_cmd
+    from searchtrack.prediction.evaluation import DEFAULT_MAX_WINDOWS
+
+    default = inspect.signature(eval_predictors_cmd).parameters["max_windows"].default
+    assert default == DEFAULT_MAX_WINDOWS

@@ -84,7 +84,8 @@ def test_translation_equivariant(predictor):
     shift = np.array([37.5, -12.25])
     # GPs see the same normalised data, but their hyperparameter search stops at a tolerance
     # and rounding-level input differences move where: millimetres, not exactness.
-    atol = 1e-2 if predictor.name.startswith("gp-") else 1e-9
+    # The LSTM runs in float32: a micrometre.
+    atol = 1e-2 if predictor.name.startswith("gp-") else 1e-6
     np.testing.assert_allclose(
         predictor.predict(hist + shift), predictor.predict(hist) + shift, atol=atol
     )

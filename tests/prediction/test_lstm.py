@@ -9,6 +9,7 @@ from searchtrack.prediction import (
     DT_S,
     FUTURE_STEPS,
     PAST_STEPS,
+    ConstantVelocityPredictor,
     LSTMArchitecture,
     LSTMPredictor,
     load_predictor,
@@ -17,11 +18,13 @@ from searchtrack.prediction.datasets import dataset_windows, split_windows, subs
 from searchtrack.prediction.metrics import ade
 
 
-def test_numpy_inference_matches_torch():
+@pytest.mark.parametrize("velocity_inputs", [False, True])
+@pytest.mark.parametrize("cv_residual", [False, True])
+def test_numpy_inference_matches_torch(velocity_inputs, cv_residual):
     torch = pytest.importorskip("torch")
     from searchtrack.prediction.lstm_net import LSTMNet, state_to_numpy
 
-    arch = LSTMArchitecture(hidden_size=16, mlp_sizes=(24, 20), dropout=0.4)
+    arch = LSTMArchitecture(16, (24, 20), 0.4, velocity_inputs, cv_residual)
     torch.manual_seed(0)
     net = LSTMNet(arch).eval()
     rng = np.random.default_rng(0)
@@ -33,11 +36,34 @@ def test_numpy_inference_matches_torch():
     np.testing.assert_allclose(got, expected, atol=1e-5)
 
 
-def test_weights_of_the_wrong_size_are_rejected():
-    pred = load_predictor("lstm")
-    weights = {"lstm.weight_hh_l0": np.zeros((8, 2))}
+def test_cv_residual_with_a_silent_network_is_constant_velocity():
+    pytest.importorskip("torch")
+    from searchtrack.prediction.lstm_net import LSTMNet, state_to_numpy
+
+    arch = LSTMArchitecture(8, (8, 8), 0.4, True, True)
+    weights = state_to_numpy(LSTMNet(arch))
+    weights["mlp.6.weight"][:] = 0.0
+    weights["mlp.6.bias"][:] = 0.0
+    rng = np.random.default_rng(1)
+    hist = np.cumsum(rng.normal(0, 0.2, (4, PAST_STEPS, 2)), axis=1)
+    np.testing.assert_allclose(
+        LSTMPredictor(weights, arch).predict(hist),
+        ConstantVelocityPredictor().predict(hist),
+        atol=1e-12,
+    )
+
+
+def test_weights_that_do_not_fit_are_rejected():
     with pytest.raises(ValueError, match="lack"):
-        LSTMPredictor(weights, pred.architecture)
+        LSTMPredictor({"lstm.weight_hh_l0": np.zeros((8, 2))})
+    pytest.importorskip("torch")
+    from searchtrack.prediction.lstm_net import LSTMNet, state_to_numpy
+
+    weights = state_to_numpy(LSTMNet(LSTMArchitecture(8, (8, 8), velocity_inputs=False)))
+    with pytest.raises(ValueError, match="hidden_size=16"):
+        LSTMPredictor(weights, LSTMArchitecture(16, (8, 8), velocity_inputs=False))
+    with pytest.raises(ValueError, match="2 inputs per step"):
+        LSTMPredictor(weights, LSTMArchitecture(8, (8, 8), velocity_inputs=True))
 
 
 @pytest.mark.parametrize("speed_mps", [0.2, 1.0])

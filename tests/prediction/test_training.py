@@ -47,15 +47,31 @@ def mse_on(predictor, windows) -> float:
     return float(np.mean((predictor.predict(past) - future) ** 2))
 
 
-def test_one_epoch_lowers_the_loss_and_writes_files(tmp_path):
-    config = TrainConfig(**TINY, output=tmp_path / "tiny")
+@pytest.mark.parametrize(
+    ("velocity_inputs", "cv_residual", "max_ratio"),
+    [
+        # The plain SPEC network starts far off (it predicts ~0) and learns fast.
+        (False, False, 0.6),
+        # The default one starts at constant velocity plus noise, so there is less to gain.
+        (True, True, 0.95),
+    ],
+)
+def test_one_epoch_lowers_the_loss_and_writes_files(
+    tmp_path, velocity_inputs, cv_residual, max_ratio
+):
+    config = TrainConfig(
+        **TINY,
+        velocity_inputs=velocity_inputs,
+        cv_residual=cv_residual,
+        output=tmp_path / "tiny",
+    )
     windows, counts = training_windows(config, np.random.default_rng(config.seed))
     assert counts == {"zara01": 128}
     assert len(windows) == 128 * 8
     before = mse_on(untrained(config), windows)
     result = train_predictor(config)
     after = mse_on(result.predictor, windows)
-    assert after < 0.6 * before
+    assert after < max_ratio * before
     assert len(result.loss_history) == 1
     assert result.n_train_samples == 1024
     # The written files reload to the same predictor, with the config and metrics beside them.
@@ -64,6 +80,7 @@ def test_one_epoch_lowers_the_loss_and_writes_files(tmp_path):
     np.testing.assert_allclose(reloaded.predict(past), result.predictor.predict(past), atol=1e-12)
     meta = json.loads(result.metadata_path.read_text())
     assert meta["training"]["epochs"] == 1
+    assert meta["architecture"]["cv_residual"] is cv_residual
     assert meta["n_train_windows"] == {"zara01": 128}
     hotel = meta["test_metrics"]["hotel"]
     assert hotel["n_windows"] == 200

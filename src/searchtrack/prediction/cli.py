@@ -81,7 +81,7 @@ def eval_predictors_cmd(
     max_windows: Annotated[
         int,
         typer.Option(help="Windows per test set, seeded subsample; 0 for all (slow for GPs)."),
-    ] = 500,
+    ] = 500,  # = evaluation.DEFAULT_MAX_WINDOWS, not imported here to keep --help fast
     seed: Annotated[int, typer.Option(help="Seed of the subsample.")] = 0,
     test_set: Annotated[
         list[str] | None,

@@ -2,9 +2,10 @@
 
 Every predictor of a test set is scored on the same windows: all of the set's windows, or a
 seeded subsample of ``max_windows`` of them. The default cap, :data:`DEFAULT_MAX_WINDOWS`, exists
-because the GP baselines fit 2 GPs per window (tens of milliseconds each); 500 windows keep a
-full run of every predictor on every test set to a few minutes on one core. ``max_windows=None``
-scores every window.
+because the GP baselines fit 2 GPs per window (tens of milliseconds each): with 500 windows the
+five GPs take about 5 minutes per test set on one core (measured: 9 CPU-minutes for hotel and
+synthetic-test together), the LSTM and constant velocity well under a second.
+``max_windows=None`` scores every window (hotel alone has 4872).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from collections.abc import Sequence
 from searchtrack.prediction.datasets import DRIFT_TEST_SETS, PEDESTRIAN_TEST_SETS
 from searchtrack.prediction.gaussian_process import KERNELS
 from searchtrack.prediction.registry import load_predictor
-from searchtrack.prediction.training import evaluate_on, test_windows
+from searchtrack.prediction.training import evaluate_on, held_out_windows
 
 DEFAULT_MAX_WINDOWS = 500
 """Windows per test set scored by default (seeded subsample)."""
@@ -43,7 +44,7 @@ def evaluate_predictors(
         ``{test_set: {predictor: {"ade_mean", "ade_std", "fde_mean", "fde_std"}}}``.
     """
     plan = dict(DEFAULT_PLAN if plan is None else plan)
-    windows = test_windows(tuple(plan), max_windows, seed)
+    windows = held_out_windows(tuple(plan), max_windows, seed)
     return {
         test_set: {name: evaluate_on(load_predictor(name), windows[test_set]) for name in names}
         for test_set, names in plan.items()

@@ -5,9 +5,22 @@ MLP (ReLU, dropout between layers while training) whose 30 outputs are the 15 fu
 The input is made translation invariant by subtracting the last observed point; the output is
 in that local frame and is shifted back.
 
-Inference is written in numpy from the trained weights instead of calling torch: for 10 targets
-a torch forward pass costs a few hundred microseconds of per-call overhead, the numpy version a
-few tens (see ``bench/bench_prediction.py``), and loading a predictor then never imports torch.
+Two choices beyond SPEC §7, both on by default and recorded with the weights
+(:class:`LSTMArchitecture`):
+
+- ``velocity_inputs``: each LSTM step sees the local position and the step velocity
+  (p_k − p_{k−1}) / DT_S, 4 numbers instead of 2;
+- ``cv_residual``: the MLP's 30 outputs are added to the constant-velocity extrapolation of
+  :class:`~searchtrack.prediction.constant_velocity.ConstantVelocityPredictor` (least-squares
+  velocity), so the network learns the deviation from a straight line.
+
+Without them, a network trained as the spec says for as long as our CPU budget allows (300
+epochs over 80 000 samples) was worse than constant velocity on both held-out test sets (see
+``searchtrack/data/predictors/README.md``).
+
+Inference is written in numpy (float32) from the trained weights, so that loading and running
+a predictor never imports torch; for 10 targets it takes about as long as a single-threaded
+``torch.inference_mode`` forward pass, a few hundred microseconds (``bench/bench_prediction.py``).
 The torch module used for training is in :mod:`searchtrack.prediction.lstm_net`; the two are
 checked against each other in the tests.
 """
@@ -21,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from searchtrack.prediction.base import FUTURE_STEPS, Predictor, to_local
+from searchtrack.prediction.base import DT_S, FUTURE_STEPS, Predictor, to_local
 
 
 @dataclass(frozen=True)
@@ -34,6 +47,15 @@ class LSTMArchitecture:
     """Widths of the MLP's two hidden layers (its third layer outputs FUTURE_STEPS × 2)."""
     dropout: float = 0.4
     """Dropout probability after each hidden MLP layer, training only."""
+    velocity_inputs: bool = True
+    """Feed step velocities [m/s] to the LSTM next to the local positions [m]."""
+    cv_residual: bool = True
+    """Add the network's output to the constant-velocity extrapolation."""
+
+    @property
+    def input_size(self) -> int:
+        """Features per LSTM step."""
+        return 4 if self.velocity_inputs else 2
 
     def to_dict(self) -> dict[str, object]:
         """Plain-JSON form."""
@@ -49,7 +71,31 @@ class LSTMArchitecture:
             hidden_size=int(data.get("hidden_size", cls.hidden_size)),  # type: ignore[arg-type]
             mlp_sizes=tuple(int(s) for s in sizes),  # type: ignore[union-attr,arg-type]
             dropout=float(data.get("dropout", cls.dropout)),  # type: ignore[arg-type]
+            # Files written before these options existed hold the plain SPEC network.
+            velocity_inputs=bool(data.get("velocity_inputs", False)),
+            cv_residual=bool(data.get("cv_residual", False)),
         )
+
+
+def cv_basis() -> np.ndarray:
+    """Matrix B (FUTURE_STEPS, PAST_STEPS) with B @ local_history = CV extrapolation per axis.
+
+    Row j is (j + 1)·DT_S times the least-squares velocity weights of
+    :class:`~searchtrack.prediction.constant_velocity.ConstantVelocityPredictor`; applied to a
+    history shifted to its last point it gives that predictor's output in the local frame.
+    """
+    from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
+
+    cv = ConstantVelocityPredictor()
+    return cv._horizon_s[:, None] * cv._weights[None, :]
+
+
+def lstm_features(local: np.ndarray, arch: LSTMArchitecture) -> np.ndarray:
+    """LSTM inputs (N, PAST_STEPS, arch.input_size) from histories shifted to their last point."""
+    if not arch.velocity_inputs:
+        return local
+    vel = np.diff(local, axis=1, prepend=local[:, :1]) / DT_S
+    return np.concatenate([local, vel], axis=-1)
 
 
 WEIGHT_KEYS = (
@@ -65,10 +111,6 @@ WEIGHT_KEYS = (
     "mlp.6.bias",
 )
 """State-dict keys of :class:`searchtrack.prediction.lstm_net.LSTMNet`, as stored in the .npz."""
-
-
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return 0.5 * (1.0 + np.tanh(0.5 * x))  # overflow-free form of 1 / (1 + e^-x)
 
 
 class LSTMPredictor(Predictor):
@@ -101,10 +143,27 @@ class LSTMPredictor(Predictor):
                 f"LSTM weights do not match hidden_size={h}: "
                 f"weight_hh_l0 is {w['lstm.weight_hh_l0'].shape}"
             )
-        self._w_ih_t = w["lstm.weight_ih_l0"].T.copy()  # (2, 4H)
-        self._w_hh_t = w["lstm.weight_hh_l0"].T.copy()  # (H, 4H)
-        self._b = w["lstm.bias_ih_l0"] + w["lstm.bias_hh_l0"]  # (4H,)
-        self._mlp = [(w[f"mlp.{i}.weight"].T.copy(), w[f"mlp.{i}.bias"].copy()) for i in (0, 3, 6)]
+        # sigmoid(x) = (1 + tanh(x / 2)) / 2: halving the input, forget and output gate weights
+        # lets one tanh over all four gates serve every step (PyTorch gate order: i, f, g, o).
+        scale = np.full(4 * h, 0.5)
+        scale[2 * h : 3 * h] = 1.0
+        # The network runs in float32, as it was trained: for these small matrices numpy's
+        # float32 kernels take about half the time of float64 ones.
+        f32 = np.float32
+        self._w_ih_t = (w["lstm.weight_ih_l0"].T * scale).astype(f32)  # (input_size, 4H)
+        self._w_hh_t = (w["lstm.weight_hh_l0"].T * scale).astype(f32)  # (H, 4H)
+        self._b = ((w["lstm.bias_ih_l0"] + w["lstm.bias_hh_l0"]) * scale).astype(f32)  # (4H,)
+        self._gate_mul = np.where(scale == 0.5, 0.5, 1.0).astype(f32)
+        self._gate_add = np.where(scale == 0.5, 0.5, 0.0).astype(f32)
+        if self._w_ih_t.shape[0] != self.architecture.input_size:
+            raise ValueError(
+                f"LSTM weights take {self._w_ih_t.shape[0]} inputs per step; the architecture "
+                f"says {self.architecture.input_size}"
+            )
+        self._mlp = [
+            (w[f"mlp.{i}.weight"].T.astype(f32), w[f"mlp.{i}.bias"].astype(f32)) for i in (0, 3, 6)
+        ]
+        self._cv_basis = cv_basis() if self.architecture.cv_residual else None
 
     @classmethod
     def from_file(cls, weights_path: str | Path, name: str | None = None) -> LSTMPredictor:
@@ -124,16 +183,14 @@ class LSTMPredictor(Predictor):
         local, origin = to_local(histories)
         n, steps, _ = local.shape
         hsize = self.architecture.hidden_size
-        # Input projections for all time steps at once; PyTorch gate order is i, f, g, o.
-        x_proj = local @ self._w_ih_t + self._b  # (N, T, 4H)
-        h = np.zeros((n, hsize))
-        c = np.zeros((n, hsize))
+        # Input projections for all time steps at once.
+        feats = lstm_features(local, self.architecture).astype(np.float32)
+        x_proj = feats @ self._w_ih_t + self._b  # (N, T, 4H)
+        h = np.zeros((n, hsize), dtype=np.float32)
+        c = np.zeros((n, hsize), dtype=np.float32)
         for t in range(steps):
-            gates = x_proj[:, t] + h @ self._w_hh_t
-            i = _sigmoid(gates[:, :hsize])
-            f = _sigmoid(gates[:, hsize : 2 * hsize])
-            g = np.tanh(gates[:, 2 * hsize : 3 * hsize])
-            o = _sigmoid(gates[:, 3 * hsize :])
+            act = np.tanh(x_proj[:, t] + h @ self._w_hh_t) * self._gate_mul + self._gate_add
+            i, f, g, o = (act[:, k * hsize : (k + 1) * hsize] for k in range(4))
             c = f * c + i * g
             h = o * np.tanh(c)
         z = h
@@ -141,7 +198,10 @@ class LSTMPredictor(Predictor):
             z = z @ w_t + b
             if k < 2:
                 np.maximum(z, 0.0, out=z)
-        return z.reshape(n, FUTURE_STEPS, 2) + origin
+        out = z.reshape(n, FUTURE_STEPS, 2).astype(np.float64)
+        if self._cv_basis is not None:
+            out += self._cv_basis @ local  # (15, 10) @ (N, 10, 2) -> (N, 15, 2), in float64
+        return out + origin
 
 
 PREDICTOR_DATA = "searchtrack.data.predictors"

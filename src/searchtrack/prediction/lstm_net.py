@@ -6,21 +6,24 @@ import numpy as np
 import torch
 from torch import nn
 
-from searchtrack.prediction.base import FUTURE_STEPS
-from searchtrack.prediction.lstm import WEIGHT_KEYS, LSTMArchitecture
+from searchtrack.prediction.base import DT_S, FUTURE_STEPS
+from searchtrack.prediction.lstm import WEIGHT_KEYS, LSTMArchitecture, cv_basis
 
 
 class LSTMNet(nn.Module):
     """One LSTM layer, then Linear-ReLU-Dropout-Linear-ReLU-Dropout-Linear to 15 × 2 outputs.
 
     Takes (B, 10, 2) histories already shifted to their last point; returns (B, 15, 2) in the
-    same local frame [m].
+    same local frame [m]. Mirrors :class:`~searchtrack.prediction.lstm.LSTMPredictor`
+    (velocity inputs and constant-velocity residual as the architecture says).
     """
 
     def __init__(self, arch: LSTMArchitecture) -> None:
         super().__init__()
         self.arch = arch
-        self.lstm = nn.LSTM(input_size=2, hidden_size=arch.hidden_size, batch_first=True)
+        self.lstm = nn.LSTM(
+            input_size=arch.input_size, hidden_size=arch.hidden_size, batch_first=True
+        )
         m1, m2 = arch.mlp_sizes
         self.mlp = nn.Sequential(
             nn.Linear(arch.hidden_size, m1),
@@ -32,9 +35,21 @@ class LSTMNet(nn.Module):
             nn.Linear(m2, FUTURE_STEPS * 2),
         )
 
+        # Not a parameter and not saved: it is fixed by PAST_STEPS, FUTURE_STEPS and DT_S.
+        self.register_buffer(
+            "cv_basis", torch.from_numpy(cv_basis().astype(np.float32)), persistent=False
+        )
+
     def forward(self, local_histories: torch.Tensor) -> torch.Tensor:
-        _, (h_n, _) = self.lstm(local_histories)
-        return self.mlp(h_n[-1]).view(-1, FUTURE_STEPS, 2)
+        x = local_histories
+        if self.arch.velocity_inputs:
+            vel = torch.diff(x, dim=1, prepend=x[:, :1]) / DT_S
+            x = torch.cat([x, vel], dim=-1)
+        _, (h_n, _) = self.lstm(x)
+        out = self.mlp(h_n[-1]).view(-1, FUTURE_STEPS, 2)
+        if self.arch.cv_residual:
+            out = out + torch.einsum("jk,bkd->bjd", self.cv_basis, local_histories)
+        return out
 
 
 def state_to_numpy(net: LSTMNet) -> dict[str, np.ndarray]:

@@ -3,7 +3,10 @@
 Pipeline: tracks of the training sets → windows of 10 + 15 points (each set cut at its own
 stride, see :data:`searchtrack.prediction.datasets.DATASETS`) → optional seeded cap per set →
 shift to the last observed point → 8 rotations by multiples of 45° → MSE on the 15 future
-points, Adam, mini-batches, dropout. Test sets are never rotated and never seen in training.
+points [m²], Adam, mini-batches, dropout. Test sets are never rotated and never seen in
+training. The network (:class:`~searchtrack.prediction.lstm.LSTMArchitecture`) by default
+sees step velocities as well as positions and learns a correction to the constant-velocity
+extrapolation; both can be switched off to train exactly the SPEC §7 network.
 
 Reproducible: one seed drives the window subsample, the torch initialisation and the batch
 order; torch runs on ``threads`` CPU threads (1 by default, which is also deterministic).
@@ -25,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from searchtrack.prediction.base import PAST_STEPS
+from searchtrack.prediction.base import PAST_STEPS, Predictor
 from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
 from searchtrack.prediction.datasets import (
     DATASETS,
@@ -63,6 +66,10 @@ class TrainConfig(BaseModel):
     dropout: float = Field(0.4, ge=0, lt=1)
     hidden_size: int = Field(64, ge=1)
     mlp_sizes: tuple[int, int] = (128, 64)
+    velocity_inputs: bool = True
+    """Feed step velocities to the LSTM (see :class:`LSTMArchitecture`)."""
+    cv_residual: bool = True
+    """Learn the deviation from the constant-velocity extrapolation."""
     n_rotations: int = Field(8, ge=1)
     """Rotation copies of each training window, k·360°/n for k = 0..n−1."""
     seed: int = 0
@@ -92,13 +99,16 @@ class TrainConfig(BaseModel):
     @property
     def architecture(self) -> LSTMArchitecture:
         """Network sizes of this run."""
-        return LSTMArchitecture(self.hidden_size, self.mlp_sizes, self.dropout)
+        return LSTMArchitecture(
+            self.hidden_size, self.mlp_sizes, self.dropout, self.velocity_inputs, self.cv_residual
+        )
 
 
 PRESETS: dict[str, TrainConfig] = {
-    # The shipped models. 300 epochs over every window × 8 rotations would take hours on one
-    # CPU core (~2.4 ms per batch of 32), so the training sets are capped: the caps below keep
-    # a 300-epoch run near half an hour. See searchtrack/data/predictors/README.md.
+    # The shipped models. 300 epochs over every window × 8 rotations (1.23 million samples for
+    # the pedestrian model) would take about 8 h on one CPU core (~2.4 ms per batch of 32), so
+    # the training sets are capped: with the caps below a 300-epoch run takes about 30 min
+    # (pedestrian) and 15 min (drift). See searchtrack/data/predictors/README.md.
     "lstm": TrainConfig(
         name="lstm",
         max_train_windows={
@@ -151,7 +161,7 @@ def training_windows(config: TrainConfig, rng: np.random.Generator) -> tuple[np.
     return rotate_windows(windows, config.n_rotations), counts
 
 
-def test_windows(
+def held_out_windows(
     names: tuple[str, ...], max_windows: int | None, seed: int
 ) -> dict[str, np.ndarray]:
     """World-frame test windows per set, each subsampled with its own seeded generator."""
@@ -162,7 +172,7 @@ def test_windows(
     return out
 
 
-def evaluate_on(predictor, windows: np.ndarray) -> dict[str, float]:
+def evaluate_on(predictor: Predictor, windows: np.ndarray) -> dict[str, float]:
     """ADE/FDE summary of ``predictor`` on world-frame windows."""
     past, future = split_windows(windows)
     return summarise(predictor.predict(past), future)
@@ -233,7 +243,7 @@ def train_predictor(
     predictor = LSTMPredictor(weights, config.architecture, name=config.name)
     cv = ConstantVelocityPredictor()
     metrics: dict[str, dict[str, float]] = {}
-    for name, w in test_windows(config.test_sets, config.max_test_windows, config.seed).items():
+    for name, w in held_out_windows(config.test_sets, config.max_test_windows, config.seed).items():
         m = evaluate_on(predictor, w)
         m.update({f"cv_{k}": v for k, v in evaluate_on(cv, w).items()})
         m["n_windows"] = len(w)
