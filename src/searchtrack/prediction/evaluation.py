@@ -10,6 +10,7 @@ synthetic-test together), the LSTM and constant velocity well under a second.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 from searchtrack.prediction.datasets import DRIFT_TEST_SETS, PEDESTRIAN_TEST_SETS
@@ -60,7 +61,10 @@ def results_table(results: dict[str, dict[str, dict[str, float]]], test_set: str
     best = {
         key: min(names, key=lambda n, key=key: scores[n][key]) for key in ("ade_mean", "fde_mean")
     }
-    table = Table(title=f"{test_set}: displacement error [m] (ADE = mean L2)")
+    # Enough decimals for two significant digits of the smallest mean (drift errors are mm).
+    smallest = min(scores[n][k] for n in names for k in ("ade_mean", "fde_mean"))
+    decimals = max(3, 1 - math.floor(math.log10(smallest))) if smallest > 0 else 3
+    table = Table(title=f"{test_set}: displacement error \\[m] (ADE = mean L2)")
     table.add_column("metric")
     table.add_column("")
     for name in names:
@@ -68,11 +72,10 @@ def results_table(results: dict[str, dict[str, dict[str, float]]], test_set: str
     for metric in ("ade", "fde"):
         for stat in ("mean", "std"):
             key = f"{metric}_{stat}"
+            cells = [f"{scores[n][key]:.{decimals}f}" for n in names]
             cells = [
-                f"[bold green]{scores[n][key]:.3f}[/]"
-                if best.get(key) == n
-                else f"{scores[n][key]:.3f}"
-                for n in names
+                f"[bold green]{c}[/]" if best.get(key) == n else c
+                for c, n in zip(cells, names, strict=True)
             ]
             table.add_row(metric.upper() if stat == "mean" else "", stat, *cells)
     return table
