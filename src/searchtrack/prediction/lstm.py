@@ -204,10 +204,6 @@ class LSTMPredictor(Predictor):
         return out + origin
 
 
-PREDICTOR_DATA = "searchtrack.data.predictors"
-"""Package holding the shipped weights (``<stem>.npz`` + ``<stem>.json``)."""
-
-
 def shipped_weights_path(stem: str) -> Path:
     """Path of a shipped weights file, e.g. ``shipped_weights_path("lstm_pedestrian")``."""
     return Path(str(resources.files("searchtrack") / "data" / "predictors" / f"{stem}.npz"))
