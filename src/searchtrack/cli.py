@@ -327,7 +327,15 @@ def _mount_prediction_commands() -> None:
     app.registered_commands.extend(prediction_app.registered_commands)
 
 
+def _mount_experiment_commands() -> None:
+    # sweep and report live with the experiments; they are top-level commands.
+    from searchtrack.experiments.cli import app as experiments_app
+
+    app.registered_commands.extend(experiments_app.registered_commands)
+
+
 _mount_prediction_commands()
+_mount_experiment_commands()
 
 
 def _is_usage_error(exc: BaseException) -> bool:

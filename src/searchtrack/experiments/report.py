@@ -1,0 +1,909 @@
+"""Reports of a sweep folder: paper-style tables, paired t-tests, plots and a summary.
+
+:func:`write_report` reads ``DIR/results.sqlite`` and writes into ``DIR/report/``:
+
+- tables as Markdown (``report.md``), LaTeX (``report.tex``) or CSV (one file per table, raw
+  numbers): for mission sweeps, mean ± std of mission time per cell, one sub-table per env with
+  rows agents × targets and columns methods (the paper's Table 2 layout), best in bold and
+  second best in italics (underlined in LaTeX), plus a "mean of cells" row; the same for the
+  tracked ratio, mean tracking time and mean distance; paired t-tests of the reference method
+  against each other method per cell and pooled per env; for robustness sweeps, mission time per
+  factor level and team; for ``lstm-vs-kf`` the tracking times of both arms; for
+  ``predictors`` ADE/FDE per test set;
+- figures as PNG: per env, grouped bars of mission time per cell and method, a box plot of
+  mission times per method, and bars of tracked ratio, tracking time and distance; the
+  robustness curves (mission time against each factor, one line per team); bars of the other
+  kinds;
+- ``summary.txt``: a few lines on where the reference method wins and where it loses.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from searchtrack.errors import ConfigError
+from searchtrack.experiments.stats import (
+    METRICS,
+    PAIR,
+    cell_summary,
+    format_p,
+    paired_tests,
+    rank_marks,
+    welch_test,
+)
+
+FORMATS = ("md", "latex", "csv")
+REPORT_DIR = "report"
+SIGNIFICANCE = 0.05
+"""Level below which a paired difference counts as significant in the summary."""
+
+
+@dataclass
+class Cell:
+    """One table cell: text and mark (``best``, ``second`` or empty)."""
+
+    text: str
+    mark: str = ""
+
+
+@dataclass
+class Table:
+    """A table for people (cells with marks) and its numbers (``raw``, written as CSV)."""
+
+    name: str  # file stem
+    title: str
+    index: list[str]  # headers of the index columns
+    columns: list[str]
+    rows: list[tuple[list[str], list[Cell]]]
+    raw: pd.DataFrame
+    note: str = ""
+
+
+@dataclass
+class Report:
+    """Everything a report holds before it is written in one format."""
+
+    title: str
+    summary: list[str]
+    sections: list[tuple[str, list[Table]]]
+    figures: list[Path] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)
+    info: list[str] = field(default_factory=list)
+
+
+# ---------------------------------------------------------------------------------- loading
+@dataclass
+class Results:
+    """A sweep folder's runs and configuration."""
+
+    frame: pd.DataFrame  # successful runs
+    failed: pd.DataFrame  # failed runs (labels and error)
+    meta: dict[str, Any]
+
+
+def load_results(folder: str | Path) -> Results:
+    """Read a sweep folder's store."""
+    from searchtrack.experiments.store import ResultStore
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ConfigError(f"{folder}: no such folder")
+    with ResultStore(folder, create=False) as store:
+        df = store.frame()
+        meta = {
+            k: store.get_meta(k)
+            for k in ("name", "kind", "version", "reference", "methods", "envs", "factors")
+        }
+    for k in ("methods", "envs", "factors"):
+        meta[k] = json.loads(meta[k]) if meta.get(k) else None
+    if df.empty:
+        raise ConfigError(f"{folder}: the store holds no runs yet")
+    ok = df[df["status"] == "ok"].reset_index(drop=True)
+    failed = df[df["status"] == "failed"].reset_index(drop=True)
+    if not meta.get("kind"):
+        meta["kind"] = str(df["kind"].iloc[0])
+    return Results(ok, failed, meta)
+
+
+# ---------------------------------------------------------------------------------- building
+def build_report(results: Results) -> Report:
+    """The tables, summary and (not yet drawn) figures of ``results``."""
+    kind = results.meta["kind"]
+    name = results.meta.get("name") or kind
+    if kind == "missions":
+        report = _missions_report(results)
+    elif kind == "lstm-vs-kf":
+        report = _lstm_vs_kf_report(results)
+    elif kind == "predictors":
+        report = _predictors_report(results)
+    else:
+        raise ConfigError(f"unknown sweep kind {kind!r} in the store")
+    report.title = f"searchtrack sweep '{name}'"
+    n_ok, n_failed = len(results.frame), len(results.failed)
+    report.info.insert(
+        0,
+        f"{n_ok + n_failed} runs stored: {n_ok} ok, {n_failed} failed; "
+        f"searchtrack version {results.meta.get('version') or '?'}",
+    )
+    versions = (results.meta.get("version") or "").split(",")
+    if len(versions) > 1:
+        report.info.append(
+            f"warning: the runs come from {len(versions)} code versions ({', '.join(versions)}); "
+            "results of different versions may not be comparable"
+        )
+    if "run_cpu_time_s" in results.frame and n_ok:
+        cpu = pd.to_numeric(results.frame["run_cpu_time_s"], errors="coerce").dropna()
+        if len(cpu):
+            report.info.append(
+                f"compute: {cpu.sum() / 3600:.2f} CPU-hours, {cpu.mean():.2f} s CPU per run"
+            )
+    for _, row in results.failed.head(20).iterrows():
+        labels = ", ".join(
+            f"{k}={row[k]}"
+            for k in ("env", "agents", "targets", "position_set", "rep", "method", "case", "arm")
+            if k in row and pd.notna(row[k])
+        )
+        report.failures.append(f"{labels}: {row['error']}")
+    return report
+
+
+def _slug(name: str) -> str:
+    """A file-name-safe version of a table name."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-")
+
+
+def _order(values: list[Any], preferred: list[Any] | None) -> list[Any]:
+    preferred = [v for v in (preferred or []) if v in values]
+    return preferred + [v for v in values if v not in preferred]
+
+
+def _fmt(mean: float, std: float, metric) -> str:
+    if mean is None or not math.isfinite(mean):
+        return "–"
+    d, s = metric.digits, metric.scale
+    if std is None or not math.isfinite(std):
+        return f"{mean * s:.{d}f}"
+    return f"{mean * s:.{d}f} ± {std * s:.{d}f}"
+
+
+def _nominal(df: pd.DataFrame) -> pd.DataFrame:
+    if "factor" not in df:
+        return df
+    return df[df["factor"].isna() | (df["factor"] == "nominal")]
+
+
+def _metric_table(df: pd.DataFrame, env: str, methods: list[str], key: str) -> Table:
+    metric = METRICS[key]
+    sub = df[df["env"] == env]
+    stats = cell_summary(sub, key)
+    cols = [m for m in methods if m in set(sub["method"])]
+    cells = sorted({(int(a), int(t)) for a, t in zip(sub["agents"], sub["targets"], strict=True)})
+    rows, raw = [], []
+    lookup = {(int(r.agents), int(r.targets), r.method): r for r in stats.itertuples()}
+    cell_means: dict[str, list[float]] = {m: [] for m in cols}
+    for a, t in cells:
+        means = {}
+        for m in cols:
+            r = lookup.get((a, t, m))
+            means[m] = float(r.mean) if r is not None else math.nan
+            if r is not None and math.isfinite(r.mean):
+                cell_means[m].append(float(r.mean))
+        marks = rank_marks(means, metric.lower_is_better)
+        row_cells = []
+        for m in cols:
+            r = lookup.get((a, t, m))
+            mean = float(r.mean) if r is not None else math.nan
+            std = float(r.std) if r is not None else math.nan
+            n = int(r.n) if r is not None else 0
+            row_cells.append(Cell(_fmt(mean, std, metric), marks[m]))
+            raw.append(
+                {
+                    "env": env,
+                    "agents": a,
+                    "targets": t,
+                    "method": m,
+                    "mean": mean,
+                    "std": std,
+                    "n": n,
+                    "mark": marks[m],
+                }
+            )
+        rows.append(([str(a), str(t)], row_cells))
+    # The paper's per-env figure: the mean over the cells of the cell means.
+    avg = {m: float(np.mean(v)) if v else math.nan for m, v in cell_means.items()}
+    marks = rank_marks(avg, metric.lower_is_better)
+    rows.append(
+        (["mean", "of cells"], [Cell(_fmt(avg[m], math.nan, metric), marks[m]) for m in cols])
+    )
+    for m in cols:
+        raw.append(
+            {
+                "env": env,
+                "agents": "all",
+                "targets": "all",
+                "method": m,
+                "mean": avg[m],
+                "std": math.nan,
+                "n": len(cell_means[m]),
+                "mark": marks[m],
+            }
+        )
+    ns = stats[stats["env"] == env]["n"] if "env" in stats else stats["n"]
+    n_text = (
+        f"{int(ns.min())}"
+        if len(ns) and ns.min() == ns.max()
+        else (f"{int(ns.min())}–{int(ns.max())}" if len(ns) else "0")
+    )
+    unit = f" [{metric.unit}]"
+    better = {True: "lower is better", False: "higher is better", None: ""}[metric.lower_is_better]
+    note = f"mean ± std over {n_text} runs per cell"
+    if better:
+        note += f"; {better}; best in bold, second best in {{second}}"
+    return Table(
+        _slug(f"{key.removesuffix('_s').removesuffix('_m')}_{env}"),
+        f"{metric.title}{unit}, {env}",
+        ["agents", "targets"],
+        cols,
+        rows,
+        pd.DataFrame(raw),
+        note,
+    )
+
+
+def _ttest_table(df: pd.DataFrame, env: str, methods: list[str], reference: str) -> Table | None:
+    sub = df[df["env"] == env]
+    if reference not in set(sub["method"]):
+        return None
+    tests = paired_tests(sub, reference)
+    pooled = paired_tests(sub, reference, by=("env",), pair_on=("agents", "targets", *PAIR))
+    others = [m for m in methods if m in set(tests["method"])]
+    if not others:
+        return None
+    rows = []
+    lookup = {(int(r.agents), int(r.targets), r.method): r for r in tests.itertuples()}
+    for a, t in sorted(
+        {(int(a), int(t)) for a, t in zip(tests["agents"], tests["targets"], strict=True)}
+    ):
+        row = []
+        for m in others:
+            r = lookup.get((a, t, m))
+            row.append(_test_cell(r))
+        rows.append(([str(a), str(t)], row))
+    plookup = {r.method: r for r in pooled.itertuples()}
+    rows.append((["all", "cells"], [_test_cell(plookup.get(m)) for m in others]))
+    raw = pd.concat(
+        [tests, pooled.assign(agents="all", targets="all")[tests.columns]], ignore_index=True
+    )
+    return Table(
+        _slug(f"ttest_{env}"),
+        f"Paired t-tests of mission time, {reference} against each method, {env}",
+        ["agents", "targets"],
+        others,
+        rows,
+        raw,
+        f"mean difference {reference} − method [s] and two-sided p-value of the paired t-test "
+        f"(pairs share seeds and positions); negative: {reference} is faster; bold: "
+        f"{reference} significantly faster (p < {SIGNIFICANCE}), {{second}}: significantly slower",
+    )
+
+
+def _test_cell(r) -> Cell:
+    if r is None:
+        return Cell("–")
+    mark = ""
+    if r.p < SIGNIFICANCE:
+        mark = "best" if r.mean_diff < 0 else "second"
+    p = format_p(r.p)
+    return Cell(f"{r.mean_diff:+.1f} (p{'' if p.startswith('<') else '='}{p})", mark)
+
+
+def _missions_report(results: Results) -> Report:
+    df = results.frame
+    if df.empty:
+        return Report("", ["no successful runs yet"], [])
+    meta = results.meta
+    methods = _order(list(dict.fromkeys(df["method"])), meta.get("methods"))
+    envs = _order(list(dict.fromkeys(df["env"])), meta.get("envs"))
+    reference = meta.get("reference") or methods[0]
+    nominal = _nominal(df)
+    sections: list[tuple[str, list[Table]]] = []
+    for key in METRICS:
+        if key not in nominal:
+            continue
+        tables = [
+            _metric_table(nominal, env, methods, key)
+            for env in envs
+            if (nominal["env"] == env).any()
+        ]
+        sections.append((METRICS[key].title, tables))
+    if len(methods) > 1:
+        ttests = [t for env in envs if (t := _ttest_table(nominal, env, methods, reference))]
+        if ttests:
+            sections.append(("Paired t-tests", ttests))
+    summary = _missions_summary(nominal, envs, methods, reference)
+    report = Report("", summary, sections)
+    factors = meta.get("factors") or []
+    if "factor" in df and df["factor"].notna().any():
+        report.sections.append(("Robustness", _robustness_tables(df, factors)))
+        report.summary += _robustness_summary(df, factors)
+    return report
+
+
+def _missions_summary(df: pd.DataFrame, envs: list[str], methods: list[str], ref: str) -> list[str]:
+    lines = []
+    for env in envs:
+        sub = df[df["env"] == env]
+        present = [m for m in methods if m in set(sub["method"])]
+        if ref not in present:
+            lines.append(f"{env}: no results of the reference method {ref} (nothing to compare).")
+            continue
+        if len(present) < 2:
+            continue
+        stats = cell_summary(sub, "mission_time_s")
+        tests = paired_tests(sub, ref)
+        cells = sorted(
+            {(int(a), int(t)) for a, t in zip(stats["agents"], stats["targets"], strict=True)}
+        )
+        best = second = 0
+        losses = []
+        for a, t in cells:
+            row = stats[(stats["agents"] == a) & (stats["targets"] == t)]
+            means = dict(zip(row["method"], row["mean"], strict=True))
+            marks = rank_marks(means, True)
+            best += marks.get(ref) == "best"
+            second += marks.get(ref) == "second"
+            for m, v in means.items():
+                if m != ref and v < means.get(ref, math.inf) - 1e-9:
+                    tr = tests[
+                        (tests["agents"] == a) & (tests["targets"] == t) & (tests["method"] == m)
+                    ]
+                    p = float(tr["p"].iloc[0]) if len(tr) else math.nan
+                    if not math.isfinite(p):
+                        test = "too few pairs for a test"
+                    else:
+                        sig = "significant" if p < SIGNIFICANCE else "not significant"
+                        test = f"p={format_p(p)}, {sig}"
+                    losses.append(f"({a}, {t}) to {m} by {means[ref] - v:.1f} s ({test})")
+        avg = stats.groupby("method")["mean"].mean()
+        ratios = {m: avg[m] / avg[ref] for m in present if m != ref and avg[ref] > 0}
+        lo, hi = (min(ratios.values()), max(ratios.values())) if ratios else (math.nan, math.nan)
+        sig_wins = {
+            m: int(
+                (
+                    (tests["method"] == m) & (tests["p"] < SIGNIFICANCE) & (tests["mean_diff"] < 0)
+                ).sum()
+            )
+            for m in present
+            if m != ref
+        }
+        others_avg = ", ".join(f"{m} {avg[m]:.1f}" for m in present if m != ref)
+        lines.append(
+            f"{env}: {ref} has the lowest mean mission time in {best} of {len(cells)} cells "
+            f"(second in {second}); mean over cells {avg[ref]:.1f} s against {others_avg} s "
+            f"(others take {lo:.2f}–{hi:.2f}× as long)."
+        )
+        lines.append(
+            f"{env}: significantly faster (paired t-test, p < {SIGNIFICANCE}) than "
+            + ", ".join(f"{m} in {k}/{len(cells)} cells" for m, k in sig_wins.items())
+            + "."
+        )
+        if losses:
+            lines.append(f"{env}: {ref} is slower in " + "; ".join(losses) + ".")
+        else:
+            lines.append(f"{env}: {ref} is never slower than another method on average in a cell.")
+    return lines
+
+
+def _robustness_tables(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[Table]:
+    tables = []
+    rob = df[df["factor"].notna()].copy()
+    teams = sorted({(int(a), int(t)) for a, t in zip(rob["agents"], rob["targets"], strict=True)})
+    team_cols = [f"{a} agents, {t} targets" for a, t in teams]
+    for method in dict.fromkeys(rob["method"]):
+        sub = rob[rob["method"] == method]
+        for key in ("mission_time_s", "tracked_ratio"):
+            metric = METRICS[key]
+            rows, raw = [], []
+            levels = (
+                [("nominal", None)] + [(f["label"], v) for f in factors for v in f["values"]]
+                if factors
+                else list(dict.fromkeys(zip(sub["factor"], sub["level"], strict=True)))
+            )
+            for factor, level in levels:
+                if factor == "nominal":
+                    part = sub[sub["factor"] == "nominal"]
+                else:
+                    part = sub[(sub["factor"] == factor) & (sub["level"].astype(str) == str(level))]
+                if part.empty:
+                    continue
+                row = []
+                for a, t in teams:
+                    vals = pd.to_numeric(
+                        part[(part["agents"] == a) & (part["targets"] == t)][key], errors="coerce"
+                    ).dropna()
+                    mean = float(vals.mean()) if len(vals) else math.nan
+                    std = float(vals.std()) if len(vals) > 1 else math.nan
+                    row.append(Cell(_fmt(mean, std, metric)))
+                    raw.append(
+                        {
+                            "method": method,
+                            "factor": factor,
+                            "level": level,
+                            "agents": a,
+                            "targets": t,
+                            "mean": mean,
+                            "std": std,
+                            "n": len(vals),
+                        }
+                    )
+                rows.append(([factor, "" if level is None else str(level)], row))
+            tables.append(
+                Table(
+                    _slug(f"robustness_{key.removesuffix('_s')}_{method}"),
+                    f"{metric.title} [{metric.unit}] under faults, {method}",
+                    ["factor", "level"],
+                    team_cols,
+                    rows,
+                    pd.DataFrame(raw),
+                    "mean ± std per team; nominal: no fault",
+                )
+            )
+    return tables
+
+
+def _robustness_summary(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[str]:
+    rob = df[df["factor"].notna()]
+    lines = []
+    nominal = rob[rob["factor"] == "nominal"]
+    for f in dict.fromkeys(rob["factor"]):
+        if f == "nominal":
+            continue
+        part = rob[rob["factor"] == f]
+        worst = part.groupby(["agents", "targets", "level"])["mission_time_s"].mean()
+        if worst.empty:
+            continue
+        (a, t, level), value = worst.idxmax(), worst.max()
+        base = nominal[(nominal["agents"] == a) & (nominal["targets"] == t)]["mission_time_s"]
+        ref = f" (nominal {base.mean():.1f} s)" if len(base) else ""
+        lines.append(
+            f"robustness: {f} hurts most at {f}={level} with {a} agents and {t} targets: "
+            f"{value:.1f} s{ref}."
+        )
+    return lines
+
+
+def _lstm_vs_kf_report(results: Results) -> Report:
+    df = results.frame
+    metric = METRICS["mission_time_s"]
+    rows, raw, lines = [], [], []
+    for case in dict.fromkeys(df["case"]):
+        sub = df[df["case"] == case]
+        lstm = sub[sub["arm"] == "lstm"].set_index("rep")["tracking_time_s"].astype(float)
+        kf = sub[sub["arm"] == "kf"].set_index("rep")["tracking_time_s"].astype(float)
+        common = lstm.index.intersection(kf.index)
+        from searchtrack.experiments.stats import paired_test
+
+        pt = paired_test(lstm.loc[common].to_numpy(), kf.loc[common].to_numpy())
+        wt, wp = (
+            welch_test(lstm.to_numpy(), kf.to_numpy())
+            if len(lstm) > 1 and len(kf) > 1
+            else (math.nan, math.nan)
+        )
+        marks = rank_marks({"lstm": lstm.mean(), "kf": kf.mean()}, True)
+        cleared = {
+            arm: int(sub[sub["arm"] == arm]["cleared"].astype(bool).sum()) for arm in ("lstm", "kf")
+        }
+        rows.append(
+            (
+                [case],
+                [
+                    Cell(_fmt(lstm.mean(), lstm.std(), metric), marks["lstm"]),
+                    Cell(_fmt(kf.mean(), kf.std(), metric), marks["kf"]),
+                    Cell(f"{pt.mean_diff:+.2f}"),
+                    Cell(f"{pt.t:.2f}"),
+                    Cell(format_p(pt.p)),
+                    Cell(f"{wt:.2f}"),
+                    Cell(format_p(wp)),
+                    Cell(f"{cleared['lstm']} / {cleared['kf']}"),
+                    Cell(str(len(common))),
+                ],
+            )
+        )
+        raw.append(
+            {
+                "case": case,
+                "lstm_mean_s": lstm.mean(),
+                "lstm_std_s": lstm.std(),
+                "kf_mean_s": kf.mean(),
+                "kf_std_s": kf.std(),
+                "mean_diff_s": pt.mean_diff,
+                "paired_t": pt.t,
+                "paired_p": pt.p,
+                "welch_t": wt,
+                "welch_p": wp,
+                "lstm_cleared": cleared["lstm"],
+                "kf_cleared": cleared["kf"],
+                "pairs": len(common),
+            }
+        )
+        verdict = "faster" if pt.mean_diff < 0 else "slower"
+        sig = "significant" if pt.p < SIGNIFICANCE else "not significant"
+        lines.append(
+            f"{case}: tracking with the LSTM is {verdict} than with the KF by "
+            f"{abs(pt.mean_diff):.2f} s on average "
+            f"(paired t = {pt.t:.2f}, p = {format_p(pt.p)}, {sig})."
+        )
+    table = Table(
+        "lstm_vs_kf",
+        "Tracking time [s]: LSTM against KF prediction",
+        ["case"],
+        ["LSTM", "KF", "Δ LSTM − KF", "paired t", "p", "Welch t", "p (Welch)", "cleared", "pairs"],
+        rows,
+        pd.DataFrame(raw),
+        "mean ± std; runs never cleared count as the cap; pairs share their seed",
+    )
+    return Report("", lines, [("LSTM vs KF", [table])])
+
+
+def _predictors_report(results: Results) -> Report:
+    df = results.frame
+    preds = list(dict.fromkeys(df["predictor"]))
+    rows, raw, lines = [], [], []
+    for test_set in dict.fromkeys(df["test_set"]):
+        sub = df[df["test_set"] == test_set].set_index("predictor")
+        for metric in ("ade", "fde"):
+            means = {
+                p: float(sub.loc[p, f"{metric}_mean"]) if p in sub.index else math.nan
+                for p in preds
+            }
+            marks = rank_marks(means, True)
+            cells = []
+            for p in preds:
+                if p not in sub.index:
+                    cells.append(Cell("–"))
+                    continue
+                m, s = float(sub.loc[p, f"{metric}_mean"]), float(sub.loc[p, f"{metric}_std"])
+                cells.append(Cell(f"{m:.3f} ± {s:.3f}", marks[p]))
+                raw.append(
+                    {
+                        "test_set": test_set,
+                        "metric": metric.upper(),
+                        "predictor": p,
+                        "mean_m": m,
+                        "std_m": s,
+                        "n_windows": int(sub.loc[p, "n_windows"]),
+                        "mark": marks[p],
+                    }
+                )
+            rows.append(([test_set, metric.upper()], cells))
+            if metric == "ade":
+                best = min((p for p in preds if math.isfinite(means[p])), key=means.get)
+                lines.append(f"{test_set}: lowest ADE {means[best]:.3f} m by {best}.")
+    table = Table(
+        "predictors",
+        "Displacement error [m] on held-out windows",
+        ["test set", "metric"],
+        preds,
+        rows,
+        pd.DataFrame(raw),
+        "mean ± std over windows (ADE: mean L2 over the 15 predicted points, FDE: last point); "
+        "best in bold, second in {second}",
+    )
+    return Report("", lines, [("Predictors", [table])])
+
+
+# ---------------------------------------------------------------------------------- figures
+def draw_figures(results: Results, folder: Path) -> list[Path]:
+    """Write the PNG figures of ``results`` into ``folder``; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kind = results.meta["kind"]
+    df = results.frame
+    out: list[Path] = []
+    if df.empty:
+        return out
+    folder.mkdir(parents=True, exist_ok=True)
+
+    def save(fig, name: str) -> None:
+        path = folder / f"{name}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        out.append(path)
+
+    if kind == "missions":
+        meta = results.meta
+        nominal = _nominal(df)
+        methods = _order(list(dict.fromkeys(df["method"])), meta.get("methods"))
+        for env in _order(list(dict.fromkeys(nominal["env"])), meta.get("envs")):
+            sub = nominal[nominal["env"] == env]
+            cols = [m for m in methods if m in set(sub["method"])]
+            cells = sorted(
+                {(int(a), int(t)) for a, t in zip(sub["agents"], sub["targets"], strict=True)}
+            )
+            fig, ax = plt.subplots(figsize=(max(6, 1.1 * len(cells) * max(1, len(cols)) / 3), 4))
+            _grouped_bars(ax, sub, cells, cols, "mission_time_s")
+            ax.set_ylabel("mission time [s]")
+            ax.set_title(f"Mission time per cell, {env} (mean ± std)")
+            save(fig, f"mission_time_{env}")
+            fig, ax = plt.subplots(figsize=(max(5, 0.9 * len(cols)), 4))
+            data = [pd.to_numeric(sub[sub["method"] == m]["mission_time_s"]).dropna() for m in cols]
+            ax.boxplot(data, tick_labels=cols)
+            ax.set_ylabel("mission time [s]")
+            ax.set_title(f"Mission time over all cells, {env}")
+            ax.tick_params(axis="x", rotation=30)
+            save(fig, f"mission_time_box_{env}")
+            fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+            for ax, key in zip(
+                axes, ("tracked_ratio", "mean_tracking_time_s", "mean_distance_m"), strict=True
+            ):
+                _grouped_bars(ax, sub, cells, cols, key)
+                m = METRICS[key]
+                ax.set_title(f"{m.title} [{m.unit}], {env}")
+            save(fig, f"metrics_{env}")
+        if "factor" in df and df["factor"].notna().any():
+            fig = _robustness_figure(df, meta.get("factors") or [], plt)
+            if fig is not None:
+                save(fig, "robustness")
+    elif kind == "lstm-vs-kf":
+        cases = list(dict.fromkeys(df["case"]))
+        fig, ax = plt.subplots(figsize=(6, 4))
+        x = np.arange(len(cases))
+        for i, arm in enumerate(("lstm", "kf")):
+            vals = [
+                df[(df["case"] == c) & (df["arm"] == arm)]["tracking_time_s"].astype(float)
+                for c in cases
+            ]
+            ax.bar(
+                x + (i - 0.5) * 0.38,
+                [v.mean() for v in vals],
+                0.38,
+                yerr=[v.std() for v in vals],
+                capsize=3,
+                label=arm.upper(),
+            )
+        ax.set_xticks(x, cases)
+        ax.set_ylabel("tracking time [s]")
+        ax.set_title("Tracking time, LSTM vs KF (mean ± std)")
+        ax.legend()
+        save(fig, "lstm_vs_kf")
+    elif kind == "predictors":
+        sets = list(dict.fromkeys(df["test_set"]))
+        fig, axes = plt.subplots(1, len(sets), figsize=(4.5 * len(sets), 4), squeeze=False)
+        for ax, s in zip(axes[0], sets, strict=True):
+            sub = df[df["test_set"] == s]
+            ax.bar(
+                sub["predictor"],
+                sub["ade_mean"].astype(float),
+                yerr=sub["ade_std"].astype(float),
+                capsize=3,
+            )
+            ax.set_title(f"ADE [m], {s}")
+            ax.tick_params(axis="x", rotation=45)
+        save(fig, "predictors")
+    return out
+
+
+def _grouped_bars(ax, sub: pd.DataFrame, cells, cols, key: str) -> None:
+    metric = METRICS[key]
+    x = np.arange(len(cells))
+    width = 0.8 / max(1, len(cols))
+    for i, m in enumerate(cols):
+        means, stds = [], []
+        for a, t in cells:
+            v = pd.to_numeric(
+                sub[(sub["method"] == m) & (sub["agents"] == a) & (sub["targets"] == t)][key],
+                errors="coerce",
+            ).dropna()
+            means.append(v.mean() * metric.scale if len(v) else np.nan)
+            stds.append(v.std() * metric.scale if len(v) > 1 else 0.0)
+        ax.bar(x + (i - (len(cols) - 1) / 2) * width, means, width, yerr=stds, capsize=2, label=m)
+    ax.set_xticks(x, [f"{a}×{t}" for a, t in cells])
+    ax.set_xlabel("agents × targets")
+    ax.legend(fontsize="small")
+
+
+def _robustness_figure(df: pd.DataFrame, factors: list[dict[str, Any]], plt):
+    rob = df[df["factor"].notna()]
+    names = [f["label"] for f in factors] or [
+        f for f in dict.fromkeys(rob["factor"]) if f != "nominal"
+    ]
+    if not names:
+        return None
+    nominal_value = {f["label"]: f.get("nominal") for f in factors}
+    fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 4), squeeze=False)
+    teams = sorted({(int(a), int(t)) for a, t in zip(rob["agents"], rob["targets"], strict=True)})
+    for method in dict.fromkeys(rob["method"]):
+        sub = rob[rob["method"] == method]
+        for ax, name in zip(axes[0], names, strict=True):
+            for a, t in teams:
+                team = sub[(sub["agents"] == a) & (sub["targets"] == t)]
+                part = team[team["factor"] == name]
+                g = part.groupby(pd.to_numeric(part["level"]))["mission_time_s"].agg(
+                    ["mean", "std"]
+                )
+                base = team[team["factor"] == "nominal"]["mission_time_s"].astype(float)
+                nv = nominal_value.get(name)
+                if len(base) and isinstance(nv, int | float) and not isinstance(nv, bool):
+                    g.loc[float(nv)] = [base.mean(), base.std()]
+                g = g.sort_index()
+                label = f"{a} agents, {t} targets" + (
+                    f" ({method})" if rob["method"].nunique() > 1 else ""
+                )
+                ax.errorbar(
+                    g.index, g["mean"], yerr=g["std"].fillna(0), marker="o", capsize=3, label=label
+                )
+            ax.set_xlabel(name)
+            ax.set_ylabel("mission time [s]")
+            ax.set_title(f"Mission time vs {name}")
+    axes[0][0].legend(fontsize="small")
+    return fig
+
+
+# ---------------------------------------------------------------------------------- writing
+def _md_table(t: Table) -> str:
+    def cell(c: Cell) -> str:
+        text = c.text.replace("|", "\\|")
+        return f"**{text}**" if c.mark == "best" else f"_{text}_" if c.mark == "second" else text
+
+    head = [*t.index, *t.columns]
+    lines = [
+        f"**{t.title}**",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "|".join([":--"] * len(t.index) + ["--:"] * len(t.columns)) + "|",
+    ]
+    for idx, cells in t.rows:
+        lines.append("| " + " | ".join([*idx, *(cell(c) for c in cells)]) + " |")
+    if t.note:
+        lines += ["", f"_{t.note.format(second='italics')}_"]
+    return "\n".join(lines)
+
+
+_LATEX_ESCAPE = {"&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$", "{": r"\{", "}": r"\}"}
+
+
+def _tex(text: str) -> str:
+    out = "".join(_LATEX_ESCAPE.get(ch, ch) for ch in text)
+    return (
+        out.replace("±", r"$\pm$")
+        .replace("–", "--")
+        .replace("−", "$-$")
+        .replace("×", r"$\times$")
+        .replace("Δ", r"$\Delta$")
+        .replace("<", r"$<$")
+    )
+
+
+def _latex_table(t: Table) -> str:
+    def cell(c: Cell) -> str:
+        text = _tex(c.text)
+        return (
+            rf"\textbf{{{text}}}"
+            if c.mark == "best"
+            else (rf"\underline{{{text}}}" if c.mark == "second" else text)
+        )
+
+    spec = "l" * len(t.index) + "r" * len(t.columns)
+    lines = [
+        r"\begin{table}[ht]",
+        r"\centering",
+        rf"\caption{{{_tex(t.title)}. {_tex(t.note.format(second='underlined'))}.}}",
+        rf"\label{{tab:{t.name.replace('_', '-')}}}",
+        rf"\begin{{tabular}}{{{spec}}}",
+        r"\hline",
+        " & ".join(_tex(h) for h in [*t.index, *t.columns]) + r" \\",
+        r"\hline",
+    ]
+    for idx, cells in t.rows:
+        lines.append(" & ".join([*(_tex(i) for i in idx), *(cell(c) for c in cells)]) + r" \\")
+    lines += [r"\hline", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines)
+
+
+def render(report: Report, fmt: str) -> str:
+    """The report as one Markdown or LaTeX document."""
+    if fmt == "md":
+        parts = [f"# {report.title}", ""]
+        parts += [f"- {line}" for line in report.info]
+        parts += ["", "## Summary", ""] + [f"- {line}" for line in report.summary]
+        for title, tables in report.sections:
+            parts += ["", f"## {title}"]
+            for t in tables:
+                parts += ["", _md_table(t)]
+        if report.figures:
+            parts += ["", "## Figures", ""]
+            parts += [f"![{p.stem}]({p.name})" for p in report.figures]
+        if report.failures:
+            parts += ["", "## Failed runs", ""] + [f"- {f}" for f in report.failures]
+        return "\n".join(parts) + "\n"
+    if fmt == "latex":
+        parts = [
+            f"% {report.title}: generated by searchtrack report",
+            rf"\section*{{{_tex(report.title)}}}",
+        ]
+        parts += (
+            [r"\begin{itemize}"]
+            + [rf"\item {_tex(s)}" for s in report.summary]
+            + [r"\end{itemize}"]
+        )
+        for title, tables in report.sections:
+            parts += [rf"\subsection*{{{_tex(title)}}}"] + [_latex_table(t) for t in tables]
+        for p in report.figures:
+            parts += [
+                r"\begin{figure}[ht]\centering",
+                rf"\includegraphics[width=\linewidth]{{{p.name}}}",
+                rf"\caption{{{_tex(p.stem)}}}\end{{figure}}",
+            ]
+        return "\n".join(parts) + "\n"
+    raise ConfigError(f"unknown report format {fmt!r}; known: {', '.join(FORMATS)}")
+
+
+def write_report(
+    folder: str | Path, fmt: str = "md", out: str | Path | None = None, figures: bool = True
+) -> tuple[Report, list[Path]]:
+    """Build and write the report of a sweep folder; returns the report and the files written.
+
+    Args:
+        folder: the sweep's output folder.
+        fmt: ``md``, ``latex`` or ``csv``.
+        out: where to write (default ``folder/report``).
+        figures: draw the PNG figures.
+    """
+    if fmt not in FORMATS:
+        raise ConfigError(f"unknown report format {fmt!r}; known: {', '.join(FORMATS)}")
+    results = load_results(folder)
+    report = build_report(results)
+    target = Path(out) if out is not None else Path(folder) / REPORT_DIR
+    target.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    if figures:
+        report.figures = draw_figures(results, target)
+        written += report.figures
+    if fmt == "csv":
+        for _, tables in report.sections:
+            for t in tables:
+                path = target / f"{t.name}.csv"
+                t.raw.to_csv(path, index=False)
+                written.append(path)
+        if not results.failed.empty:
+            path = target / "failed_runs.csv"
+            cols = [
+                c
+                for c in (
+                    "key",
+                    "env",
+                    "agents",
+                    "targets",
+                    "position_set",
+                    "rep",
+                    "method",
+                    "case",
+                    "arm",
+                    "test_set",
+                    "predictor",
+                    "error",
+                )
+                if c in results.failed
+            ]
+            results.failed[cols].to_csv(path, index=False)
+            written.append(path)
+    else:
+        path = target / ("report.md" if fmt == "md" else "report.tex")
+        path.write_text(render(report, fmt))
+        written.append(path)
+    summary = target / "summary.txt"
+    summary.write_text("\n".join(report.info + report.summary) + "\n")
+    written.append(summary)
+    return report, written

@@ -1,0 +1,509 @@
+"""Sweep specifications: the typed sweep file and the paper's presets (SPEC §12).
+
+A sweep is a grid of runs. Three kinds exist:
+
+- ``missions`` (default): env × agents × targets × position sets × repetitions × methods, each
+  run one full mission, optionally crossed with one-at-a-time *factors* (the robustness study);
+- ``lstm-vs-kf``: the controlled tracking study (cases × repetitions × {LSTM, KF} arms);
+- ``predictors``: offline ADE/FDE of predictors on held-out test sets (one run per test set and
+  predictor).
+
+A sweep file is TOML; unknown keys are rejected with the key and the file named. Example::
+
+    name = "my-study"
+    seed = 0                       # root of every derived seed
+    envs = ["open", "city1"]       # built-in names, or map files (relative to this file)
+    agents = [2, 4]
+    targets = [2, 5]
+    position_sets = 3              # initial-position draws per cell, shared by methods and reps
+    reps = 5                       # repetitions per position set
+    methods = ["ours", "random", {name = "swarm", envs = ["open"]},
+               {name = "ours", label = "ours (cv)", params = {predictor = "cv"}}]
+    reference = "ours"             # the method the report compares every other one against
+
+    [scenario]                     # any scenario field, applied to every run
+    cap_s = 300
+    reporters = {count = 2}
+
+    [[factors]]                    # one-at-a-time variations (each level is its own variant)
+    label = "p_cf"
+    key = "comm.loss_prob"
+    values = [0.2, 0.4, 0.6, 0.8]
+
+Presets (:data:`PRESETS`) are sweep files written in code; ``searchtrack sweep PRESET`` runs one.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
+
+from searchtrack.errors import ConfigError, UnknownNameError
+from searchtrack.sim.scenario import Scenario, deep_merge, describe_validation_error, dump_toml
+
+MAP_SUFFIXES = (".map", ".yaml", ".yml", ".png", ".pgm")
+"""File endings accepted as map files in ``envs``."""
+
+GRID_KEYS = (
+    "seed",
+    "positions_seed",
+    "map.env",
+    "map.file",
+    "agents.count",
+    "targets.count",
+    "method",
+)
+"""Scenario fields the sweep grid sets itself (an override of them is rejected)."""
+
+
+def _entry(value: Any) -> Any:
+    """A method given by name alone is a method entry with default parameters."""
+    return {"name": value} if isinstance(value, str) else value
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+PositiveInt = Annotated[int, Field(strict=True, ge=1)]
+
+
+class MethodEntry(_Spec):
+    """One column of the comparison: a registered method with parameters and a label."""
+
+    name: str
+    label: str = ""  # column name in reports; default the method name
+    params: dict[str, Any] = Field(default_factory=dict)
+    envs: list[str] | None = None  # run only on these envs (e.g. swarm on open)
+
+    @property
+    def column(self) -> str:
+        """The label reports use."""
+        return self.label or self.name
+
+
+class Factor(_Spec):
+    """A scenario field varied one level at a time (robustness curves)."""
+
+    label: str  # short name in reports, e.g. "p_cf"
+    key: str  # dotted scenario field, e.g. "comm.loss_prob"
+    values: list[float | int | bool | str] = Field(min_length=1)
+
+
+class MissionSweep(_Spec):
+    """A grid of missions (SPEC §12 comparative, ablation, robustness, aquatic)."""
+
+    kind: Literal["missions"] = "missions"
+    name: str = "sweep"
+    description: str = ""
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0  # root of all derived seeds
+    envs: list[str] = Field(default_factory=lambda: ["open"], min_length=1)
+    agents: list[PositiveInt] = Field(default_factory=lambda: [4], min_length=1)
+    targets: list[PositiveInt] = Field(default_factory=lambda: [5], min_length=1)
+    position_sets: PositiveInt = 3
+    reps: PositiveInt = 10
+    methods: list[Annotated[MethodEntry, BeforeValidator(_entry)]] = Field(min_length=1)
+    reference: str = ""  # label of the method compared against the others; default the first
+    scenario: dict[str, Any] = Field(default_factory=dict)  # override applied to every run
+    factors: list[Factor] = Field(default_factory=list)
+    nominal: bool = True  # with factors: also run the unperturbed scenario
+    target_tracks: Literal["drift-experiment"] | None = None  # replay these recorded tracks
+
+    @property
+    def reference_label(self) -> str:
+        """The reference method's label."""
+        return self.reference or self.methods[0].column
+
+
+class LstmVsKfSweep(_Spec):
+    """The controlled tracking study: LSTM against KF prediction (SPEC §12 lstm-vs-kf)."""
+
+    kind: Literal["lstm-vs-kf"]
+    name: str = "lstm-vs-kf"
+    description: str = ""
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0
+    cases: list[str] = Field(
+        default_factory=lambda: ["crossing", "overtaking", "drift"], min_length=1
+    )
+    reps: PositiveInt = 50
+
+
+class PredictorSweep(_Spec):
+    """Offline scores of predictors on held-out windows (SPEC §12 predictors)."""
+
+    kind: Literal["predictors"]
+    name: str = "predictors"
+    description: str = ""
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0  # seed of the window subsample
+    test_sets: list[str] | None = None  # default: every test set of the default plan
+    predictors: list[str] | None = None  # default: per test set, the default plan's
+    max_windows: Annotated[int, Field(strict=True, ge=0)] = 500  # per test set; 0: all
+
+
+SweepSpec = MissionSweep | LstmVsKfSweep | PredictorSweep
+KINDS: dict[str, type[BaseModel]] = {
+    "missions": MissionSweep,
+    "lstm-vs-kf": LstmVsKfSweep,
+    "predictors": PredictorSweep,
+}
+
+
+# ---------------------------------------------------------------------------------- presets
+_BASELINES: list[Any] = [
+    "random",
+    "independent",
+    "central-kf",
+    "exhaustive",
+    {"name": "swarm", "envs": ["open"]},
+]
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "comparative": {
+        "name": "comparative",
+        "description": "Paper Table 2: ours against five baselines (swarm on open only).",
+        "envs": ["open", "city1", "city2"],
+        "agents": [2, 4, 8],
+        "targets": [2, 5, 10],
+        "position_sets": 3,
+        "reps": 10,
+        "methods": ["ours", *_BASELINES],
+    },
+    "ablation": {
+        "name": "ablation",
+        "description": "Paper Table 3: ours against its ablations (columns as in the paper).",
+        "envs": ["open", "city1", "city2"],
+        "agents": [2, 4, 8],
+        "targets": [2, 5, 10],
+        "position_sets": 3,
+        "reps": 5,
+        "methods": [
+            {"name": "ours", "label": "ours"},
+            {"name": "ours-no-tv", "label": "TR, LSTM"},
+            {"name": "ours-lstm-only", "label": "LSTM"},
+            {"name": "ours-no-tr", "label": "TV, LSTM"},
+            {"name": "ours-no-lstm", "label": "TR, TV"},
+        ],
+    },
+    "robustness": {
+        "name": "robustness",
+        "description": "Paper §5.4: ours under message loss, report loss and false positives.",
+        "envs": ["open"],
+        "agents": [2, 4, 8],
+        "targets": [10],
+        "position_sets": 1,
+        "reps": 10,
+        "methods": ["ours"],
+        "factors": [
+            {"label": "p_cf", "key": "comm.loss_prob", "values": [0.2, 0.4, 0.6, 0.8]},
+            {"label": "p_ef", "key": "reporters.loss_prob", "values": [0.2, 0.4, 0.6, 0.8]},
+            {
+                "label": "beta",
+                "key": "sensor.false_positive_prob",
+                "values": [0.01, 0.02, 0.03, 0.04, 0.05],
+            },
+        ],
+    },
+    "aquatic": {
+        "name": "aquatic",
+        "description": "Paper Table 9: targets replay OpenDrift Leeway drift on the open area; "
+        "ours uses the drift LSTM.",
+        "envs": ["open"],
+        "agents": [2, 4, 8],
+        "targets": [2, 5, 10],
+        "position_sets": 2,
+        "reps": 5,
+        "methods": [{"name": "ours", "params": {"predictor": "lstm-drift"}}, *_BASELINES],
+        "target_tracks": "drift-experiment",
+    },
+    "lstm-vs-kf": {
+        "kind": "lstm-vs-kf",
+        "name": "lstm-vs-kf",
+        "description": "Paper Table 8: tracking time with LSTM vs KF prediction.",
+        "cases": ["crossing", "overtaking", "drift"],
+        "reps": 50,
+    },
+    "predictors": {
+        "kind": "predictors",
+        "name": "predictors",
+        "description": "Paper Table 4: ADE/FDE of the LSTMs, CV and five GP kernels.",
+        "max_windows": 500,
+    },
+    "smoke": {
+        "name": "smoke",
+        "description": "A handful of short missions, for CI.",
+        "envs": ["open"],
+        "agents": [2],
+        "targets": [1, 2],
+        "position_sets": 1,
+        "reps": 2,
+        "methods": ["ours", "random", "nearest-frontier"],
+        "scenario": {"cap_s": 60.0},
+    },
+}
+"""Name → sweep file contents of every preset."""
+
+
+# ---------------------------------------------------------------------------------- loading
+def load_sweep(source: str | Path, reps: int | None = None) -> SweepSpec:
+    """The sweep of a preset name or a TOML file, validated (``reps`` overrides the file's).
+
+    Raises:
+        UnknownNameError: neither a preset nor an existing ``.toml`` file.
+        ConfigError: the file is malformed (the message names the file and the key).
+    """
+    text = str(source)
+    path = Path(text)
+    if text in PRESETS and not path.is_file():
+        return build_sweep(PRESETS[text], f"preset {text}", None, reps)
+    if path.suffix == ".toml" or path.is_file():
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: no such sweep file") from None
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read sweep file ({exc.strerror or exc})") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+        return build_sweep(data, str(path), path.parent, reps)
+    raise UnknownNameError("preset", text, list(PRESETS))
+
+
+def build_sweep(
+    data: dict[str, Any], source: str, base_dir: Path | None = None, reps: int | None = None
+) -> SweepSpec:
+    """Validate sweep-file contents; relative paths resolve against ``base_dir``."""
+    kind = data.get("kind", "missions")
+    if kind not in KINDS:
+        raise ConfigError(f"{source}: kind: unknown sweep kind {kind!r}; known: {', '.join(KINDS)}")
+    if reps is not None:
+        if kind == "predictors":
+            raise ConfigError("--reps does not apply to a predictors sweep")
+        if reps < 1:
+            raise ConfigError(f"--reps must be at least 1, got {reps}")
+        data = {**data, "reps": reps}
+    try:
+        spec = KINDS[kind].model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"{source}: {_describe(exc)}") from None
+    if isinstance(spec, MissionSweep):
+        return _check_missions(spec, source, base_dir)
+    if isinstance(spec, LstmVsKfSweep):
+        return _check_lstm_vs_kf(spec, source)
+    assert isinstance(spec, PredictorSweep)
+    return _check_predictors(spec, source)
+
+
+def sweep_toml(spec: SweepSpec) -> str:
+    """The sweep as TOML text, loadable again by :func:`load_sweep` (written beside results)."""
+    return dump_toml(spec.model_dump(mode="json", exclude_none=True))
+
+
+def _flat_keys(data: dict[str, Any], prefix: str = "") -> list[str]:
+    out = []
+    for k, v in data.items():
+        key = f"{prefix}{k}"
+        out.append(key)
+        if isinstance(v, dict):
+            out += _flat_keys(v, key + ".")
+    return out
+
+
+def nested(key: str, value: Any) -> dict[str, Any]:
+    """``"a.b", v`` → ``{"a": {"b": v}}``."""
+    out: dict[str, Any] = {}
+    node = out
+    parts = key.split(".")
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+    node[parts[-1]] = value
+    return out
+
+
+def _resolve(path: str, base_dir: Path | None) -> str:
+    p = Path(path).expanduser()
+    if not p.is_absolute() and base_dir is not None:
+        p = base_dir / p
+    return str(p.resolve())
+
+
+def env_is_file(env: str) -> bool:
+    """Whether an ``envs`` entry names a map file rather than a built-in environment."""
+    return Path(env).suffix.lower() in MAP_SUFFIXES
+
+
+def env_label(env: str) -> str:
+    """The name an env goes by in results: the built-in name or the map file's stem."""
+    return Path(env).stem if env_is_file(env) else env
+
+
+def _check_missions(spec: MissionSweep, source: str, base_dir: Path | None) -> MissionSweep:
+    from searchtrack.methods.base import _REGISTRY, method_names
+    from searchtrack.world.builtin import BUILTIN_ENVS
+
+    # Envs: built-in names or map files.
+    envs = []
+    for env in spec.envs:
+        if env_is_file(env):
+            resolved = _resolve(env, base_dir)
+            if not Path(resolved).is_file():
+                raise ConfigError(f"{source}: envs: no such map file {env!r}")
+            envs.append(resolved)
+        elif env in BUILTIN_ENVS:
+            envs.append(env)
+        else:
+            raise ConfigError(
+                f"{source}: envs: unknown environment {env!r}; known: "
+                f"{', '.join(sorted(BUILTIN_ENVS))} "
+                f"(or a map file ending {', '.join(MAP_SUFFIXES)})"
+            )
+    labels = [env_label(e) for e in envs]
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f"{source}: envs: two envs share the name {_dup(labels)!r}")
+    for key, values in (("agents", spec.agents), ("targets", spec.targets)):
+        if len(set(values)) != len(values):
+            raise ConfigError(f"{source}: {key}: {_dup(values)} is listed twice")
+
+    # Methods: registered names, valid parameters, unique labels.
+    known = method_names()
+    seen: dict[str, str] = {}
+    configs: set[str] = set()
+    entries = []
+    for i, m in enumerate(spec.methods):
+        where = f"{source}: methods.{i}"
+        if m.name not in known:
+            raise ConfigError(f"{where}: unknown method {m.name!r}; known: {', '.join(known)}")
+        try:
+            _REGISTRY[m.name].Params.model_validate(m.params)
+        except ValidationError as exc:
+            raise ConfigError(
+                f"{where}: method {m.name} params: {describe_validation_error(exc)}"
+            ) from None
+        if m.column in seen:
+            raise ConfigError(f"{where}: label {m.column!r} is used twice")
+        seen[m.column] = m.name
+        config = repr((m.name, sorted(m.params.items())))
+        if config in configs:
+            raise ConfigError(f"{where}: method {m.name} with these params is listed twice")
+        configs.add(config)
+        if m.envs is not None:
+            for env in m.envs:
+                if env not in labels:
+                    raise ConfigError(
+                        f"{where}: envs: {env!r} is not one of the sweep's envs "
+                        f"({', '.join(labels)})"
+                    )
+        entries.append(m)
+    if spec.reference and spec.reference not in seen:
+        raise ConfigError(
+            f"{source}: reference: {spec.reference!r} is not a method label; "
+            f"known: {', '.join(seen)}"
+        )
+
+    # Scenario override: validated as a scenario; grid-owned fields are refused.
+    override = dict(spec.scenario)
+    flat = _flat_keys(override)
+    for key in GRID_KEYS:
+        if key in flat:
+            hint = {
+                "agents.count": " (use agents = [...])",
+                "targets.count": " (use targets = [...])",
+                "map.env": " (use envs = [...])",
+                "map.file": " (list the map file in envs)",
+                "method": " (use methods = [...])",
+                "seed": " (seeds are derived from the sweep's seed)",
+                "positions_seed": " (position sets are derived from the sweep's seed)",
+            }[key]
+            raise ConfigError(f"{source}: scenario.{key} is set by the sweep grid{hint}")
+    targets = override.get("targets")
+    if isinstance(targets, dict) and isinstance(targets.get("replay_file"), str):
+        override = deep_merge(
+            override, {"targets": {"replay_file": _resolve(targets["replay_file"], base_dir)}}
+        )
+    if spec.target_tracks is not None and isinstance(targets, dict) and "replay_file" in targets:
+        raise ConfigError(f"{source}: give target_tracks or scenario.targets.replay_file, not both")
+    probe_changes = {"targets": {"motion": "replay", "replay_file": "tracks.npz"}}
+    probe_base = deep_merge(override, probe_changes) if spec.target_tracks else override
+    base = Scenario.build(probe_base, f"{source}: scenario")
+
+    # Factors: each level must make a valid scenario.
+    factor_labels = set()
+    for i, f in enumerate(spec.factors):
+        where = f"{source}: factors.{i}"
+        if f.label in factor_labels or f.label == "nominal":
+            raise ConfigError(f"{where}: label {f.label!r} is used twice or reserved")
+        factor_labels.add(f.label)
+        if any(f.key == k or f.key.startswith(k + ".") for k in GRID_KEYS):
+            raise ConfigError(f"{where}: key {f.key!r} is set by the sweep grid")
+        for value in f.values:
+            try:
+                base.replace(**nested(f.key, value))
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: {f.key} = {value!r}: {_strip_source(exc)}") from None
+        if len(set(map(repr, f.values))) != len(f.values):
+            raise ConfigError(f"{where}: values: a level is listed twice")
+
+    return spec.model_copy(update={"envs": envs, "methods": entries, "scenario": override})
+
+
+def _check_lstm_vs_kf(spec: LstmVsKfSweep, source: str) -> LstmVsKfSweep:
+    from searchtrack.experiments.lstm_vs_kf import CASES
+
+    for case in spec.cases:
+        if case not in CASES:
+            raise ConfigError(f"{source}: cases: unknown case {case!r}; known: {', '.join(CASES)}")
+    if len(set(spec.cases)) != len(spec.cases):
+        raise ConfigError(f"{source}: cases: {_dup(spec.cases)!r} is listed twice")
+    return spec
+
+
+def _check_predictors(spec: PredictorSweep, source: str) -> PredictorSweep:
+    from searchtrack.prediction.datasets import DATASETS
+    from searchtrack.prediction.registry import PREDICTORS
+
+    for name in spec.test_sets or []:
+        if name not in DATASETS:
+            raise ConfigError(
+                f"{source}: test_sets: unknown test set {name!r}; known: {', '.join(DATASETS)}"
+            )
+    for name in spec.predictors or []:
+        if name not in PREDICTORS:
+            raise ConfigError(
+                f"{source}: predictors: unknown predictor {name!r}; known: {', '.join(PREDICTORS)}"
+            )
+    return spec
+
+
+def _describe(exc: ValidationError) -> str:
+    """The most telling problem first: an unknown key (a typo) explains a missing one."""
+    errors = exc.errors()
+    first = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
+    where = ".".join(str(p) for p in first["loc"])
+    if first["type"] == "extra_forbidden":
+        return f"unknown key '{where}'"
+    msg = first["msg"].removeprefix("Value error, ")
+    return f"{where}: {msg}" if where else msg
+
+
+def _strip_source(exc: ConfigError) -> str:
+    msg = str(exc)
+    return msg.split(": ", 1)[1] if ": " in msg else msg
+
+
+def _dup(values: list[Any]) -> Any:
+    seen = set()
+    for v in values:
+        if v in seen:
+            return v
+        seen.add(v)
+    return None
+
+
+def comparable(spec: SweepSpec) -> dict[str, Any]:
+    """What must match for two invocations to share one results folder (all but ``reps``)."""
+    data = spec.model_dump(mode="json")
+    data.pop("reps", None)
+    data.pop("description", None)
+    return data

@@ -1,0 +1,164 @@
+"""Reports: tables from a fixture of results (marks, means, paired tests), formats, plots."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from searchtrack.experiments.report import build_report, load_results, write_report
+from searchtrack.experiments.spec import build_sweep
+from searchtrack.experiments.stats import paired_test, rank_marks
+from searchtrack.experiments.sweep import run_sweep
+from tests.experiments.helpers import FIXTURES, cli, store_from_csv
+
+CSV = FIXTURES / "results_small.csv"
+META = {
+    "kind": "missions",
+    "name": "fixture",
+    "reference": "ours",
+    "methods": ["ours", "random", "central-kf"],
+    "envs": ["open", "city1"],
+    "factors": [],
+}
+
+
+@pytest.fixture
+def folder(tmp_path):
+    store_from_csv(CSV, tmp_path, META).close()
+    return tmp_path
+
+
+@pytest.fixture(scope="module")
+def rows() -> pd.DataFrame:
+    df = pd.read_csv(CSV)
+    return df[df["status"] == "ok"]
+
+
+def _table(report, name):
+    return next(t for _, tables in report.sections for t in tables if t.name == name)
+
+
+def test_mission_time_table_is_the_papers_layout(folder, rows):
+    report = build_report(load_results(folder))
+    table = _table(report, "mission_time_open")
+    assert table.index == ["agents", "targets"]
+    assert table.columns == ["ours", "random", "central-kf"]
+    assert [idx for idx, _ in table.rows] == [["2", "2"], ["4", "5"], ["mean", "of cells"]]
+    # Cells are mean ± std (n − 1) of the fixture's runs.
+    sub = rows[(rows["env"] == "open") & (rows["agents"] == 2) & (rows["method"] == "random")]
+    text = table.rows[0][1][1].text
+    assert text == f"{sub['mission_time_s'].mean():.1f} ± {sub['mission_time_s'].std():.1f}"
+    # Best and second best per row: ours, then central-kf; in (4, 5) central-kf wins.
+    assert [c.mark for c in table.rows[0][1]] == ["best", "", "second"]
+    assert [c.mark for c in table.rows[1][1]] == ["second", "", "best"]
+    # The city1 sub-table exists separately.
+    assert _table(report, "mission_time_city1").columns == ["ours", "random", "central-kf"]
+
+
+def test_paired_t_tests_match_scipy_on_common_seeds(folder, rows):
+    report = build_report(load_results(folder))
+    raw = _table(report, "ttest_city1").raw
+    got = raw[(raw["agents"] == 4) & (raw["method"] == "random")].iloc[0]
+    cell = rows[(rows["env"] == "city1") & (rows["agents"] == 4)]
+    ours = cell[cell["method"] == "ours"].set_index(["position_set", "rep"])["mission_time_s"]
+    rand = cell[cell["method"] == "random"].set_index(["position_set", "rep"])["mission_time_s"]
+    expected = stats.ttest_rel(ours.sort_index(), rand.loc[ours.sort_index().index])
+    assert got["n"] == 6
+    assert got["p"] == pytest.approx(expected.pvalue)
+    assert got["t"] == pytest.approx(expected.statistic)
+    assert got["mean_diff"] == pytest.approx((ours - rand).mean())
+
+
+def test_summary_says_where_ours_wins_and_loses(folder):
+    report = build_report(load_results(folder))
+    text = "\n".join(report.summary)
+    assert "open: ours has the lowest mean mission time in 1 of 2 cells (second in 1)" in text
+    assert "city1: ours has the lowest mean mission time in 2 of 2 cells" in text
+    assert "(4, 5) to central-kf" in text
+    assert "1 failed" in report.info[0]
+    assert any("ConfigError: boom" in f for f in report.failures)
+
+
+@pytest.mark.parametrize("fmt", ["md", "latex", "csv"])
+def test_report_formats_through_the_cli(fmt, folder, capsys):
+    code, out, err = cli(["report", folder, "--format", fmt, "--no-figures"], capsys)
+    assert code == 0, err
+    assert "ours has the lowest mean mission time" in out
+    target = folder / "report"
+    if fmt == "md":
+        md = (target / "report.md").read_text()
+        assert "| agents | targets | ours | random | central-kf |" in md
+        assert "**" in md and "_" in md and "p=" in md
+    elif fmt == "latex":
+        tex = (target / "report.tex").read_text()
+        assert r"\textbf{" in tex and r"\underline{" in tex and r"$\pm$" in tex
+        assert r"\begin{tabular}" in tex
+    else:
+        with open(target / "mission_time_open.csv") as fh:
+            recs = list(csv.DictReader(fh))
+        assert {r["method"] for r in recs} == {"ours", "random", "central-kf"}
+        assert all(not math.isnan(float(r["mean"])) for r in recs)
+        assert (target / "ttest_open.csv").is_file()
+        assert (target / "failed_runs.csv").is_file()
+    assert (target / "summary.txt").read_text().strip()
+
+
+def test_figures_are_written(folder):
+    _, written = write_report(folder, "md")
+    names = {p.name for p in written}
+    assert {"mission_time_open.png", "mission_time_box_city1.png", "metrics_open.png"} <= names
+    assert all(p.stat().st_size > 1000 for p in written if p.suffix == ".png")
+
+
+def test_rank_marks_and_degenerate_pairs():
+    assert rank_marks({"a": 1.0, "b": 2.0, "c": 3.0}, True) == {"a": "best", "b": "second", "c": ""}
+    assert rank_marks({"a": 1.0, "b": 2.0}, False) == {"a": "second", "b": "best"}
+    assert rank_marks({"a": 5.0, "b": 5.0, "c": 7.0}, True) == {
+        "a": "best",
+        "b": "best",
+        "c": "second",
+    }
+    assert rank_marks({"a": math.nan, "b": 1.0}, True) == {"a": "", "b": "best"}
+    # Both methods at the cap in every run: no difference, p = 1 (scipy would give NaN).
+    cap = np.full(5, 300.0)
+    assert (paired_test(cap, cap).t, paired_test(cap, cap).p) == (0.0, 1.0)
+
+
+def test_robustness_report_from_a_tiny_sweep(tmp_path):
+    spec = build_sweep(
+        {
+            "name": "tiny-robustness",
+            "envs": ["open"],
+            "agents": [1, 2],
+            "targets": [1],
+            "position_sets": 1,
+            "reps": 2,
+            "methods": ["nearest-frontier"],
+            "scenario": {"cap_s": 3.0},
+            "factors": [{"label": "p_cf", "key": "comm.loss_prob", "values": [0.5, 0.9]}],
+        },
+        "tiny-robustness",
+    )
+    run_sweep(spec, tmp_path, workers=1, progress=False)
+    report, written = write_report(tmp_path, "md")
+    table = _table(report, "robustness_mission_time_nearest-frontier")
+    assert [idx for idx, _ in table.rows] == [["nominal", ""], ["p_cf", "0.5"], ["p_cf", "0.9"]]
+    assert table.columns == ["1 agents, 1 targets", "2 agents, 1 targets"]
+    assert "robustness.png" in {p.name for p in written}
+
+
+def test_predictor_and_lstm_vs_kf_sweeps_report(tmp_path):
+    spec = build_sweep(
+        {"kind": "predictors", "test_sets": ["hotel"], "predictors": ["cv"], "max_windows": 30},
+        "p",
+    )
+    run_sweep(spec, tmp_path / "p", workers=1, progress=False)
+    report, _ = write_report(tmp_path / "p", "csv", figures=False)
+    assert report.summary == [report.summary[0]] and "hotel: lowest ADE" in report.summary[0]
+    table = _table(report, "predictors")
+    assert table.raw["n_windows"].tolist() == [30, 30]
