@@ -28,6 +28,8 @@ import math
 import numpy as np
 from numba import njit
 
+from searchtrack.world.visibility import clear_line
+
 # ---------------------------------------------------------------------------- scalar helpers
 
 
@@ -136,57 +138,6 @@ def explore_gains(
     return out, epoch + k_count
 
 
-# ---------------------------------------------------------------------------- line of sight
-
-
-@njit(cache=True)
-def _clear(
-    grid: np.ndarray, ox: float, oy: float, res: float, ax: float, ay: float, bx: float, by: float
-) -> bool:
-    """Exact grid traversal from a to b (both in metres) on ``grid`` (True = blocked)."""
-    h, w = grid.shape
-    x = (ax - ox) / res
-    y = (ay - oy) / res
-    ex = (bx - ox) / res
-    ey = (by - oy) / res
-    col = math.floor(x)
-    row = math.floor(y)
-    end_col = math.floor(ex)
-    end_row = math.floor(ey)
-    dx = ex - x
-    dy = ey - y
-    step_c = 1 if dx > 0 else -1
-    step_r = 1 if dy > 0 else -1
-    inf = 1e300
-    t_dc = abs(1.0 / dx) if dx != 0 else inf
-    t_dr = abs(1.0 / dy) if dy != 0 else inf
-    if dx > 0:
-        t_c = (col + 1 - x) * t_dc
-    elif dx < 0:
-        t_c = (x - col) * t_dc
-    else:
-        t_c = inf
-    if dy > 0:
-        t_r = (row + 1 - y) * t_dr
-    elif dy < 0:
-        t_r = (y - row) * t_dr
-    else:
-        t_r = inf
-    n = abs(end_col - col) + abs(end_row - row) + 1
-    for _ in range(n):
-        if row < 0 or row >= h or col < 0 or col >= w or grid[row, col]:
-            return False
-        if col == end_col and row == end_row:
-            return True
-        if t_c < t_r:
-            col += step_c
-            t_c += t_dc
-        else:
-            row += step_r
-            t_r += t_dr
-    return True
-
-
 # ---------------------------------------------------------------------------- J_exploit
 
 
@@ -290,7 +241,7 @@ def exploit_gains(
                 d = math.hypot(bx - ax, by - ay)
                 if d > range_m:
                     continue
-                if occlusion and not _clear(grid, ox, oy, res, ax, ay, bx, by):
+                if occlusion and not clear_line(grid, ox, oy, res, ax, ay, bx, by):
                     continue
                 sd = noise_at_1m * max(d, 0.5)
                 _update(p, (sd * sd + loc_var) / det_prob)

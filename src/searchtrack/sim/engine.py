@@ -255,7 +255,7 @@ class Mission:
         # estimated pose; a step that would still end in an obstacle is not taken, and the path
         # is dropped so that the method plans again from where the agent really is.
         free = self.planner.is_free(cand[moved])
-        for who, ok in zip(moved, free, strict=True):
+        for who, ok in zip(moved.tolist(), free, strict=True):
             if not ok:
                 cand[who] = old[who]
                 if who in saved:

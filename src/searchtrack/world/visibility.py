@@ -14,7 +14,10 @@ costs one slice and one distance test per agent and step.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from searchtrack.world.grid import OccupancyMap
@@ -99,26 +102,42 @@ def segments_clear(
     return out
 
 
-def segment_clear(grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
-    """:func:`segments_clear` for one segment: an exact grid traversal (Amanatides & Woo),
-    cell by cell, cheaper than array set-up for the short segments agents check each step."""
-    res = grid_map.resolution_m
-    ox, oy = grid_map.origin_m
-    x, y = (float(a[0]) - ox) / res, (float(a[1]) - oy) / res
-    ex, ey = (float(b[0]) - ox) / res, (float(b[1]) - oy) / res
+@njit(cache=True)
+def clear_line(
+    grid: np.ndarray, ox: float, oy: float, res: float, ax: float, ay: float, bx: float, by: float
+) -> bool:
+    """Exact grid traversal from a to b (both in metres) on ``grid`` (True = blocked)."""
     h, w = grid.shape
-    col, row = int(np.floor(x)), int(np.floor(y))
-    end_col, end_row = int(np.floor(ex)), int(np.floor(ey))
-    dx, dy = ex - x, ey - y
+    x = (ax - ox) / res
+    y = (ay - oy) / res
+    ex = (bx - ox) / res
+    ey = (by - oy) / res
+    col = math.floor(x)
+    row = math.floor(y)
+    end_col = math.floor(ex)
+    end_row = math.floor(ey)
+    dx = ex - x
+    dy = ey - y
     step_c = 1 if dx > 0 else -1
     step_r = 1 if dy > 0 else -1
-    inf = float("inf")
+    inf = 1e300
     t_dc = abs(1.0 / dx) if dx != 0 else inf
     t_dr = abs(1.0 / dy) if dy != 0 else inf
-    t_c = ((col + 1 - x) if dx > 0 else (x - col)) * t_dc if dx != 0 else inf
-    t_r = ((row + 1 - y) if dy > 0 else (y - row)) * t_dr if dy != 0 else inf
-    for _ in range(abs(end_col - col) + abs(end_row - row) + 1):
-        if not (0 <= row < h and 0 <= col < w) or grid[row, col]:
+    if dx > 0:
+        t_c = (col + 1 - x) * t_dc
+    elif dx < 0:
+        t_c = (x - col) * t_dc
+    else:
+        t_c = inf
+    if dy > 0:
+        t_r = (row + 1 - y) * t_dr
+    elif dy < 0:
+        t_r = (y - row) * t_dr
+    else:
+        t_r = inf
+    n = abs(end_col - col) + abs(end_row - row) + 1
+    for _ in range(n):
+        if row < 0 or row >= h or col < 0 or col >= w or grid[row, col]:
             return False
         if col == end_col and row == end_row:
             return True
@@ -128,7 +147,18 @@ def segment_clear(grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, b: np
         else:
             row += step_r
             t_r += t_dr
-    return bool(0 <= end_row < h and 0 <= end_col < w and not grid[end_row, end_col])
+    return True
+
+
+def segment_clear(grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
+    """:func:`segments_clear` for one segment: an exact grid traversal (Amanatides & Woo),
+    cell by cell, cheaper than array set-up for the short segments agents check each step."""
+    ox, oy = grid_map.origin_m
+    return bool(
+        clear_line(
+            grid, ox, oy, grid_map.resolution_m, float(a[0]), float(a[1]), float(b[0]), float(b[1])
+        )
+    )
 
 
 class BeliefGeometry:
