@@ -347,7 +347,10 @@ def _is_usage_error(exc: BaseException) -> bool:
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: runs the app and turns bad input into one line and exit code 2."""
     try:
-        app(args=argv, standalone_mode=False, prog_name="searchtrack")
+        rc = app(args=argv, standalone_mode=False, prog_name="searchtrack")
+        if isinstance(rc, int) and rc != 0:
+            # Without standalone mode, a command's typer.Exit(code) comes back as a return value.
+            sys.exit(rc)
     except SearchtrackError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)

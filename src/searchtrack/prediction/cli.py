@@ -21,7 +21,9 @@ app = typer.Typer(help="Trajectory predictors: train and compare.", no_args_is_h
 
 
 def _fail(message: str) -> None:
-    Console(stderr=True).print(f"[red]error:[/] {message}", highlight=False)
+    # One plain line (no wrapping at the terminal width), exit code 2.
+    message = " ".join(message.replace("Value error, ", "").split())
+    print(f"error: {message}", file=sys.stderr)
     raise typer.Exit(2)
 
 
@@ -40,6 +42,14 @@ def train_predictor_cmd(
         Path | None,
         typer.Option(help="Path stem for <stem>.npz and <stem>.json [default: ./<preset>]."),
     ] = None,
+    train_set: Annotated[
+        list[str] | None,
+        typer.Option(help="Training data set (repeatable; default: the preset's)."),
+    ] = None,
+    test_set: Annotated[
+        list[str] | None,
+        typer.Option(help="Held-out test set (repeatable; default: the preset's)."),
+    ] = None,
 ) -> None:
     """Train an LSTM predictor reproducibly and write its weights and metrics."""
     from searchtrack.prediction.training import PRESETS, TrainConfig, train_predictor
@@ -52,7 +62,12 @@ def train_predictor_cmd(
             fields.update(json.loads(config.read_text()))
         except (OSError, json.JSONDecodeError) as exc:
             _fail(f"{config}: cannot read JSON config: {exc}")
-    overrides = {"epochs": epochs, "seed": seed}
+    overrides = {
+        "epochs": epochs,
+        "seed": seed,
+        "train_sets": tuple(train_set) if train_set else None,
+        "test_sets": tuple(test_set) if test_set else None,
+    }
     fields.update({k: v for k, v in overrides.items() if v is not None})
     fields["output"] = output if output is not None else fields.get("output") or Path(preset)
     try:
