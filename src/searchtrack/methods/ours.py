@@ -129,13 +129,7 @@ class OursMethod(Method):
         self.q = ctx.scenario.tracking.process_noise
         self.clear_trace = ctx.scenario.tracking.clear_trace_m2
         self.loc_var = ctx.team.localization_sigma_m**2
-        owner = np.repeat(np.arange(geo.n_cells), np.diff(geo.fp_ptr))
-        self.cut = np.stack(
-            [
-                np.bincount(owner[geo.fp_dist <= np.float32(r)], minlength=geo.n_cells)
-                for r in ctx.team.range_m
-            ]
-        ).astype(np.int64)
+        self.cut = geo.range_cuts(ctx.team.range_m)
         self.stamp = np.zeros(geo.n_cells, dtype=np.int64)
         self.epoch = 0
         self.grid = ctx.map.occupied

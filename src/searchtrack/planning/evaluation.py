@@ -143,14 +143,7 @@ class ExploreEvaluator:
         self.geometry, self.graph, self.team = geometry, graph, team
         self.clamp = (float(clamp[0]), float(clamp[1]))
         self.lookahead_s, self.spacing_m = float(lookahead_s), float(spacing_m)
-        owner = np.repeat(np.arange(geometry.n_cells), np.diff(geometry.fp_ptr))
-        # cut[a, c]: how many of cell c's footprint entries (sorted by distance) agent a sees.
-        self.cut = np.stack(
-            [
-                np.bincount(owner[geometry.fp_dist <= np.float32(r)], minlength=geometry.n_cells)
-                for r in team.range_m
-            ]
-        ).astype(np.int64)
+        self.cut = geometry.range_cuts(team.range_m)
         self._stamp = np.zeros(geometry.n_cells, dtype=np.int64)
         self._epoch = 0
         self._miss_inc, _ = detection_increments(team.miss_prob, team.false_positive_prob)

@@ -91,13 +91,7 @@ class Sensor:
         self.occlusion = occlusion and bool(grid_map.occupied.any())
         # Per agent and belief cell, how many footprint entries (sorted by distance) lie within
         # the agent's range: the agent's view from that cell is the footprint's first entries.
-        owner = np.repeat(np.arange(geometry.n_cells), np.diff(geometry.fp_ptr))
-        self._cut = np.stack(
-            [
-                np.bincount(owner[geometry.fp_dist <= np.float32(r)], minlength=geometry.n_cells)
-                for r in params.range_m
-            ]
-        )
+        self._cut = geometry.range_cuts(params.range_m)
 
     def view(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Belief cells in view of each agent at estimated ``pose`` (n, 2): (agent, cell) arrays.

@@ -326,6 +326,17 @@ class BeliefGeometry:
         self.fp_cells = dst
         self.fp_dist = dist.astype(np.float32)
 
+    def range_cuts(self, ranges_m: np.ndarray) -> np.ndarray:
+        """cut[a, c]: how many of cell c's footprint entries (sorted by distance) lie within
+        ``ranges_m[a]``; the view of a sensor of that range from cell c is their first entries."""
+        owner = np.repeat(np.arange(self.n_cells), np.diff(self.fp_ptr))
+        return np.stack(
+            [
+                np.bincount(owner[self.fp_dist <= np.float32(r)], minlength=self.n_cells)
+                for r in np.atleast_1d(ranges_m)
+            ]
+        ).astype(np.int64)
+
     def footprint(self, cell: int, range_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Belief cells visible from belief cell ``cell`` within ``range_m``, with distances."""
         lo, hi = self.fp_ptr[cell], self.fp_ptr[cell + 1]
