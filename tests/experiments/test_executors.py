@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib.util
+import os
+import signal
 
 import pytest
 
@@ -59,6 +61,88 @@ def test_an_unreachable_ray_address_is_one_clear_error(tmp_path, capsys):
         capsys,
     )
     assert "cannot reach a Ray cluster at 127.0.0.1:9" in line
+
+
+@pytest.fixture
+def ray_head(tmp_path):
+    """A separate Ray head (`ray start --head --block`) with token authentication, 2 CPUs."""
+    import secrets
+    import shutil
+    import socket
+    import subprocess
+    import time
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    token = secrets.token_hex(32)
+    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": token}
+    ray_cli = shutil.which("ray") or "ray"
+    head = subprocess.Popen(
+        [
+            ray_cli,
+            "start",
+            "--head",
+            "--block",
+            f"--port={port}",
+            "--node-ip-address=127.0.0.1",
+            "--num-cpus=2",
+            "--include-dashboard=false",
+            "--disable-usage-stats",
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 90
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                if time.monotonic() > deadline or head.poll() is not None:
+                    pytest.fail("the Ray head did not start")
+                time.sleep(0.5)
+        yield f"127.0.0.1:{port}", token
+    finally:
+        os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAS_RAY, reason="ray is not installed (pip install 'searchtrack[ray]')")
+def test_attaching_to_a_running_ray_cluster(ray_head, inline_results, tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    address, token = ray_head
+    # With the token: the cluster's 2 CPUs run the sweep, with the same results as in process.
+    monkeypatch.setenv("RAY_AUTH_MODE", "token")
+    monkeypatch.setenv("RAY_AUTH_TOKEN", token)
+    out = tmp_path / "attached"
+    summary = run_sweep(load_sweep(TINY), out, backend="ray", ray_address=address, progress=False)
+    assert summary.backend == f"Ray (cluster {address}, 2 CPUs)"
+    assert _metrics(out) == inline_results
+    # Without it (a fresh process: Ray reads the token once): exit 2 and a line on what to set.
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_AUTH")}
+    env["HOME"] = str(tmp_path)  # no ~/.ray/auth_token either
+    argv = ["sweep", str(TINY), "--out", str(tmp_path / "refused"), "--no-progress"]
+    refused = subprocess.run(
+        [sys.executable, "-m", "searchtrack", *argv, "--backend", "ray", "--ray-address", address],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert refused.returncode == 2
+    last = refused.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"error: cannot start Ray at {address}")
+    assert "RAY_AUTH_MODE=token" in last
 
 
 def test_ray_missing_is_one_clear_error(monkeypatch):

@@ -20,6 +20,7 @@ from searchtrack.experiments.sweep import (
     run_sweep,
     select,
 )
+from searchtrack.sim.engine import WALL_CHECK_STEPS
 from searchtrack.sim.scenario import Scenario
 from tests.experiments.helpers import FIXTURES, cli
 
@@ -184,6 +185,49 @@ def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path):
     assert run_sweep(spec, tmp_path / "out", workers=1, progress=False).ran == 0
     again = run_sweep(spec, tmp_path / "out", workers=1, progress=False, retry_failed=True)
     assert (again.ran, again.failed) == (2, 2)
+
+
+def test_a_run_past_its_wall_time_limit_fails_and_can_be_retried(tmp_path):
+    # A limit no mission can meet: every run that reaches the first check (step 50 of at most
+    # 60) stops there and is stored as failed.
+    longer = tmp_path / "longer.toml"
+    longer.write_text(TINY.read_text().replace("cap_s = 4.0", "cap_s = 12.0"))
+    spec = load_sweep(longer)
+    out = tmp_path / "out"
+    summary = run_sweep(spec, out, workers=1, progress=False, run_timeout_s=1e-9, filters=["rep=0"])
+    assert summary.ran == 8 and summary.failed >= 4
+    with ResultStore(out) as store:
+        rows = store.rows()
+    for r in rows:
+        if r["status"] == "failed":
+            assert "WallTimeExceeded" in r["error"]
+        else:  # finished before the check
+            assert r["metrics"]["steps"] < WALL_CHECK_STEPS
+    # The limit is not part of a run's identity: retried without it, the same keys succeed.
+    again = run_sweep(spec, out, workers=1, progress=False, retry_failed=True, filters=["rep=0"])
+    assert (again.ran, again.failed) == (summary.failed, 0)
+    with ResultStore(out) as store:
+        assert {r["key"] for r in store.rows()} == {r["key"] for r in rows}
+        assert all(r["status"] == "ok" for r in store.rows())
+
+
+def test_cli_sweep_exits_1_when_runs_failed_and_2_on_a_bad_timeout(tmp_path, capsys):
+    import inspect
+
+    from searchtrack.experiments.cli import sweep_cmd
+    from searchtrack.experiments.sweep import RUN_TIMEOUT_S
+
+    longer = tmp_path / "longer.toml"
+    longer.write_text(TINY.read_text().replace("cap_s = 4.0", "cap_s = 12.0"))
+    args = ["sweep", longer, "--out", tmp_path / "out", "--workers", "1", "--no-progress"]
+    code, text, err = cli([*args, "--filter", "rep=0", "--run-timeout", "1e-9"], capsys)
+    assert code == 1
+    assert " failed;" in text and "run(s) failed" in err and "--retry-failed" in err
+    assert "Traceback" not in err
+    code, _, err = cli([*args, "--run-timeout", "-5"], capsys)
+    assert code == 2 and "run timeout must be positive" in err
+    # The command's default limit is the library's.
+    assert inspect.signature(sweep_cmd).parameters["run_timeout"].default == RUN_TIMEOUT_S
 
 
 def test_another_config_in_the_same_folder_is_refused(tmp_path, capsys):

@@ -9,7 +9,7 @@ import pytest
 
 from searchtrack import Scenario, run_mission
 from searchtrack.methods.base import Commands, Method, MissionContext, TeamView
-from searchtrack.sim.engine import Mission
+from searchtrack.sim.engine import WALL_CHECK_STEPS, Mission, WallTimeExceeded
 from searchtrack.targets.motion import TargetMotion
 from searchtrack.world.planner import path_length
 from tests.honesty import reachable
@@ -61,6 +61,20 @@ def test_metrics_are_consistent_with_the_recordings():
     for k in np.flatnonzero(cleared):
         after = r.times > r.clear_s[k] + 1e-9
         assert np.isnan(r.target_xy[after, k]).all()
+
+
+def test_a_wall_time_limit_stops_the_mission_and_a_generous_one_changes_nothing():
+    sc = small(cap_s=60.0)
+    with pytest.raises(WallTimeExceeded, match="limit 1e-09 s") as caught:
+        Mission(sc, StayMethod()).run(record=False, wall_limit_s=1e-9)
+    # It stops at the first check, not at the end of the mission.
+    assert f"sim time {(WALL_CHECK_STEPS - 1) * sc.dt_s:.1f} s" in str(caught.value)
+    free = Mission(sc).run(record=False).metrics
+    limited = Mission(sc).run(record=False, wall_limit_s=3600.0).metrics
+    drop = ("wall_time_s", "real_time_factor")
+    assert {k: v for k, v in limited.items() if k not in drop} == {
+        k: v for k, v in free.items() if k not in drop
+    }
 
 
 def test_same_seed_same_result_bit_for_bit():

@@ -59,8 +59,19 @@ def sweep_cmd(
     no_progress: Annotated[
         bool, typer.Option("--no-progress", help="No progress bar or progress lines.")
     ] = False,
+    run_timeout: Annotated[
+        float,
+        typer.Option(
+            help="Wall-clock limit of one run [s]; a run past it is stored as failed "
+            "(0: no limit).",
+        ),
+    ] = 900.0,
 ) -> None:
-    """Run a grid of missions (resumable: finished runs in --out are skipped)."""
+    """Run a grid of missions (resumable: finished runs in --out are skipped).
+
+    Exits with 1 when some runs failed (they are stored with their errors; --retry-failed runs
+    them again) and 2 on bad input.
+    """
     from searchtrack.experiments.spec import load_sweep
     from searchtrack.experiments.sweep import run_sweep
 
@@ -80,10 +91,20 @@ def sweep_cmd(
         retry_failed=retry_failed,
         progress=not no_progress,
         argv=argv,
+        run_timeout_s=run_timeout or None,
     )
     typer.echo(summary.line())
     for err in summary.errors:
         typer.echo(f"failed: {err}", err=True)
+    if summary.failed:
+        shown = len(summary.errors)
+        more = f" (first {shown} shown)" if shown < summary.failed else ""
+        typer.echo(
+            f"{summary.failed} run(s) failed{more}; their errors are stored in {out}; "
+            "run again with --retry-failed to retry them",
+            err=True,
+        )
+        raise typer.Exit(1)
 
 
 def _dry_run(spec, out: Path, filters: list[str], retry_failed: bool) -> None:

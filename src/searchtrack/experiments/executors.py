@@ -166,6 +166,13 @@ def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
         ) from None
 
 
+AUTH_HINT = (
+    "if the cluster uses token authentication (the default of `ray start` since Ray 2.59), "
+    "set RAY_AUTH_MODE=token here and its token in RAY_AUTH_TOKEN or ~/.ray/auth_token"
+)
+"""Appended to a failed attach: Ray then reports only "failed to connect"."""
+
+
 class RayExecutor(Executor):
     """Chunks as Ray tasks (one CPU each), on an existing cluster or a local one.
 
@@ -176,7 +183,8 @@ class RayExecutor(Executor):
             number of chunks kept in flight per CPU of the cluster is sized from the cluster.
 
     Attached clusters must have this version of searchtrack installed on every node, and
-    files runs read (map files, replayed tracks) at the same paths.
+    files runs read (map files, replayed tracks) at the same paths. A cluster with token
+    authentication needs ``RAY_AUTH_MODE=token`` and its token in this process's environment.
     """
 
     def __init__(self, address: str | None = None, workers: int | None = None) -> None:
@@ -202,6 +210,8 @@ class RayExecutor(Executor):
             except Exception as exc:  # connection refused, bad address, ...
                 where = f"at {address}" if address else "locally"
                 msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                if address:
+                    msg += f"; {AUTH_HINT}"
                 raise ConfigError(f"cannot start Ray {where}: {msg}") from None
             self._started = True
         cpus = int(ray.cluster_resources().get("CPU", 1))

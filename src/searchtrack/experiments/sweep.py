@@ -49,6 +49,9 @@ TARGET_TASK_S = 1.0
 """Chunks of short runs are grouped to take at least about this long [s]."""
 MAX_CHUNK = 64
 """Upper bound on runs per chunk (a SIGKILL loses at most the chunks in flight)."""
+RUN_TIMEOUT_S = 900.0
+"""Default wall-clock limit of one run [s]: a run past it is stored as failed (a sweep's runs
+take a few seconds each, so only a stuck run reaches it)."""
 INPUTS_DIR = "inputs"
 """Sub-folder of the output folder for files the runs read (replayed tracks)."""
 
@@ -78,9 +81,14 @@ class Run:
     labels: dict[str, Any]
     payload: dict[str, Any]
 
-    def task(self) -> dict[str, Any]:
-        """The dict shipped to a worker."""
-        return {"key": self.key, "kind": self.kind, "payload": self.payload}
+    def task(self, wall_limit_s: float | None = None) -> dict[str, Any]:
+        """The dict shipped to a worker (``wall_limit_s``: stop the run after this long)."""
+        return {
+            "key": self.key,
+            "kind": self.kind,
+            "payload": self.payload,
+            "wall_limit_s": wall_limit_s,
+        }
 
 
 def derive_seed(*parts: Any) -> int:
@@ -482,6 +490,7 @@ def run_sweep(
     retry_failed: bool = False,
     progress: bool = True,
     argv: list[str] | None = None,
+    run_timeout_s: float | None = RUN_TIMEOUT_S,
 ) -> SweepSummary:
     """Run every run of ``spec`` (after ``filters``) not yet stored in ``out``.
 
@@ -495,6 +504,8 @@ def run_sweep(
         retry_failed: run again the runs stored as failed.
         progress: show a progress bar (a plain line now and then when not on a terminal).
         argv: the command line, recorded with the results.
+        run_timeout_s: wall-clock limit of one run (``None``: no limit); a run past it is stored
+            as failed and can be retried with ``retry_failed``.
     """
     from searchtrack.experiments.executors import WorkerDied, make_executor
     from searchtrack.experiments.store import ResultStore
@@ -502,6 +513,8 @@ def run_sweep(
     out = Path(out)
     parsed = parse_filters(filters)
     check_backend(backend, workers, ray_address)
+    if run_timeout_s is not None and not run_timeout_s > 0:
+        raise ConfigError(f"the run timeout must be positive, got {run_timeout_s:g} s")
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} is a file, not a folder")
     runs = select(expand(spec, out / INPUTS_DIR), parsed)
@@ -541,7 +554,9 @@ def run_sweep(
             while queue or executor.pending():
                 while queue and executor.pending() < 2 * executor.slots:
                     size = chunk_size(estimate, len(queue), executor.slots)
-                    executor.submit([queue.popleft().task() for _ in range(min(size, len(queue)))])
+                    executor.submit(
+                        [queue.popleft().task(run_timeout_s) for _ in range(min(size, len(queue)))]
+                    )
                 for chunk, results in executor.completed(timeout_s=0.5):
                     if isinstance(results, WorkerDied):
                         results = _after_death(chunk, results, deaths, queue, by_key)

@@ -69,13 +69,17 @@ def run_chunk(runs: list[dict[str, Any]], prepare: bool = True) -> list[dict[str
 
 
 def run_one(run: dict[str, Any]) -> dict[str, Any]:
-    """Execute one run; failures are caught and returned with their error text."""
+    """Execute one run; failures are caught and returned with their error text.
+
+    A mission that runs past ``run["wall_limit_s"]`` (when given) stops and fails with
+    ``WallTimeExceeded``; the limit is not part of the payload, so it never changes a run's key.
+    """
     from searchtrack.errors import SearchtrackError
 
     t0, cpu0 = time.perf_counter(), time.process_time()
     result: dict[str, Any] = {"key": run["key"], "worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
-        metrics = _EXECUTE[run["kind"]](run["payload"])
+        metrics = _EXECUTE[run["kind"]](run["payload"], run.get("wall_limit_s"))
         result.update(status="ok", metrics=metrics, error=None, traceback=None)
     except Exception as exc:
         if isinstance(exc, SearchtrackError):
@@ -96,17 +100,17 @@ def run_one(run: dict[str, Any]) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------- kinds
-def _mission(payload: dict[str, Any]) -> dict[str, Any]:
+def _mission(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str, Any]:
     import tomllib
 
     from searchtrack.sim.engine import Mission
     from searchtrack.sim.scenario import Scenario
 
     scenario = Scenario.build(tomllib.loads(payload["scenario"]), "run")
-    return dict(Mission(scenario).run(record=False).metrics)
+    return dict(Mission(scenario).run(record=False, wall_limit_s=wall_limit_s).metrics)
 
 
-def _lstm_vs_kf(payload: dict[str, Any]) -> dict[str, Any]:
+def _lstm_vs_kf(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str, Any]:
     """One arm of one case of the tracking study, as in :func:`lstm_vs_kf.run_case`."""
     import math
 
@@ -136,7 +140,7 @@ def _lstm_vs_kf(payload: dict[str, Any]) -> dict[str, Any]:
     mission = Mission(
         sc, method, agent_start=agent[None], target_start=target[None], target_motion=motion
     )
-    r = mission.run(record=False)
+    r = mission.run(record=False, wall_limit_s=wall_limit_s)
     first, clear = float(r.first_detection_s[0]), float(r.clear_s[0])
     cleared = math.isfinite(first) and math.isfinite(clear)
     return {
@@ -160,7 +164,8 @@ def _windows(test_set: str, max_windows: int, seed: int, index: int):
     return subsample(dataset_windows(test_set), max_windows or None, rng)
 
 
-def _predictor(payload: dict[str, Any]) -> dict[str, Any]:
+def _predictor(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str, Any]:
+    del wall_limit_s  # an evaluation over fixed windows: it always ends
     from searchtrack.prediction.registry import load_predictor
     from searchtrack.prediction.training import evaluate_on
 
@@ -174,7 +179,7 @@ def _predictor(payload: dict[str, Any]) -> dict[str, Any]:
     return scores
 
 
-_EXECUTE: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
+_EXECUTE: dict[str, Callable[[dict[str, Any], float | None], dict[str, Any]]] = {
     "missions": _mission,
     "lstm-vs-kf": _lstm_vs_kf,
     "predictors": _predictor,

@@ -47,6 +47,12 @@ from searchtrack.world.visibility import BeliefGeometry, geometry_for
 UNCAPPED_LIMIT_S = 36_000.0
 #: Minimum distance between spawn positions [m].
 SPAWN_SEPARATION_M = 1.0
+#: How often (in steps) :meth:`Mission.run` compares its wall time with ``wall_limit_s``.
+WALL_CHECK_STEPS = 50
+
+
+class WallTimeExceeded(RuntimeError):
+    """A mission ran past its wall-clock limit (a machine-time failure, not bad input)."""
 
 
 def scenario_map(scenario: Scenario) -> OccupancyMap:
@@ -320,8 +326,15 @@ class Mission:
         self.velocity = {a: np.asarray(v, dtype=float) for a, v in cmds.velocities.items()}
 
     # ------------------------------------------------------------------ the loop
-    def run(self, record: bool = True) -> MissionResult:
-        """Run the mission to completion or the cap and return its result."""
+    def run(self, record: bool = True, wall_limit_s: float | None = None) -> MissionResult:
+        """Run the mission to completion or the cap and return its result.
+
+        Args:
+            record: keep per-step trajectories.
+            wall_limit_s: give up after this much wall-clock time (checked every
+                :data:`WALL_CHECK_STEPS` steps) by raising :class:`WallTimeExceeded`; sweeps use
+                it so that one stuck run cannot hold a worker for ever.
+        """
         sc = self.scenario
         wall0 = time.perf_counter()
         dt = sc.dt_s
@@ -376,6 +389,13 @@ class Mission:
             )
             self._apply(self.method.act(view))
             step += 1
+            if wall_limit_s is not None and step % WALL_CHECK_STEPS == 0:
+                spent = time.perf_counter() - wall0
+                if spent > wall_limit_s:
+                    raise WallTimeExceeded(
+                        f"stopped after {spent:.0f} s of wall time at sim time {t:.1f} s "
+                        f"(limit {wall_limit_s:g} s)"
+                    )
             t = step * dt
             self.targets.step(dt)
             self._move_agents()

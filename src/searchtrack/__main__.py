@@ -1,0 +1,5 @@
+"""``python -m searchtrack``: the ``searchtrack`` command."""
+
+from searchtrack.cli import main
+
+main()
