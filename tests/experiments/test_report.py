@@ -79,9 +79,33 @@ def test_summary_says_where_ours_wins_and_loses(folder):
     text = "\n".join(report.summary)
     assert "open: ours has the lowest mean mission time in 1 of 2 cells (second in 1)" in text
     assert "city1: ours has the lowest mean mission time in 2 of 2 cells" in text
-    assert "(4, 5) to central-kf" in text
+    assert "open: ours is never significantly slower than another method in a cell." in text
+    assert (
+        "open: ours is slower, not significantly, in 1 comparison(s) by 18.1 s: (4, 5) to" in text
+    )
+    assert "city1: ours is never slower than another method on average in a cell." in text
     assert "1 failed" in report.info[0]
     assert any("ConfigError: boom" in f for f in report.failures)
+
+
+def test_losses_are_split_into_significant_and_not():
+    from searchtrack.experiments.report import _losses_summary
+
+    lines = _losses_summary(
+        "open",
+        "ours",
+        [
+            ("(8, 2) to swarm", 20.04, 0.003),
+            ("(2, 2) to random", 1.2, 0.6),
+            ("(4, 4) to x", 5.0, math.nan),
+        ],
+    )
+    assert lines == [
+        "open: ours is significantly slower (paired t-test, p < 0.05) in (8, 2) to swarm by 20.0 s "
+        "(p=0.003).",
+        "open: ours is slower, not significantly, in 2 comparison(s) by 1.2–5.0 s, 1 with too few "
+        "pairs for a test: (2, 2) to random; (4, 4) to x.",
+    ]
 
 
 @pytest.mark.parametrize("fmt", ["md", "latex", "csv"])

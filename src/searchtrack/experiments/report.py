@@ -366,12 +366,7 @@ def _missions_summary(df: pd.DataFrame, envs: list[str], methods: list[str], ref
                         (tests["agents"] == a) & (tests["targets"] == t) & (tests["method"] == m)
                     ]
                     p = float(tr["p"].iloc[0]) if len(tr) else math.nan
-                    if not math.isfinite(p):
-                        test = "too few pairs for a test"
-                    else:
-                        sig = "significant" if p < SIGNIFICANCE else "not significant"
-                        test = f"p={format_p(p)}, {sig}"
-                    losses.append(f"({a}, {t}) to {m} by {means[ref] - v:.1f} s ({test})")
+                    losses.append((f"({a}, {t}) to {m}", means[ref] - v, p))
         avg = stats.groupby("method")["mean"].mean()
         ratios = {m: avg[m] / avg[ref] for m in present if m != ref and avg[ref] > 0}
         lo, hi = (min(ratios.values()), max(ratios.values())) if ratios else (math.nan, math.nan)
@@ -395,10 +390,35 @@ def _missions_summary(df: pd.DataFrame, envs: list[str], methods: list[str], ref
             + ", ".join(f"{m} in {k}/{len(cells)} cells" for m, k in sig_wins.items())
             + "."
         )
-        if losses:
-            lines.append(f"{env}: {ref} is slower in " + "; ".join(losses) + ".")
-        else:
-            lines.append(f"{env}: {ref} is never slower than another method on average in a cell.")
+        lines += _losses_summary(env, ref, losses)
+    return lines
+
+
+def _losses_summary(env: str, ref: str, losses: list[tuple[str, float, float]]) -> list[str]:
+    """Lines on the cells where ``ref`` is slower on average: significant losses one by one
+    (gap and p), the others as one list with the range of their gaps."""
+    if not losses:
+        return [f"{env}: {ref} is never slower than another method on average in a cell."]
+    lines = []
+    significant = [(w, gap, p) for w, gap, p in losses if p < SIGNIFICANCE]
+    if significant:
+        lines.append(
+            f"{env}: {ref} is significantly slower (paired t-test, p < {SIGNIFICANCE}) in "
+            + "; ".join(f"{w} by {gap:.1f} s (p={format_p(p)})" for w, gap, p in significant)
+            + "."
+        )
+    else:
+        lines.append(f"{env}: {ref} is never significantly slower than another method in a cell.")
+    rest = [(w, gap, p) for w, gap, p in losses if not p < SIGNIFICANCE]
+    if rest:
+        gaps = [gap for _, gap, _ in rest]
+        untested = sum(not math.isfinite(p) for _, _, p in rest)
+        note = f", {untested} with too few pairs for a test" if untested else ""
+        span = f"{min(gaps):.1f}" if len(gaps) == 1 else f"{min(gaps):.1f}–{max(gaps):.1f}"
+        lines.append(
+            f"{env}: {ref} is slower, not significantly, in {len(rest)} comparison(s) by "
+            f"{span} s{note}: " + "; ".join(w for w, _, _ in rest) + "."
+        )
     return lines
 
 
