@@ -174,6 +174,9 @@ def test_robustness_report_from_a_tiny_sweep(tmp_path):
     assert [idx for idx, _ in table.rows] == [["nominal", ""], ["p_cf", "0.5"], ["p_cf", "0.9"]]
     assert table.columns == ["1 agents, 1 targets", "2 agents, 1 targets"]
     assert "robustness.png" in {p.name for p in written}
+    (line,) = [x for x in report.summary if x.startswith("robustness:")]
+    assert line.startswith("robustness: at p_cf=0.9, mission time 1 agents × 1 targets ")
+    assert "largest increase over nominal" in line
 
 
 def test_predictor_and_lstm_vs_kf_sweeps_report(tmp_path):

@@ -480,23 +480,35 @@ def _robustness_tables(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[
 
 
 def _robustness_summary(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[str]:
+    """Per factor: the mission time at its strongest level against nominal, per team, and the
+    largest increase over nominal at any level."""
     rob = df[df["factor"].notna()]
+    teams = ["agents", "targets"]
+    nominal = rob[rob["factor"] == "nominal"].groupby(teams)["mission_time_s"].mean()
     lines = []
-    nominal = rob[rob["factor"] == "nominal"]
     for f in dict.fromkeys(rob["factor"]):
         if f == "nominal":
             continue
-        part = rob[rob["factor"] == f]
-        worst = part.groupby(["agents", "targets", "level"])["mission_time_s"].mean()
-        if worst.empty:
+        means = rob[rob["factor"] == f].groupby([*teams, "level"])["mission_time_s"].mean()
+        if means.empty:
             continue
-        (a, t, level), value = worst.idxmax(), worst.max()
-        base = nominal[(nominal["agents"] == a) & (nominal["targets"] == t)]["mission_time_s"]
-        ref = f" (nominal {base.mean():.1f} s)" if len(base) else ""
-        lines.append(
-            f"robustness: {f} hurts most at {f}={level} with {a} agents and {t} targets: "
-            f"{value:.1f} s{ref}."
-        )
+        top = max(means.index.get_level_values("level"))
+        at_top = []
+        for (a, t, level), value in means.items():
+            if level == top:
+                base = nominal.get((a, t), math.nan)
+                at_top.append(f"{a} agents × {t} targets {value:.1f} s (nominal {base:.1f})")
+        line = f"robustness: at {f}={top:g}, mission time " + ", ".join(at_top)
+        rise = pd.Series(
+            {k: v - nominal.get(k[:2], math.nan) for k, v in means.items()}, dtype=float
+        ).dropna()
+        if not rise.empty:
+            (a, t, level), gap = rise.idxmax(), rise.max()
+            line += (
+                f"; largest increase over nominal {gap:+.1f} s ({a} agents × {t} targets, "
+                f"{f}={level:g})"
+            )
+        lines.append(line + ".")
     return lines
 
 
