@@ -174,6 +174,8 @@ def test_robustness_report_from_a_tiny_sweep(tmp_path):
     assert [idx for idx, _ in table.rows] == [["nominal", ""], ["p_cf", "0.5"], ["p_cf", "0.9"]]
     assert table.columns == ["1 agents, 1 targets", "2 agents, 1 targets"]
     assert "robustness.png" in {p.name for p in written}
+    (wall,) = [x for x in report.info if x.startswith("wall time:")]
+    assert wall.endswith(" s for 12 runs over 1 invocation(s) on this process"), wall
     (line,) = [x for x in report.summary if x.startswith("robustness:")]
     assert line.startswith("robustness: at p_cf=0.9, mission time 1 agents × 1 targets ")
     assert "largest increase over nominal" in line

@@ -102,6 +102,7 @@ def load_results(folder: str | Path) -> Results:
             k: store.get_meta(k)
             for k in ("name", "kind", "version", "reference", "methods", "envs", "factors")
         }
+        meta["invocations"] = store.invocations()
     for k in ("methods", "envs", "factors"):
         meta[k] = json.loads(meta[k]) if meta.get(k) else None
     if df.empty:
@@ -111,6 +112,20 @@ def load_results(folder: str | Path) -> Results:
     if not meta.get("kind"):
         meta["kind"] = str(df["kind"].iloc[0])
     return Results(ok, failed, meta)
+
+
+def _wall_time_line(invocations: list[dict[str, Any]]) -> str:
+    """How long the sweep's invocations took, and on what (empty when none finished)."""
+    done = [i for i in invocations if i.get("wall_time_s") is not None and i.get("ran")]
+    if not done:
+        return ""
+    wall = sum(float(i["wall_time_s"]) for i in done)
+    ran = sum(int(i["ran"]) for i in done)
+    backends = ", ".join(dict.fromkeys(str(i.get("backend") or "?") for i in done))
+    unfinished = len(invocations) - len([i for i in invocations if i.get("finished_at")])
+    more = f"; {unfinished} invocation(s) interrupted, not counted" if unfinished else ""
+    span = f"{wall:.1f} s" if wall < 120 else f"{wall / 60:.1f} min"
+    return f"wall time: {span} for {ran} runs over {len(done)} invocation(s) on {backends}{more}"
 
 
 # ---------------------------------------------------------------------------------- building
@@ -145,6 +160,9 @@ def build_report(results: Results) -> Report:
             report.info.append(
                 f"compute: {cpu.sum() / 3600:.2f} CPU-hours, {cpu.mean():.2f} s CPU per run"
             )
+    wall = _wall_time_line(results.meta.get("invocations") or [])
+    if wall:
+        report.info.append(wall)
     for _, row in results.failed.head(20).iterrows():
         labels = ", ".join(
             f"{k}={row[k]}"

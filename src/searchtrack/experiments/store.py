@@ -230,6 +230,12 @@ class ResultStore:
                 (time.time(), *fields.values(), ident),
             )
 
+    def invocations(self) -> list[dict[str, Any]]:
+        """Every recorded invocation, oldest first (unfinished ones have no ``wall_time_s``)."""
+        cur = self.db.execute("SELECT * FROM invocations ORDER BY id")
+        names = [d[0] for d in cur.description]
+        return [dict(zip(names, row, strict=True)) for row in cur.fetchall()]
+
     # ------------------------------------------------------------------ plumbing
     def _transaction(self):
         return _Transaction(self.db)
