@@ -24,6 +24,8 @@ Cells below 0.5 stop relaxing once all targets are known to be detected (:meth:`
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 _LOGIT_CAP = 30.0  # bounds a single increment, so α = 0 or β = 0 stay finite
@@ -181,3 +183,24 @@ class SearchGrid:
     def entropy(self, row: int, t: float) -> float:
         """Total entropy of ``row``'s belief at time ``t`` [nats]."""
         return float(entropy(self.values(row, t)).sum())
+
+
+@dataclass
+class BeliefArrays:
+    """One owner's search belief as stored: the value at the last update and its time."""
+
+    p_last: np.ndarray  # (n_cells,)
+    t_last: np.ndarray  # (n_cells,) [s]
+    rate_per_s: float  # relaxation rate r (0: static belief) [1/s]
+    freeze_t: float  # cells below 0.5 stop relaxing from this time on [s]
+
+    @classmethod
+    def of(cls, grid: SearchGrid, row: int, copy: bool = False) -> BeliefArrays:
+        """Row ``row`` of ``grid``: read-only views, or copies that may be changed freely."""
+        p, tl = grid.p_last[row], grid.t_last[row]
+        if copy:
+            p, tl = p.copy(), tl.copy()
+        else:
+            p, tl = p.view(), tl.view()
+            p.flags.writeable = tl.flags.writeable = False
+        return cls(p, tl, grid.rate_per_s, float(grid.freeze_t[row]))

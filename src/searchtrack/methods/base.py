@@ -20,6 +20,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from searchtrack.belief.reports import Hypotheses
+from searchtrack.belief.search_grid import BeliefArrays
 from searchtrack.errors import ConfigError, UnknownNameError
 from searchtrack.sensing.channel import Channel
 from searchtrack.sensing.sensor import TeamParams
@@ -99,6 +100,11 @@ class BeliefView:
         """Search probabilities of ``cells`` at future ``times`` (relaxation included)."""
         return self._p.grid.values_at(self.row, cells, times)
 
+    def arrays(self, copy: bool = False) -> BeliefArrays:
+        """The search belief as stored (value and time of each cell's last update, relaxation
+        rate, freeze time): read-only views, or copies a method may change for look-ahead."""
+        return BeliefArrays.of(self._p.grid, self.row, copy=copy)
+
     def last_seen(self) -> np.ndarray:
         """Time each cell was last updated (n_cells,) [s] (read-only view)."""
         v = self._p.grid.t_last[self.row].view()
@@ -108,6 +114,22 @@ class BeliefView:
     def tracks(self) -> list[Track]:
         """This owner's own live tracks (for HQ: the fused tracks)."""
         return [Track(k, x, p) for k, x, p in self._p.tracks.live(self.row)]
+
+    def track_updated_at(self, label: int) -> float:
+        """Time [s] of the last measurement in this owner's own track of ``label`` (−inf when
+        it holds none)."""
+        bank = self._p.tracks
+        slot = bank.slot_of.get(label)
+        if slot is None or not bank.alive[self.row, slot]:
+            return -np.inf
+        return float(bank.t_update[self.row, slot])
+
+    def seen_by(self) -> dict[int, frozenset[int]]:
+        """HQ only: for each label, the agents that reported seeing it in the last HQ period
+        (their detections or recently updated tracks, as far as their messages arrived)."""
+        if self.row < self._p.n:
+            raise ValueError("seen_by is HQ's knowledge; call it on TeamView.hq()")
+        return {k: frozenset(v) for k, v in self._p.hq_seen_by.items()}
 
     def team_tracks(self) -> list[Track]:
         """HQ's fused tracks as last received (agents only; HQ's own are :meth:`tracks`)."""

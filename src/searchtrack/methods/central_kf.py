@@ -143,7 +143,7 @@ class CentralKFMethod(Method):
             self.hq_tracking[a] = tracking[a]
         hq = view.hq()
         busy = set(np.flatnonzero(self.hq_tracking).tolist())
-        for k, who in view.perception.hq_seen_by.items():
+        for k, who in hq.seen_by().items():
             if k not in hq.cleared:
                 busy |= who
         searching = [a for a in range(view.n_agents) if a not in busy]
@@ -157,7 +157,7 @@ class CentralKFMethod(Method):
         goals = goals[[self.hq_banned.get(int(g), -np.inf) <= view.t for g in goals]]
         if goals.size == 0:
             return
-        belief = BeliefArrays.of(view.perception.grid, hq.row, copy=True)
+        belief = hq.arrays(copy=True)
         if goals.size > p.max_goals:
             at_goal = self.evaluator.gains(
                 int(np.argsort(ctx.team.range_m)[len(ctx.team.range_m) // 2]),
@@ -277,7 +277,7 @@ class CentralKFMethod(Method):
         self.goal_is_oldest[a] = False
         goals = frontier_goals(belief.search(), geo, self.u, p.cluster_extent_m)
         goals = goals[[banned.get(int(c), -np.inf) <= view.t for c in goals]]
-        arrays = BeliefArrays.of(view.perception.grid, a)
+        arrays = belief.arrays()
         paths = self.evaluator.paths(a, arrays, pose, goals, view.t) if goals.size else None
         if paths is not None and (paths.explore >= p.min_gain_nats).any():
             util = W_SEARCH * paths.explore - p.travel_cost_per_s * paths.travel_s

@@ -36,7 +36,6 @@ from searchtrack.methods.base import (
     register,
 )
 from searchtrack.planning.evaluation import (
-    BeliefArrays,
     ExploreEvaluator,
     approach_velocity,
     frontier_goals,
@@ -159,7 +158,7 @@ class IndependentMethod(Method):
         goals = goals[[banned.get(int(c), -np.inf) <= view.t for c in goals]]
         if goals.size == 0:
             goals = np.array([int(np.argmin(np.abs(prob - 0.5)))])  # the most uncertain cell
-        arrays = BeliefArrays.of(view.perception.grid, a)
+        arrays = belief.arrays()
         limit = p.lookahead_s * ctx.team.speed_mps * 1.25
         paths = self.evaluator.paths(a, arrays, pose, goals, view.t, limit)
         if paths is None:

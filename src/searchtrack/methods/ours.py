@@ -666,11 +666,11 @@ class OursMethod(Method):
         chan = ctx.channel
         hq = view.hq()
         cleared = hq.cleared
-        perception = view.perception
         # ---- track auction
         tracks = [tr for tr in hq.tracks() if tr.label not in cleared]
         tracks.sort(key=lambda tr: tr.trace)
-        bidders = {tr.label: sorted(perception.hq_seen_by.get(tr.label, ())) for tr in tracks}
+        seen_by = hq.seen_by()
+        bidders = {tr.label: sorted(seen_by.get(tr.label, ())) for tr in tracks}
         by_label = {tr.label: tr for tr in tracks}
         cache: dict[tuple[int, int], float | None] = {}
 
@@ -701,7 +701,7 @@ class OursMethod(Method):
                 self.agents[a].assigned_target = (k, view.t)
         # ---- search auction among the others (HQ knows who reported tracking)
         busy = set(assign)
-        for k, who in perception.hq_seen_by.items():
+        for k, who in seen_by.items():
             if k not in cleared:
                 busy |= who
         searching = [a for a in range(view.n_agents) if a not in busy]

@@ -81,11 +81,10 @@ class RandomFrontierMethod(Method):
     # ------------------------------------------------------------------ track
     def _track(self, a: int, view: TeamView, belief: BeliefView, cmds: Commands) -> bool:
         """Head for a target's last known position; False when there is none to go to."""
-        bank = view.perception.tracks
         known = self.last_known[a]
         live = []
         for tr in belief.tracks():
-            t_meas = float(bank.t_update[a, bank.slot_of[tr.label]])
+            t_meas = belief.track_updated_at(tr.label)
             if tr.label not in known or known[tr.label][0] < t_meas:
                 known[tr.label] = (t_meas, tr.position.copy())  # measured this step
             if self.given_up[a].get(tr.label, -np.inf) < known[tr.label][0]:

@@ -21,7 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
-from searchtrack.belief.search_grid import SearchGrid, detection_increments, logit, relaxed
+from searchtrack.belief.search_grid import BeliefArrays, detection_increments, logit, relaxed
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
 from searchtrack.planning.information import explore_gains, path_samples
 from searchtrack.sensing.sensor import TeamParams
@@ -66,24 +66,6 @@ def frontier_goals(
     mask = frontier_mask(p, geometry.neighbours, unknown_threshold)
     clusters = frontier_clusters(mask, geometry, max_extent_m)
     return np.array([c.goal for c in clusters], dtype=np.int64)
-
-
-@dataclass
-class BeliefArrays:
-    """One owner's search belief as stored: the value at the last update and its time."""
-
-    p_last: np.ndarray  # (n_cells,)
-    t_last: np.ndarray  # (n_cells,) [s]
-    rate_per_s: float  # relaxation rate r (0: static belief) [1/s]
-    freeze_t: float  # cells below 0.5 stop relaxing from this time on [s]
-
-    @classmethod
-    def of(cls, grid: SearchGrid, row: int, copy: bool = False) -> BeliefArrays:
-        """Row ``row`` of ``grid`` (views, or copies that may be changed freely)."""
-        p, tl = grid.p_last[row], grid.t_last[row]
-        if copy:
-            p, tl = p.copy(), tl.copy()
-        return cls(p, tl, grid.rate_per_s, float(grid.freeze_t[row]))
 
 
 @dataclass(frozen=True)
