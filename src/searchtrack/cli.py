@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -25,6 +26,38 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
 )
+
+
+_FLAG_FIELDS = {
+    "--agents": "agents.count",
+    "--targets": "targets.count",
+    "--seed": "seed",
+    "--reporters": "reporters.count",
+    "--p-ef": "reporters.loss_prob",
+    "--p-cf": "comm.loss_prob",
+    "--false-positive": "sensor.false_positive_prob",
+}
+"""Scenario field set by each `run` option (error messages name both)."""
+
+
+def _name_flags(message: str, given: set[str]) -> str:
+    """``message`` with each scenario field set by a given option shown as ``--flag (field)``."""
+    for flag in sorted(given):
+        field_name = _FLAG_FIELDS[flag]
+        message = re.sub(
+            rf"(?<![\w.]){re.escape(field_name)}(?=:)", f"{flag} ({field_name})", message
+        )
+    return message
+
+
+def _has_path(nested: dict[str, Any], dotted: str) -> bool:
+    """Whether ``nested`` sets the field ``a.b.c``."""
+    node: Any = nested
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
 
 
 def _parse_cap(value: str | None) -> float | str | None:
@@ -166,11 +199,29 @@ def run(
         changes.setdefault("sensor", {})["occlusion"] = False
     if unknown_count:
         changes.setdefault("targets", {})["known_count"] = False
-    changes = deep_merge(changes, _parse_set(set_ or []))
-    if scenario is not None:
-        sc = Scenario.from_toml(scenario, overrides=changes)
-    else:
-        sc = Scenario.build(changes, "options")
+    given = {
+        flag
+        for flag, value in {
+            "--agents": agents,
+            "--targets": targets,
+            "--seed": seed,
+            "--reporters": reporters,
+            "--p-ef": p_ef,
+            "--p-cf": p_cf,
+            "--false-positive": false_positive,
+        }.items()
+        if value is not None
+    }
+    overrides = _parse_set(set_ or [])
+    given = {f for f in given if not _has_path(overrides, _FLAG_FIELDS[f])}  # --set wins
+    changes = deep_merge(changes, overrides)
+    try:
+        if scenario is not None:
+            sc = Scenario.from_toml(scenario, overrides=changes)
+        else:
+            sc = Scenario.build(changes, "options")
+    except ConfigError as exc:
+        raise ConfigError(_name_flags(str(exc), given)) from None
 
     result = run_mission(sc)
     if render is not None:
