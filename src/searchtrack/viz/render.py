@@ -141,7 +141,13 @@ def render_mission(result: MissionResult, path: str | Path, dpi: int = 130) -> P
         f"distance {m['mean_distance_m']:.1f} m",
         fontsize=9.5,
     )
-    ax.legend(loc="upper right", fontsize=7.5, framealpha=0.85)
+    from matplotlib.patches import Patch
+
+    handles, _ = ax.get_legend_handles_labels()
+    handles.append(Patch(color="#d9d9d9", label="belief: seen empty (light) to unknown (dark)"))
+    if (p > 0.5).any():
+        handles.append(Patch(color="#f08c3c", label="belief: target likely"))
+    ax.legend(handles=handles, loc="upper right", fontsize=7.5, framealpha=0.85)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
