@@ -497,8 +497,13 @@ def _robustness_tables(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[
     return tables
 
 
+def _level(value: Any) -> str:
+    """A factor level as text (numbers without trailing zeros)."""
+    return f"{value:g}" if isinstance(value, int | float) else str(value)
+
+
 def _robustness_summary(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[str]:
-    """Per factor: the mission time at its strongest level against nominal, per team, and the
+    """Per factor: the mission time at its highest level against nominal, per team, and the
     largest increase over nominal at any level."""
     rob = df[df["factor"].notna()]
     teams = ["agents", "targets"]
@@ -516,7 +521,7 @@ def _robustness_summary(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list
             if level == top:
                 base = nominal.get((a, t), math.nan)
                 at_top.append(f"{a} agents × {t} targets {value:.1f} s (nominal {base:.1f})")
-        line = f"robustness: at {f}={top:g}, mission time " + ", ".join(at_top)
+        line = f"robustness: at {f}={_level(top)}, mission time " + ", ".join(at_top)
         rise = pd.Series(
             {k: v - nominal.get(k[:2], math.nan) for k, v in means.items()}, dtype=float
         ).dropna()
@@ -524,7 +529,7 @@ def _robustness_summary(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list
             (a, t, level), gap = rise.idxmax(), rise.max()
             line += (
                 f"; largest increase over nominal {gap:+.1f} s ({a} agents × {t} targets, "
-                f"{f}={level:g})"
+                f"{f}={_level(level)})"
             )
         lines.append(line + ".")
     return lines
