@@ -157,7 +157,7 @@ def test_robustness_report_from_a_tiny_sweep(tmp_path):
     spec = build_sweep(
         {
             "name": "tiny-robustness",
-            "envs": ["open"],
+            "envs": ["open", "city1"],
             "agents": [1, 2],
             "targets": [1],
             "position_sets": 1,
@@ -170,15 +170,26 @@ def test_robustness_report_from_a_tiny_sweep(tmp_path):
     )
     run_sweep(spec, tmp_path, workers=1, progress=False)
     report, written = write_report(tmp_path, "md")
-    table = _table(report, "robustness_mission_time_nearest-frontier")
-    assert [idx for idx, _ in table.rows] == [["nominal", ""], ["p_cf", "0.5"], ["p_cf", "0.9"]]
-    assert table.columns == ["1 agents, 1 targets", "2 agents, 1 targets"]
+    # One table per env and method: curves are never pooled across maps.
+    for env in ("open", "city1"):
+        table = _table(report, f"robustness_mission_time_{env}_nearest-frontier")
+        assert [idx for idx, _ in table.rows] == [
+            ["nominal", ""],
+            ["p_cf", "0.5"],
+            ["p_cf", "0.9"],
+        ]
+        assert table.columns == ["1 agents, 1 targets", "2 agents, 1 targets"]
+        assert set(table.raw["env"]) == {env} and set(table.raw["n"]) == {2}
     assert "robustness.png" in {p.name for p in written}
     (wall,) = [x for x in report.info if x.startswith("wall time:")]
-    assert wall.endswith(" s for 12 runs over 1 invocation(s) on this process"), wall
-    (line,) = [x for x in report.summary if x.startswith("robustness:")]
-    assert line.startswith("robustness: at p_cf=0.9, mission time 1 agents × 1 targets ")
-    assert "largest increase over nominal" in line
+    assert wall.endswith(" s for 24 runs over 1 invocation(s) on this process"), wall
+    lines = [x for x in report.summary if x.startswith("robustness")]
+    assert [x.split(":")[0] for x in lines] == [
+        "robustness (nearest-frontier on open)",
+        "robustness (nearest-frontier on city1)",
+    ]
+    assert all(" at p_cf=0.9, mission time 1 agents × 1 targets " in x for x in lines)
+    assert all("largest increase over nominal" in x for x in lines)
 
 
 def test_predictor_and_lstm_vs_kf_sweeps_report(tmp_path):

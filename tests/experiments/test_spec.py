@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import re
 from collections import Counter
+from pathlib import Path
 
 import pytest
 
 from searchtrack.errors import ConfigError, UnknownNameError
-from searchtrack.experiments.spec import PRESETS, load_sweep, sweep_toml
+from searchtrack.experiments.spec import PRESETS, MissionSweep, load_sweep, sweep_toml
 from searchtrack.experiments.sweep import expand
 from tests.experiments.helpers import FIXTURES, bad_input
 
@@ -125,3 +127,16 @@ def test_bad_sweep_and_report_arguments(argv, word, tmp_path, capsys):
     argv = [str(tmp_path / "nowhere") if a == "NOWHERE" else a for a in argv]
     line = bad_input(argv, capsys)
     assert word in line, line
+
+
+def test_example_sweep_file_loads_and_names_every_key():
+    example = Path(__file__).parents[2] / "examples" / "sweep.toml"
+    spec = load_sweep(example)
+    assert isinstance(spec, MissionSweep) and spec.name == "example"
+    runs = expand(spec)
+    assert len(runs) == 120  # the count its header states
+    assert {r.labels["env"] for r in runs if r.labels["method"] == "swarm (open only)"} == {"open"}
+    # Every field of a mission sweep appears in the file, set or commented out.
+    text = example.read_text()
+    for field in MissionSweep.model_fields:
+        assert re.search(rf"^(#? ?{field} =|\[{field}\])", text, re.M), field

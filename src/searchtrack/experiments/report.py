@@ -445,8 +445,7 @@ def _robustness_tables(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[
     rob = df[df["factor"].notna()].copy()
     teams = sorted({(int(a), int(t)) for a, t in zip(rob["agents"], rob["targets"], strict=True)})
     team_cols = [f"{a} agents, {t} targets" for a, t in teams]
-    for method in dict.fromkeys(rob["method"]):
-        sub = rob[rob["method"] == method]
+    for env, method, sub in _robust_groups(rob):
         for key in ("mission_time_s", "tracked_ratio"):
             metric = METRICS[key]
             rows, raw = [], []
@@ -472,6 +471,7 @@ def _robustness_tables(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[
                     row.append(Cell(_fmt(mean, std, metric)))
                     raw.append(
                         {
+                            "env": env,
                             "method": method,
                             "factor": factor,
                             "level": level,
@@ -485,8 +485,8 @@ def _robustness_tables(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[
                 rows.append(([factor, "" if level is None else str(level)], row))
             tables.append(
                 Table(
-                    _slug(f"robustness_{key.removesuffix('_s')}_{method}"),
-                    f"{metric.title} [{metric.unit}] under faults, {method}",
+                    _slug(f"robustness_{key.removesuffix('_s')}_{env}_{method}"),
+                    f"{metric.title} [{metric.unit}] under faults, {method} on {env}",
                     ["factor", "level"],
                     team_cols,
                     rows,
@@ -497,41 +497,51 @@ def _robustness_tables(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[
     return tables
 
 
+def _robust_groups(rob: pd.DataFrame):
+    """(env, method, rows) of a robustness sweep: curves are never pooled across them."""
+    for env in dict.fromkeys(rob["env"]):
+        for method in dict.fromkeys(rob[rob["env"] == env]["method"]):
+            yield env, method, rob[(rob["env"] == env) & (rob["method"] == method)]
+
+
 def _level(value: Any) -> str:
     """A factor level as text (numbers without trailing zeros)."""
     return f"{value:g}" if isinstance(value, int | float) else str(value)
 
 
 def _robustness_summary(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[str]:
-    """Per factor: the mission time at its highest level against nominal, per team, and the
-    largest increase over nominal at any level."""
+    """Per factor (and env and method, when there are several): the mission time at its highest
+    level against nominal, per team, and the largest increase over nominal at any level."""
     rob = df[df["factor"].notna()]
     teams = ["agents", "targets"]
-    nominal = rob[rob["factor"] == "nominal"].groupby(teams)["mission_time_s"].mean()
+    groups = list(_robust_groups(rob))
     lines = []
-    for f in dict.fromkeys(rob["factor"]):
-        if f == "nominal":
-            continue
-        means = rob[rob["factor"] == f].groupby([*teams, "level"])["mission_time_s"].mean()
-        if means.empty:
-            continue
-        top = max(means.index.get_level_values("level"))
-        at_top = []
-        for (a, t, level), value in means.items():
-            if level == top:
-                base = nominal.get((a, t), math.nan)
-                at_top.append(f"{a} agents × {t} targets {value:.1f} s (nominal {base:.1f})")
-        line = f"robustness: at {f}={_level(top)}, mission time " + ", ".join(at_top)
-        rise = pd.Series(
-            {k: v - nominal.get(k[:2], math.nan) for k, v in means.items()}, dtype=float
-        ).dropna()
-        if not rise.empty:
-            (a, t, level), gap = rise.idxmax(), rise.max()
-            line += (
-                f"; largest increase over nominal {gap:+.1f} s ({a} agents × {t} targets, "
-                f"{f}={_level(level)})"
-            )
-        lines.append(line + ".")
+    for env, method, sub in groups:
+        where = f" ({method} on {env})" if len(groups) > 1 else ""
+        nominal = sub[sub["factor"] == "nominal"].groupby(teams)["mission_time_s"].mean()
+        for f in dict.fromkeys(sub["factor"]):
+            if f == "nominal":
+                continue
+            means = sub[sub["factor"] == f].groupby([*teams, "level"])["mission_time_s"].mean()
+            if means.empty:
+                continue
+            top = max(means.index.get_level_values("level"))
+            at_top = []
+            for (a, t, level), value in means.items():
+                if level == top:
+                    base = nominal.get((a, t), math.nan)
+                    at_top.append(f"{a} agents × {t} targets {value:.1f} s (nominal {base:.1f})")
+            line = f"robustness{where}: at {f}={_level(top)}, mission time " + ", ".join(at_top)
+            rise = pd.Series(
+                {k: v - nominal.get(k[:2], math.nan) for k, v in means.items()}, dtype=float
+            ).dropna()
+            if not rise.empty:
+                (a, t, level), gap = rise.idxmax(), rise.max()
+                line += (
+                    f"; largest increase over nominal {gap:+.1f} s ({a} agents × {t} targets, "
+                    f"{f}={_level(level)})"
+                )
+            lines.append(line + ".")
     return lines
 
 
@@ -778,9 +788,11 @@ def _robustness_figure(df: pd.DataFrame, factors: list[dict[str, Any]], plt):
         return None
     nominal_value = {f["label"]: f.get("nominal") for f in factors}
     fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 4), squeeze=False)
-    teams = sorted({(int(a), int(t)) for a, t in zip(rob["agents"], rob["targets"], strict=True)})
-    for method in dict.fromkeys(rob["method"]):
-        sub = rob[rob["method"] == method]
+    groups = list(_robust_groups(rob))
+    for env, method, sub in groups:
+        teams = sorted(
+            {(int(a), int(t)) for a, t in zip(sub["agents"], sub["targets"], strict=True)}
+        )
         for ax, name in zip(axes[0], names, strict=True):
             for a, t in teams:
                 team = sub[(sub["agents"] == a) & (sub["targets"] == t)]
@@ -794,7 +806,7 @@ def _robustness_figure(df: pd.DataFrame, factors: list[dict[str, Any]], plt):
                     g.loc[float(nv)] = [base.mean(), base.std()]
                 g = g.sort_index()
                 label = f"{a} agents, {t} targets" + (
-                    f" ({method})" if rob["method"].nunique() > 1 else ""
+                    f" ({method}, {env})" if len(groups) > 1 else ""
                 )
                 ax.errorbar(
                     g.index, g["mean"], yerr=g["std"].fillna(0), marker="o", capsize=3, label=label
