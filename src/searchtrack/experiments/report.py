@@ -773,7 +773,11 @@ def _grouped_bars(ax, sub: pd.DataFrame, cells, cols, key: str) -> None:
             ).dropna()
             means.append(v.mean() * metric.scale if len(v) else np.nan)
             stds.append(v.std() * metric.scale if len(v) > 1 else 0.0)
-        ax.bar(x + (i - (len(cols) - 1) / 2) * width, means, width, yerr=stds, capsize=2, label=m)
+        # Error bars (± std) clipped to the metric's range: no time below 0, no ratio above 100 %.
+        mean, std = np.array(means), np.array(stds)
+        top = 100.0 if key == "tracked_ratio" else np.inf
+        yerr = [np.minimum(std, np.maximum(mean, 0.0)), np.minimum(std, top - mean)]
+        ax.bar(x + (i - (len(cols) - 1) / 2) * width, means, width, yerr=yerr, capsize=2, label=m)
     ax.set_xticks(x, [f"{a}×{t}" for a, t in cells])
     ax.set_xlabel("agents × targets")
     ax.legend(fontsize="small")
