@@ -98,7 +98,7 @@ def load_results(folder: str | Path) -> Results:
         raise ConfigError(f"{folder}: no such folder")
     with ResultStore(folder, create=False) as store:
         df = store.frame()
-        meta = {
+        meta: dict[str, Any] = {
             k: store.get_meta(k)
             for k in ("name", "kind", "version", "reference", "methods", "envs", "factors")
         }
