@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from searchtrack.cli import main
+from tests.helpers import bad_input, cli, without_wall
 
 RUN = ["run", "--env", "open", "--agents", "2", "--targets", "1", "--seed", "1", "--cap-s", "20"]
 METRIC_KEYS = {
@@ -26,34 +26,6 @@ METRIC_KEYS = {
     "agents",
     "targets",
 }
-WALL_KEYS = {"wall_time_s", "real_time_factor"}
-
-
-def cli(argv: list[str], capsys) -> tuple[int, str, str]:
-    """Run ``main(argv)``; return (exit code, stdout, stderr)."""
-    capsys.readouterr()
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as exc:
-        code = 0 if exc.code is None else exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def bad_input(argv: list[str], capsys) -> str:
-    """Assert the bad-input contract and return the one error line."""
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exc:
-        main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    assert exc.value.code == 2, (out, err)
-    assert "Traceback" not in err and "Traceback" not in out
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].strip()
-    assert out == ""
-    return lines[0]
 
 
 def run_json(argv: list[str], capsys) -> dict:
@@ -64,10 +36,6 @@ def run_json(argv: list[str], capsys) -> dict:
     metrics = json.loads(lines[0])
     assert isinstance(metrics, dict)
     return metrics
-
-
-def without_wall(metrics: dict) -> dict:
-    return {k: v for k, v in metrics.items() if k not in WALL_KEYS}
 
 
 def write_movingai(path: Path, rows: list[str]) -> Path:

@@ -199,21 +199,13 @@ def run(
         changes.setdefault("sensor", {})["occlusion"] = False
     if unknown_count:
         changes.setdefault("targets", {})["known_count"] = False
+    overrides = _parse_set(set_ or [])
+    # Options whose field is in the scenario as they set it (--set wins over them).
     given = {
         flag
-        for flag, value in {
-            "--agents": agents,
-            "--targets": targets,
-            "--seed": seed,
-            "--reporters": reporters,
-            "--p-ef": p_ef,
-            "--p-cf": p_cf,
-            "--false-positive": false_positive,
-        }.items()
-        if value is not None
+        for flag, name in _FLAG_FIELDS.items()
+        if _has_path(changes, name) and not _has_path(overrides, name)
     }
-    overrides = _parse_set(set_ or [])
-    given = {f for f in given if not _has_path(overrides, _FLAG_FIELDS[f])}  # --set wins
     changes = deep_merge(changes, overrides)
     try:
         if scenario is not None:

@@ -1,4 +1,4 @@
-"""Shared helpers of the experiments tests: the CLI in process, fixtures, a store from CSV."""
+"""Shared helpers of the experiments tests: fixtures and a store from CSV."""
 
 from __future__ import annotations
 
@@ -6,38 +6,9 @@ import csv
 import json
 from pathlib import Path
 
-from searchtrack.cli import main
 from searchtrack.experiments.store import ResultStore
 
 FIXTURES = Path(__file__).parent / "fixtures"
-WALL_KEYS = {"wall_time_s", "real_time_factor"}
-
-
-def cli(argv: list, capsys) -> tuple[int, str, str]:
-    """Run ``main(argv)`` in process; return (exit code, stdout, stderr)."""
-    capsys.readouterr()
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as exc:
-        code = 0 if exc.code is None else exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def bad_input(argv: list, capsys) -> str:
-    """Assert the bad-input contract (exit 2, one stderr line, no traceback); return the line."""
-    code, out, err = cli(argv, capsys)
-    assert code == 2, (out, err)
-    assert "Traceback" not in err + out
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    return lines[0]
-
-
-def without_wall(metrics: dict) -> dict:
-    """Metrics that must agree between identical runs (wall-clock ones dropped)."""
-    return {k: v for k, v in metrics.items() if k not in WALL_KEYS}
 
 
 def store_from_csv(csv_path: Path, folder: Path, meta: dict) -> ResultStore:

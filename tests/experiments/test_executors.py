@@ -14,7 +14,8 @@ from searchtrack.experiments.spec import load_sweep
 from searchtrack.experiments.store import ResultStore
 from searchtrack.experiments.sweep import expand, run_sweep
 from searchtrack.experiments.worker import run_chunk
-from tests.experiments.helpers import FIXTURES, without_wall
+from tests.experiments.helpers import FIXTURES
+from tests.helpers import without_wall
 
 TINY = FIXTURES / "tiny.toml"
 HAS_RAY = importlib.util.find_spec("ray") is not None
@@ -54,7 +55,7 @@ def test_ray_on_a_local_two_cpu_instance_matches_local(inline_results, tmp_path)
 
 @pytest.mark.skipif(not HAS_RAY, reason="ray is not installed (pip install 'searchtrack[ray]')")
 def test_an_unreachable_ray_address_is_one_clear_error(tmp_path, capsys):
-    from tests.experiments.helpers import bad_input
+    from tests.helpers import bad_input
 
     line = bad_input(
         ["sweep", TINY, "--out", tmp_path, "--backend", "ray", "--ray-address", "127.0.0.1:9"],

@@ -14,7 +14,8 @@ from searchtrack.experiments.report import build_report, load_results, write_rep
 from searchtrack.experiments.spec import build_sweep
 from searchtrack.experiments.stats import paired_test, rank_marks
 from searchtrack.experiments.sweep import run_sweep
-from tests.experiments.helpers import FIXTURES, cli, store_from_csv
+from tests.experiments.helpers import FIXTURES, store_from_csv
+from tests.helpers import cli
 
 CSV = FIXTURES / "results_small.csv"
 META = {

@@ -12,7 +12,8 @@ import time
 from searchtrack.experiments.spec import load_sweep
 from searchtrack.experiments.store import DB_NAME, ResultStore
 from searchtrack.experiments.sweep import expand, run_sweep
-from tests.experiments.helpers import FIXTURES, without_wall
+from tests.experiments.helpers import FIXTURES
+from tests.helpers import without_wall
 
 RESUME = FIXTURES / "resume.toml"
 

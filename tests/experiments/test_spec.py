@@ -11,7 +11,8 @@ import pytest
 from searchtrack.errors import ConfigError, UnknownNameError
 from searchtrack.experiments.spec import PRESETS, MissionSweep, load_sweep, sweep_toml
 from searchtrack.experiments.sweep import expand
-from tests.experiments.helpers import FIXTURES, bad_input
+from tests.experiments.helpers import FIXTURES
+from tests.helpers import bad_input
 
 
 def test_comparative_preset_is_the_papers_grid():

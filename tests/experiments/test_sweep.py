@@ -22,7 +22,8 @@ from searchtrack.experiments.sweep import (
 )
 from searchtrack.sim.engine import WALL_CHECK_STEPS
 from searchtrack.sim.scenario import Scenario
-from tests.experiments.helpers import FIXTURES, cli
+from tests.experiments.helpers import FIXTURES
+from tests.helpers import cli
 
 TINY = FIXTURES / "tiny.toml"
 

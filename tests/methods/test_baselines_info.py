@@ -19,6 +19,7 @@ from searchtrack.planning.evaluation import BeliefArrays, ExploreEvaluator
 from searchtrack.planning.frontiers import frontier_mask
 from searchtrack.sim.engine import Mission
 from searchtrack.world.visibility import segments_clear
+from tests.helpers import without_wall
 
 NAMES = ["random", "independent", "central-kf"]
 CLASSES = {
@@ -292,8 +293,7 @@ def test_deterministic_and_collision_free_on_city2(name):
     r1 = Mission(sc).run()
     r2 = Mission(sc).run()
     assert np.array_equal(r1.agent_xy, r2.agent_xy)
-    m1 = {k: v for k, v in r1.metrics.items() if k not in ("wall_time_s", "real_time_factor")}
-    m2 = {k: v for k, v in r2.metrics.items() if k not in ("wall_time_s", "real_time_factor")}
+    m1, m2 = without_wall(r1.metrics), without_wall(r2.metrics)
     assert m1 == m2
     grid = r1.map
     xy = r1.agent_xy.reshape(-1, 2)

@@ -12,6 +12,7 @@ from searchtrack.methods.base import Commands, Method, MissionContext, TeamView
 from searchtrack.sim.engine import WALL_CHECK_STEPS, Mission, WallTimeExceeded
 from searchtrack.targets.motion import TargetMotion
 from searchtrack.world.planner import path_length
+from tests.helpers import without_wall
 from tests.honesty import reachable
 
 SMALL = {"map": {"env": "open"}, "agents": {"count": 3}, "targets": {"count": 3}, "cap_s": 120.0}
@@ -71,17 +72,13 @@ def test_a_wall_time_limit_stops_the_mission_and_a_generous_one_changes_nothing(
     assert f"sim time {(WALL_CHECK_STEPS - 1) * sc.dt_s:.1f} s" in str(caught.value)
     free = Mission(sc).run(record=False).metrics
     limited = Mission(sc).run(record=False, wall_limit_s=3600.0).metrics
-    drop = ("wall_time_s", "real_time_factor")
-    assert {k: v for k, v in limited.items() if k not in drop} == {
-        k: v for k, v in free.items() if k not in drop
-    }
+    assert without_wall(limited) == without_wall(free)
 
 
 def test_same_seed_same_result_bit_for_bit():
     a = run_mission(small(), method="nearest-frontier", seed=5)
     b = run_mission(small(), method="nearest-frontier", seed=5)
-    strip = lambda m: {k: v for k, v in m.items() if k not in ("wall_time_s", "real_time_factor")}  # noqa: E731
-    assert strip(a.metrics) == strip(b.metrics)
+    assert without_wall(a.metrics) == without_wall(b.metrics)
     assert _digest(a) == _digest(b)
     c = run_mission(small(), method="nearest-frontier", seed=6)
     assert _digest(a) != _digest(c)

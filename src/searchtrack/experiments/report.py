@@ -39,6 +39,7 @@ from searchtrack.experiments.stats import (
     rank_marks,
     welch_test,
 )
+from searchtrack.experiments.sweep import FILTER_KEYS
 
 FORMATS = ("md", "latex", "csv")
 REPORT_DIR = "report"
@@ -950,24 +951,7 @@ def write_report(
                 written.append(path)
         if not results.failed.empty:
             path = target / "failed_runs.csv"
-            cols = [
-                c
-                for c in (
-                    "key",
-                    "env",
-                    "agents",
-                    "targets",
-                    "position_set",
-                    "rep",
-                    "method",
-                    "case",
-                    "arm",
-                    "test_set",
-                    "predictor",
-                    "error",
-                )
-                if c in results.failed
-            ]
+            cols = [c for c in ("key", *FILTER_KEYS, "error") if c in results.failed]
             results.failed[cols].to_csv(path, index=False)
             written.append(path)
     else:

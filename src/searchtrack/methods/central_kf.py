@@ -53,6 +53,9 @@ from searchtrack.planning.evaluation import (
     approach_velocity,
     frontier_goals,
     is_frontier,
+    lead_point,
+    path_toward,
+    pick_track,
 )
 from searchtrack.world.planner import cell_graph_for
 
@@ -113,10 +116,12 @@ class CentralKFMethod(Method):
     def act(self, view: TeamView) -> Commands:
         cmds = Commands()
         counts = view.own_track_counts()
-        targets = [
-            self._pick_target(a, view.belief(a)) if counts[a] else None
-            for a in range(view.n_agents)
-        ]
+        # The current target while it is usable, else the own track closest to clearing.
+        lost = self.params.lost_trace_m2
+        targets: list[Track | None] = [None] * view.n_agents
+        for a in np.flatnonzero(counts).tolist():
+            belief = view.belief(a)
+            targets[a] = pick_track(belief.tracks(), belief.cleared, self.target[a], lost)
         if view.hq_tick:
             self._hq(view, [t is not None for t in targets])
         for a, target in enumerate(targets):
@@ -210,19 +215,6 @@ class CentralKFMethod(Method):
         return out
 
     # ------------------------------------------------------------------ agents: track
-    def _pick_target(self, a: int, belief: BeliefView) -> Track | None:
-        """The current target while it is usable, else the own track closest to clearing."""
-        cleared = belief.cleared
-        usable = [
-            tr
-            for tr in belief.tracks()
-            if tr.label not in cleared and tr.trace <= self.params.lost_trace_m2
-        ]
-        for tr in usable:
-            if tr.label == self.target[a]:
-                return tr
-        return min(usable, key=lambda tr: tr.trace) if usable else None
-
     def _track(self, a: int, view: TeamView, target: Track, cmds: Commands) -> None:
         ctx, p = self.ctx, self.params
         if self.target[a] != target.label:
@@ -230,15 +222,12 @@ class CentralKFMethod(Method):
         self.target[a] = target.label
         self.goal[a] = -1
         pose = view.pose[a]
-        ahead = target.position + target.x[2:] * ctx.dt_s  # one-step Kalman prediction
-        if not ctx.planner.is_free(ahead[None])[0]:
-            ahead = target.position
+        ahead = lead_point(ctx.planner, target, ctx.dt_s)  # one-step Kalman prediction
         v = approach_velocity(ctx.planner, pose, ahead, p.standoff_m, ctx.team.speed_mps, ctx.dt_s)
         if v is not None:
             cmds.velocities[a] = v
         elif view.path_done[a] or view.t >= self.next_decision[a]:
-            gap = float(np.hypot(*(ahead - pose)))
-            path = ctx.planner.shortest_path(pose, ahead, limit_m=3.0 * gap + 10.0)
+            path = path_toward(ctx.planner, pose, ahead)
             if len(path):
                 cmds.paths[a] = path
             self.next_decision[a] = view.t + ctx.replan_period_s

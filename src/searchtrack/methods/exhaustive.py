@@ -35,6 +35,7 @@ from searchtrack.methods.base import (
     register,
 )
 from searchtrack.planning.coverage import coverage_path, voronoi_partition
+from searchtrack.planning.evaluation import approach_velocity, path_toward
 
 #: An agent within this of its tour counts as on it (progress is measured there) [m].
 ON_TOUR_M = 1.0
@@ -149,16 +150,15 @@ class ExhaustiveMethod(Method):
         aim = tr.position + tr.x[2:] * lead_s
         if not planner.is_free(aim[None])[0]:
             aim = planner.node_xy[planner.node_at(aim)]
-        gap = float(np.hypot(*(aim - pose)))
-        if gap <= p.standoff_m:
-            cmds.stop.add(a)
-            cmds.velocities[a] = np.zeros(2)
-        elif planner.segment_free(pose[None], aim[None])[0]:
-            v = min(speed, (gap - p.standoff_m) / ctx.dt_s)
-            cmds.velocities[a] = (aim - pose) / gap * v
-            self.next_replan[a] = view.t  # a path is needed at once if the view closes
+        v = approach_velocity(planner, pose, aim, p.standoff_m, speed, ctx.dt_s)
+        if v is not None:
+            cmds.velocities[a] = v
+            if v.any():
+                self.next_replan[a] = view.t  # a path is needed at once if the view closes
+            else:
+                cmds.stop.add(a)  # there (within the standoff)
         elif view.t >= self.next_replan[a] or view.path_done[a]:
-            path = planner.shortest_path(pose, aim, limit_m=3.0 * gap + 10.0)
+            path = path_toward(planner, pose, aim)
             if len(path):
                 cmds.paths[a] = path
             self.next_replan[a] = view.t + ctx.replan_period_s

@@ -40,6 +40,9 @@ from searchtrack.planning.evaluation import (
     approach_velocity,
     frontier_goals,
     is_frontier,
+    lead_point,
+    path_toward,
+    pick_track,
 )
 from searchtrack.world.planner import cell_graph_for
 
@@ -86,9 +89,15 @@ class IndependentMethod(Method):
     def act(self, view: TeamView) -> Commands:
         cmds = Commands()
         counts = view.own_track_counts()
+        lost = self.params.lost_trace_m2
         for a in range(view.n_agents):
             belief = view.belief(a)
-            target = self._pick_target(a, belief) if counts[a] > 0 else None
+            # The current target while it is usable, else the own track closest to clearing.
+            target = (
+                pick_track(belief.tracks(), belief.cleared, self.target[a], lost)
+                if counts[a] > 0
+                else None
+            )
             if target is not None:
                 self._track(a, view, target, cmds)
             else:
@@ -100,19 +109,6 @@ class IndependentMethod(Method):
         return cmds
 
     # ------------------------------------------------------------------ track
-    def _pick_target(self, a: int, belief: BeliefView) -> Track | None:
-        """The current target while it is usable, else the own track closest to clearing."""
-        cleared = belief.cleared
-        usable = [
-            tr
-            for tr in belief.tracks()
-            if tr.label not in cleared and tr.trace <= self.params.lost_trace_m2
-        ]
-        for tr in usable:
-            if tr.label == self.target[a]:
-                return tr
-        return min(usable, key=lambda tr: tr.trace) if usable else None
-
     def _track(self, a: int, view: TeamView, target: Track, cmds: Commands) -> None:
         ctx, p = self.ctx, self.params
         if self.target[a] != target.label:
@@ -120,15 +116,12 @@ class IndependentMethod(Method):
         self.target[a] = target.label
         self.goal[a] = -1
         pose = view.pose[a]
-        ahead = target.position + target.x[2:] * p.lead_s  # constant-velocity prediction
-        if not ctx.planner.is_free(ahead[None])[0]:
-            ahead = target.position
+        ahead = lead_point(ctx.planner, target, p.lead_s)  # constant-velocity prediction
         v = approach_velocity(ctx.planner, pose, ahead, p.standoff_m, ctx.team.speed_mps, ctx.dt_s)
         if v is not None:
             cmds.velocities[a] = v
         elif view.path_done[a] or view.t >= self.next_decision[a]:
-            gap = float(np.hypot(*(ahead - pose)))
-            path = ctx.planner.shortest_path(pose, ahead, limit_m=3.0 * gap + 10.0)
+            path = path_toward(ctx.planner, pose, ahead)
             if len(path):
                 cmds.paths[a] = path
             self.next_decision[a] = view.t + ctx.replan_period_s

@@ -47,7 +47,7 @@ from searchtrack.methods.base import (
     Track,
     register,
 )
-from searchtrack.planning.evaluation import is_frontier
+from searchtrack.planning.evaluation import is_frontier, pick_track
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
 from searchtrack.planning.information import exploit_gains, explore_gains, path_samples
 from searchtrack.world.planner import cell_graph_for
@@ -203,14 +203,9 @@ class OursMethod(Method):
                     tr = team.get(label)
                 if tr is not None and tr.trace <= p.lost_trace_m2:
                     return tr
-        usable = [tr for tr in own.values() if tr.trace <= p.lost_trace_m2]
-        if not usable:
-            return None
-        if st.target is not None:
-            for tr in usable:
-                if tr.label == st.target:
-                    return tr  # keep the current one (no oscillation between own detections)
-        return min(usable, key=lambda tr: tr.trace)
+        # Keep the current one (no oscillation between own detections), else the closest to
+        # clearing.
+        return pick_track(list(own.values()), cleared, st.target, p.lost_trace_m2)
 
     # ------------------------------------------------------------------ track mode
     def _predicted(self, a: int, tr: Track) -> np.ndarray:

@@ -32,7 +32,7 @@ from searchtrack.methods.base import (
     TeamView,
     register,
 )
-from searchtrack.planning.evaluation import approach_velocity, is_frontier
+from searchtrack.planning.evaluation import approach_velocity, is_frontier, path_toward
 from searchtrack.planning.frontiers import frontier_mask
 from searchtrack.world.planner import cell_graph_for
 
@@ -107,8 +107,7 @@ class RandomFrontierMethod(Method):
                 self.given_up[a][label] = t_meas  # there, and the target is out of sight
             cmds.velocities[a] = v
         elif view.path_done[a] or view.t >= self.next_check[a]:
-            gap = float(np.hypot(*(spot - pose)))
-            path = ctx.planner.shortest_path(pose, spot, limit_m=3.0 * gap + 10.0)
+            path = path_toward(ctx.planner, pose, spot)
             if len(path):
                 cmds.paths[a] = path
             else:

@@ -11,13 +11,16 @@ Used by the baselines (and available to any method):
   has followed a path (:meth:`ExploreEvaluator.assume_seen`), for team-level greedy assignment
   where a goal is worth only what earlier assignments leave of it;
 - :func:`approach_velocity` — the velocity that heads straight for a point at full speed and stops
-  ``standoff_m`` short of it, or None when the straight line is blocked.
+  ``standoff_m`` short of it, or None when the straight line is blocked;
+- :func:`path_toward` — the grid path to a point when the straight line is blocked;
+- :func:`pick_track` and :func:`lead_point` — which own track to follow, and where to aim.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, TypeVar
 
 import numpy as np
 
@@ -27,6 +30,19 @@ from searchtrack.planning.information import explore_gains, path_samples
 from searchtrack.sensing.sensor import TeamParams
 from searchtrack.world.planner import CellGraph, GridPlanner
 from searchtrack.world.visibility import BeliefGeometry
+
+
+class TrackLike(Protocol):
+    """A track as methods see it (e.g. :class:`~searchtrack.methods.base.Track`)."""
+
+    label: int
+    x: np.ndarray  # (x, y, vx, vy)
+
+    @property
+    def position(self) -> np.ndarray: ...
+
+    @property
+    def trace(self) -> float: ...
 
 
 class SupportsSearchAt(Protocol):
@@ -240,3 +256,33 @@ def approach_velocity(
     if not planner.segment_free(pose[None], np.asarray(point, dtype=float)[None])[0]:
         return None
     return d / gap * min(speed_mps, (gap - standoff_m) / dt_s)
+
+
+def path_toward(planner: GridPlanner, pose: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Grid path (K, 2) from ``pose`` to ``point``, searched no further than three times the
+    straight distance plus 10 m (a target round a corner is near; one behind a long wall is
+    not worth the detour); empty when there is none."""
+    gap = float(np.hypot(*(np.asarray(point, dtype=float) - pose)))
+    return planner.shortest_path(pose, point, limit_m=3.0 * gap + 10.0)
+
+
+T = TypeVar("T", bound=TrackLike)
+
+
+def pick_track(
+    tracks: Sequence[T], cleared: frozenset[int], current: int | None, lost_trace_m2: float
+) -> T | None:
+    """The track of label ``current`` while it is usable, else the usable one closest to being
+    cleared (smallest tr Σ); usable means not cleared and tr Σ ≤ ``lost_trace_m2`` [m²]."""
+    usable = [tr for tr in tracks if tr.label not in cleared and tr.trace <= lost_trace_m2]
+    for tr in usable:
+        if tr.label == current:
+            return tr
+    return min(usable, key=lambda tr: tr.trace) if usable else None
+
+
+def lead_point(planner: GridPlanner, track: TrackLike, lead_s: float) -> np.ndarray:
+    """Where to aim for ``track``: its constant-velocity position ``lead_s`` ahead, or its
+    position now when that point is not free space."""
+    ahead = track.position + track.x[2:] * lead_s
+    return ahead if planner.is_free(ahead[None])[0] else track.position

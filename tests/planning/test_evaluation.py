@@ -1,0 +1,71 @@
+"""Shared pieces of the baselines: which track to follow, where to aim, how to get there."""
+
+import numpy as np
+import pytest
+
+from searchtrack.methods.base import Track
+from searchtrack.planning.evaluation import (
+    approach_velocity,
+    lead_point,
+    path_toward,
+    pick_track,
+)
+from searchtrack.world.builtin import load_env
+from searchtrack.world.planner import path_length, planner_for
+
+
+def track(label: int, xy, v=(0.0, 0.0), var: float = 1.0) -> Track:
+    return Track(label, np.array([*xy, *v], dtype=float), np.eye(4) * var)
+
+
+def test_pick_track_keeps_the_current_one_else_the_closest_to_clearing():
+    tracks = [track(0, (1, 1), var=4.0), track(1, (2, 2), var=1.0), track(2, (3, 3), var=0.5)]
+    # The current target is kept while usable, even when another is more certain.
+    assert pick_track(tracks, frozenset(), 0, 300.0).label == 0
+    # Otherwise the smallest trace; cleared ones and lost ones (trace above the limit) are skipped.
+    assert pick_track(tracks, frozenset(), None, 300.0).label == 2
+    assert pick_track(tracks, frozenset({2}), 2, 300.0).label == 1
+    assert pick_track(tracks, frozenset(), 0, 3.0).label == 2  # 0's trace 8 > 3: lost
+    assert pick_track(tracks, frozenset({0, 1, 2}), None, 300.0) is None
+    assert pick_track([], frozenset(), None, 300.0) is None
+
+
+@pytest.fixture(scope="module")
+def city():
+    return planner_for(load_env("city2"), 0.2)
+
+
+def test_lead_point_is_the_prediction_or_the_position_when_that_is_blocked(city):
+    nodes = city.node_xy[city.main_nodes]
+    here, there = nodes[0], nodes[len(nodes) // 2]
+    tr = track(0, here, v=tuple((there - here) / 2.0))
+    np.testing.assert_array_equal(lead_point(city, tr, 2.0), here + tr.x[2:] * 2.0)
+    # Aimed into an obstacle: the position now.
+    rng = np.random.default_rng(1)
+    x0, x1, y0, y1 = city.map.extent_m
+    while True:
+        wall = rng.uniform([x0, y0], [x1, y1])
+        if not city.is_free(wall[None])[0]:
+            break
+    tr = track(0, here, v=tuple(wall - here))
+    np.testing.assert_array_equal(lead_point(city, tr, 1.0), here)
+
+
+def test_path_toward_goes_round_obstacles_within_its_detour_limit(city):
+    nodes = city.node_xy[city.main_nodes]
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(200):
+        a, b = nodes[rng.integers(len(nodes), size=2)]
+        if city.segment_free(a[None], b[None])[0]:
+            continue  # the straight line is clear: approach_velocity's case
+        path = path_toward(city, a, b)
+        straight = float(np.hypot(*(b - a)))
+        if len(path):
+            np.testing.assert_array_equal(path[0], a)
+            assert np.hypot(*(path[-1] - b)) <= city.map.resolution_m
+            assert path_length(path) <= 3.0 * straight + 10.0 + 2 * city.map.resolution_m
+            assert city.segment_free(path[:-1], path[1:]).all()
+            checked += 1
+        assert approach_velocity(city, a, b, 1.0, 0.5, 0.2) is None
+    assert checked > 10
