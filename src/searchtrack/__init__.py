@@ -11,7 +11,7 @@ __version__ = "0.1.0"
 
 from searchtrack.errors import ConfigError, MapError, SearchtrackError, UnknownNameError
 from searchtrack.sim.engine import Mission, MissionResult, run_mission
-from searchtrack.sim.scenario import Scenario
+from searchtrack.scenario import Scenario
 
 __all__ = [
     "ConfigError",

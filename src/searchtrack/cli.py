@@ -164,7 +164,7 @@ def run(
 ) -> None:
     """Run one mission and print its metrics."""
     from searchtrack.sim.engine import run_mission
-    from searchtrack.sim.scenario import Scenario, deep_merge
+    from searchtrack.scenario import Scenario, deep_merge
 
     changes: dict[str, Any] = {}
     if env is not None and map_file is not None:

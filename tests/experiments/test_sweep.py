@@ -21,7 +21,7 @@ from searchtrack.experiments.sweep import (
     select,
 )
 from searchtrack.sim.engine import WALL_CHECK_STEPS
-from searchtrack.sim.scenario import Scenario
+from searchtrack.scenario import Scenario
 from tests.experiments.helpers import FIXTURES
 from tests.helpers import cli
 

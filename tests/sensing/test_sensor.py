@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from searchtrack.sensing.channel import Channel
+from searchtrack.comms.channel import Channel
 from searchtrack.sensing.reporters import Reporters
 from searchtrack.sensing.sensor import Sensor, TeamParams, measurement_std
 from searchtrack.world.grid import OccupancyMap

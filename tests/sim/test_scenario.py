@@ -8,7 +8,7 @@ import pytest
 from pydantic import ValidationError
 
 from searchtrack.errors import ConfigError
-from searchtrack.sim.scenario import Scenario
+from searchtrack.scenario import Scenario
 
 
 def write(tmp_path: Path, text: str, name: str = "scenario.toml") -> Path:

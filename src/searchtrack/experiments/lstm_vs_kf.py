@@ -28,7 +28,7 @@ from searchtrack.methods.base import BeliefView, Commands, TeamView
 from searchtrack.methods.ours import OursMethod, OursParams
 from searchtrack.sim.engine import Mission
 from searchtrack.sim.rng import stream
-from searchtrack.sim.scenario import Scenario
+from searchtrack.scenario import Scenario
 from searchtrack.targets.motion import ReplayMotion
 from searchtrack.world.builtin import load_env
 from searchtrack.world.planner import planner_for

@@ -42,7 +42,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 
 from searchtrack.errors import ConfigError, UnknownNameError
-from searchtrack.sim.scenario import Scenario, deep_merge, describe_validation_error, dump_toml
+from searchtrack.scenario import Scenario, deep_merge, describe_validation_error, dump_toml
 
 MAP_SUFFIXES = (".map", ".yaml", ".yml", ".png", ".pgm")
 """File endings accepted as map files in ``envs``."""

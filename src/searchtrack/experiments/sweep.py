@@ -43,7 +43,7 @@ from searchtrack.experiments.spec import (
     nested,
     sweep_toml,
 )
-from searchtrack.sim.scenario import Scenario, deep_merge
+from searchtrack.scenario import Scenario, deep_merge
 
 TARGET_TASK_S = 1.0
 """Chunks of short runs are grouped to take at least about this long [s]."""

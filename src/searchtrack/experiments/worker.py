@@ -104,7 +104,7 @@ def _mission(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str, A
     import tomllib
 
     from searchtrack.sim.engine import Mission
-    from searchtrack.sim.scenario import Scenario
+    from searchtrack.scenario import Scenario
 
     scenario = Scenario.build(tomllib.loads(payload["scenario"]), "run")
     return dict(Mission(scenario).run(record=False, wall_limit_s=wall_limit_s).metrics)
@@ -117,7 +117,7 @@ def _lstm_vs_kf(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str
     from searchtrack.experiments import lstm_vs_kf as lk
     from searchtrack.methods.ours import OursParams
     from searchtrack.sim.engine import Mission
-    from searchtrack.sim.scenario import Scenario
+    from searchtrack.scenario import Scenario
     from searchtrack.targets.motion import ReplayMotion
     from searchtrack.world.builtin import load_env
     from searchtrack.world.planner import planner_for

@@ -1,13 +1,16 @@
-"""Search-and-track methods: the interface, the registry and the built-in methods."""
+"""Search-and-track methods: the contract, the registry and the built-in methods."""
 
 from searchtrack.methods.base import (
+    AgentPolicy,
+    AgentView,
     BeliefView,
-    Commands,
+    Command,
     Detection,
+    HQPolicy,
+    HQView,
     Method,
     MethodParams,
     MissionContext,
-    TeamView,
     Track,
     make_method,
     method_names,
@@ -15,13 +18,16 @@ from searchtrack.methods.base import (
 )
 
 __all__ = [
+    "AgentPolicy",
+    "AgentView",
     "BeliefView",
-    "Commands",
+    "Command",
     "Detection",
+    "HQPolicy",
+    "HQView",
     "Method",
     "MethodParams",
     "MissionContext",
-    "TeamView",
     "Track",
     "make_method",
     "method_names",

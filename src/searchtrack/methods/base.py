@@ -1,11 +1,36 @@
-"""The method interface: how a search-and-track strategy plugs into the simulation.
+"""The method contract: how a search-and-track strategy plugs into the mission (SPEC 13).
 
-A :class:`Method` sees the mission through a :class:`MissionContext` (the known map, the team's
-own parameters, a random stream, the lossy channel) and, every step, a :class:`TeamView` (the
-agents' estimated poses, what their sensors reported this step, their beliefs and HQ's). Neither
-holds ground truth: the engine keeps true target positions to itself, and beliefs are built only
-from sensor readings, reports and messages. A method answers with :class:`Commands`: new paths
-for some agents and velocity commands for others.
+A method is **an agent part and, optionally, an HQ part**, each deciding only from what it knows:
+
+- an :class:`AgentPolicy` (one instance per agent) sees its :class:`AgentView` — its own
+  estimated pose, its own detections this step, its own beliefs (search grid, tracks, what HQ
+  last sent it) — and the messages that reached it;
+- an :class:`HQPolicy` sees its :class:`HQView` — HQ's fused beliefs, built from the agents'
+  belief updates and the third-party reports that reached it — and the messages that reached it.
+
+Both know, before the mission, the :class:`MissionContext`: the map and what is derived from it,
+the team's published parameters, timing, the target speed bound and (only when the scenario
+says so) the number of targets. Nothing else: no seed, no motion model, no replay file, no
+report's truth. The method's randomness is a generator handed over in the context.
+
+Everything that passes between agents and HQ is a :class:`~searchtrack.comms.messages.Message`
+sent through the engine's radio, which may lose it. One step of the engine, as a method sees it:
+
+1. every agent's :meth:`AgentPolicy.status` returns the messages it sends now (to HQ or to other
+   agents); they travel;
+2. on an HQ tick (every ``hq_period_s``; ``view.hq_due`` tells the agents), the belief layer
+   fuses the agents' evidence at HQ and sends the team belief back, then
+   :meth:`HQPolicy.tick` reads HQ's inbox, may ask agents for bids through ``ask`` (request and
+   answer both travel; a lost one gives ``None``) and returns its messages (assignments), which
+   travel;
+3. every agent's :meth:`AgentPolicy.decide` reads its inbox and returns a :class:`Command`.
+
+Agents know of each other only what messages told them, unless a method documents that it
+reads a sensor of its own for that. Views hand out copies or read-only arrays, and nothing
+reachable from a view or the context leads to the engine's state (true positions, random
+streams, the radio). The belief rows of the whole team are stored together for speed; a view
+reads its own row only, through private attributes a method must not follow (the honesty suite
+in the tests catches a method that does).
 
 Implementations are registered by name with :func:`register` and built with :func:`make_method`.
 """
@@ -13,41 +38,50 @@ Implementations are registered by name with :func:`register` and built with :fun
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar, Generic, TypeVar, cast
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from searchtrack.belief.reports import Hypotheses
 from searchtrack.belief.search_grid import BeliefArrays
+from searchtrack.belief.team import TeamPerception
+from searchtrack.comms.messages import Message
 from searchtrack.errors import ConfigError, UnknownNameError
-from searchtrack.sensing.channel import Channel
+from searchtrack.scenario import BeliefSpec, TrackingSpec, describe_validation_error
 from searchtrack.sensing.sensor import TeamParams
-from searchtrack.sim.perception import TeamPerception
-from searchtrack.sim.scenario import Scenario, describe_validation_error
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.planner import GridPlanner
 from searchtrack.world.visibility import BeliefGeometry
 
 
+def _frozen(a: np.ndarray) -> np.ndarray:
+    out = np.array(a, copy=True)
+    out.flags.writeable = False
+    return out
+
+
 @dataclass(frozen=True)
 class MissionContext:
-    """What a method knows before the mission starts (no ground truth).
+    """What the team knows before the mission starts (SPEC 13: no ground truth, no seed).
 
     Attributes:
         map: the known map.
         planner: grid shortest paths on the inflated map.
         geometry: the belief grid and its footprints.
         cell_node: (n_cells,) planner node of each belief cell's representative point.
-        team: the team's own parameters (ranges, noise, speed).
-        start: (n, 2) the agents' initial (known) poses [m].
-        n_targets: number of targets if known to the team, else None.
+        team: every agent's published parameters (ranges, α, σ_o, β, speed).
+        start: (n, 2) the agents' initial poses [m] (known at launch).
+        n_targets: number of targets if the scenario makes it known, else None.
         dt_s, hq_period_s, replan_period_s: timing [s].
-        scenario: the scenario configuration (holds no target positions).
-        rng: the method's own random stream.
-        channel: the lossy agent <-> HQ channel for the method's own messages (bids,
-            assignments); each call to ``deliver`` decides whether messages arrive.
+        cap_s: the mission time cap [s] (None: none).
+        target_speed_mps: the bound s_o on target speed [m/s].
+        belief: the search-belief settings the team runs (clamp, relaxation, unknown band).
+        tracking: the track settings (process noise, clear threshold, gates).
+        occlusion: whether obstacles block the sensors' line of sight.
+        rng: the method's own random stream (shared by its agent and HQ parts).
     """
 
     map: OccupancyMap
@@ -60,9 +94,29 @@ class MissionContext:
     dt_s: float
     hq_period_s: float
     replan_period_s: float
-    scenario: Scenario
+    cap_s: float | None
+    target_speed_mps: float
+    belief: BeliefSpec
+    tracking: TrackingSpec
+    occlusion: bool
     rng: np.random.Generator
-    channel: Channel
+
+    @property
+    def n_agents(self) -> int:
+        """Team size."""
+        return self.team.n
+
+    @staticmethod
+    def published(team: TeamParams) -> TeamParams:
+        """Read-only copies of the team's parameters, as handed to methods."""
+        return TeamParams(
+            range_m=_frozen(team.range_m),
+            miss_prob=_frozen(team.miss_prob),
+            noise_at_1m_m=_frozen(team.noise_at_1m_m),
+            false_positive_prob=team.false_positive_prob,
+            localization_sigma_m=team.localization_sigma_m,
+            speed_mps=team.speed_mps,
+        )
 
 
 @dataclass(frozen=True)
@@ -84,13 +138,28 @@ class Track:
         return float(self.P[0, 0] + self.P[1, 1])
 
 
+def _tracks(items: list[tuple[int, np.ndarray, np.ndarray]]) -> list[Track]:
+    # TrackBank.live returns copies, so a method may keep or change them freely.
+    return [Track(k, x, p) for k, x, p in items]
+
+
 class BeliefView:
-    """Read access to one owner's beliefs (an agent's, or HQ's with ``row = n``)."""
+    """Read access to one owner's beliefs: an agent's own, or HQ's fused ones.
+
+    Arrays are copies or read-only views of that owner's row only.
+    """
+
+    __slots__ = ("_p", "row", "t")
 
     def __init__(self, perception: TeamPerception, row: int, t: float) -> None:
         self._p = perception
         self.row = row
         self.t = t
+
+    @property
+    def is_hq(self) -> bool:
+        """Whether these are HQ's beliefs."""
+        return self.row >= self._p.n
 
     def search(self, t: float | None = None) -> np.ndarray:
         """Search probabilities of every belief cell at time ``t`` (default now), (n_cells,)."""
@@ -106,14 +175,19 @@ class BeliefView:
         return BeliefArrays.of(self._p.grid, self.row, copy=copy)
 
     def last_seen(self) -> np.ndarray:
-        """Time each cell was last updated (n_cells,) [s] (read-only view)."""
+        """Time each cell was last updated (n_cells,) [s] (read-only)."""
         v = self._p.grid.t_last[self.row].view()
         v.flags.writeable = False
         return v
 
     def tracks(self) -> list[Track]:
         """This owner's own live tracks (for HQ: the fused tracks)."""
-        return [Track(k, x, p) for k, x, p in self._p.tracks.live(self.row)]
+        return _tracks(self._p.tracks.live(self.row))
+
+    def track_count(self) -> int:
+        """Number of this owner's own live tracks (cheaper than ``len(tracks())``)."""
+        bank = self._p.tracks
+        return int(bank.alive[self.row, : bank.n_slots].sum())
 
     def track_updated_at(self, label: int) -> float:
         """Time [s] of the last measurement in this owner's own track of ``label`` (−inf when
@@ -125,21 +199,21 @@ class BeliefView:
         return float(bank.t_update[self.row, slot])
 
     def seen_by(self) -> dict[int, frozenset[int]]:
-        """HQ only: for each label, the agents that reported seeing it in the last HQ period
-        (their detections or recently updated tracks, as far as their messages arrived)."""
-        if self.row < self._p.n:
-            raise ValueError("seen_by is HQ's knowledge; call it on TeamView.hq()")
+        """HQ only: for each label, the agents whose belief updates of the last HQ period said
+        they saw it (their detections or recently updated tracks, as far as updates arrived)."""
+        if not self.is_hq:
+            raise ValueError("seen_by is HQ's knowledge")
         return {k: frozenset(v) for k, v in self._p.hq_seen_by.items()}
 
     def team_tracks(self) -> list[Track]:
         """HQ's fused tracks as last received (agents only; HQ's own are :meth:`tracks`)."""
-        if self.row >= self._p.n:
+        if self.is_hq:
             return self.tracks()
-        return [Track(k, x, p) for k, x, p in self._p.team_tracks.live(self.row)]
+        return _tracks(self._p.team_tracks.live(self.row))
 
     def hypotheses(self) -> Hypotheses:
         """Third-party report hypotheses (HQ: current; agents: as last received)."""
-        if self.row >= self._p.n:
+        if self.is_hq:
             return self._p.reports.snapshot(self.t)
         return self._p.hypotheses[self.row]
 
@@ -154,9 +228,10 @@ class BeliefView:
         return frozenset(self._p.detected[self.row])
 
     def in_view(self) -> np.ndarray:
-        """Cells in this agent's view this step (bool, n_cells); HQ: in any agent's view."""
-        if self.row >= self._p.n:
-            return self._p.in_view.any(axis=0)
+        """Cells in this agent's view this step (bool, n_cells, read-only); HQ: none (HQ has
+        no sensor)."""
+        if self.is_hq:
+            return np.zeros(self._p.geo.n_cells, dtype=bool)
         v = self._p.in_view[self.row].view()
         v.flags.writeable = False
         return v
@@ -164,7 +239,7 @@ class BeliefView:
 
 @dataclass(frozen=True)
 class Detection:
-    """One detection reported by an agent's sensor this step (label −1: no identity)."""
+    """One detection by the agent's sensor this step (label −1: no identity)."""
 
     agent: int
     label: int
@@ -172,50 +247,90 @@ class Detection:
     var: float
 
 
-@dataclass
-class TeamView:
-    """What the team knows at one step (passed to :meth:`Method.act`)."""
+@dataclass(frozen=True)
+class AgentView:
+    """What one agent knows at one step (passed to :meth:`AgentPolicy.decide`).
+
+    Attributes:
+        t: simulation time [s]; step: step index.
+        index: this agent's index.
+        pose: (2,) its estimated position [m] (true position plus localisation noise).
+        path_done: it has no path left to follow.
+        detections: its own detections this step.
+        belief: its own beliefs.
+        hq_due: HQ ticks this step (the team's published schedule).
+        synced: it received HQ's team belief this step.
+    """
 
     t: float
     step: int
-    hq_tick: bool
-    synced: np.ndarray  # (n,) bool: agents that heard from HQ this step
-    pose: np.ndarray  # (n, 2) estimated poses [m]
-    path_done: np.ndarray  # (n,) bool: agent has no path left to follow
-    detections: list[Detection]
-    perception: TeamPerception = field(repr=False)
-
-    @property
-    def n_agents(self) -> int:
-        """Team size."""
-        return len(self.pose)
-
-    def own_track_counts(self) -> np.ndarray:
-        """Number of live tracks each agent holds of its own (n,), a cheap test for track mode."""
-        p = self.perception
-        return p.tracks.alive[: p.n, : p.tracks.n_slots].sum(axis=1)
-
-    def belief(self, agent: int) -> BeliefView:
-        """Agent ``agent``'s beliefs."""
-        return BeliefView(self.perception, agent, self.t)
-
-    def hq(self) -> BeliefView:
-        """HQ's beliefs."""
-        return BeliefView(self.perception, self.perception.hq, self.t)
+    index: int
+    pose: np.ndarray
+    path_done: bool
+    detections: tuple[Detection, ...]
+    belief: BeliefView
+    hq_due: bool
+    synced: bool
 
 
-@dataclass
-class Commands:
-    """A method's answer for one step.
+@dataclass(frozen=True)
+class HQView:
+    """What HQ knows at one of its ticks (passed to :meth:`HQPolicy.tick`)."""
 
-    ``paths`` replace the named agents' waypoint paths ((K, 2) [m], followed at full speed);
-    ``velocities`` move the named agents this step only ((2,) [m/s], capped at s_a), overriding
-    their path; agents in ``stop`` drop their path. Agents not mentioned keep following theirs.
+    t: float
+    step: int
+    n_agents: int
+    belief: BeliefView
+
+
+@dataclass(frozen=True)
+class Command:
+    """An agent's motion command for one step.
+
+    ``path`` replaces its waypoint path ((K, 2) [m], followed at full speed from where it
+    is); ``velocity`` moves it this step only ((2,) [m/s], capped at s_a), overriding the path;
+    ``stop`` drops its path. ``None`` from :meth:`AgentPolicy.decide`: keep following the path.
     """
 
-    paths: dict[int, np.ndarray] = field(default_factory=dict)
-    velocities: dict[int, np.ndarray] = field(default_factory=dict)
-    stop: set[int] = field(default_factory=set)
+    path: np.ndarray | None = None
+    velocity: np.ndarray | None = None
+    stop: bool = False
+
+
+#: HQ's way to ask an agent something within a tick: request -> answer (None: lost or none).
+Ask = Callable[[Message], Message | None]
+
+
+class AgentPolicy(ABC):
+    """The agent part of a method: one instance per agent, deciding from its own view."""
+
+    @abstractmethod
+    def reset(self, ctx: MissionContext, index: int) -> None:
+        """Prepare agent ``index`` for a new mission."""
+
+    def status(self, view: AgentView) -> Sequence[Message]:
+        """Messages this agent sends this step, before HQ's tick (default: none)."""
+        return ()
+
+    @abstractmethod
+    def decide(self, view: AgentView, inbox: Sequence[Message]) -> Command | None:
+        """This step's command, from the agent's view and the messages that reached it."""
+
+    def answer(self, view: AgentView, request: Message) -> Message | None:
+        """The reply to HQ's ``request`` (a bid), computed from the agent's own view."""
+        return None
+
+
+class HQPolicy(ABC):
+    """The HQ part of a method: decides from HQ's fused beliefs and the messages it got."""
+
+    @abstractmethod
+    def reset(self, ctx: MissionContext) -> None:
+        """Prepare HQ for a new mission."""
+
+    @abstractmethod
+    def tick(self, view: HQView, inbox: Sequence[Message], ask: Ask) -> list[Message]:
+        """One HQ tick: read the inbox, ask for bids if needed, return messages to send."""
 
 
 class MethodParams(BaseModel):
@@ -224,12 +339,16 @@ class MethodParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class Method(ABC):
-    """A search-and-track strategy for the whole team (agents and HQ).
+P = TypeVar("P", bound=MethodParams)
+
+
+class Method(ABC, Generic[P]):
+    """A search-and-track strategy: a factory of agent policies and (optionally) an HQ policy.
 
     Class attributes:
         name: registry name.
-        sharing: agents exchange beliefs with HQ (False: each agent alone, no HQ).
+        sharing: agents exchange beliefs with HQ through the belief layer (False: each agent
+            alone, no HQ fusion).
         time_varying: whether the search belief relaxes; None leaves it to the scenario.
         Params: the typed parameter model (scenario ``[method] params``).
     """
@@ -239,22 +358,22 @@ class Method(ABC):
     time_varying: ClassVar[bool | None] = None
     Params: ClassVar[type[MethodParams]] = MethodParams
 
-    def __init__(self, params: MethodParams | None = None) -> None:
-        self.params = params if params is not None else self.Params()
+    def __init__(self, params: P | None = None) -> None:
+        self.params: P = params if params is not None else cast(P, self.Params())
 
     @abstractmethod
-    def reset(self, ctx: MissionContext) -> None:
-        """Prepare for a new mission."""
+    def agent(self) -> AgentPolicy:
+        """A fresh policy for one agent."""
 
-    @abstractmethod
-    def act(self, view: TeamView) -> Commands:
-        """Decide this step's commands."""
-
-
-_REGISTRY: dict[str, type[Method]] = {}
+    def hq(self) -> HQPolicy | None:
+        """A fresh HQ policy, or None for a method without HQ."""
+        return None
 
 
-def register(cls: type[Method]) -> type[Method]:
+_REGISTRY: dict[str, type[Method[Any]]] = {}
+
+
+def register(cls: type[Method[Any]]) -> type[Method[Any]]:
     """Class decorator adding a method to the registry under ``cls.name``."""
     if not cls.name:
         raise ValueError(f"{cls.__name__} has no name")
@@ -268,7 +387,7 @@ def method_names() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def make_method(name: str, params: dict[str, Any] | None = None) -> Method:
+def make_method(name: str, params: dict[str, Any] | None = None) -> Method[Any]:
     """Build method ``name`` with validated ``params``."""
     _load_builtin()
     if name not in _REGISTRY:

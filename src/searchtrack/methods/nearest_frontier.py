@@ -10,16 +10,21 @@ look-ahead, no prediction beyond the Kalman filter's own.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pydantic import Field
 
+from searchtrack.comms.messages import Message
 from searchtrack.methods.base import (
+    AgentPolicy,
+    AgentView,
     BeliefView,
-    Commands,
+    Command,
     Method,
     MethodParams,
     MissionContext,
-    TeamView,
+    Track,
     register,
 )
 from searchtrack.planning.evaluation import is_frontier
@@ -34,71 +39,65 @@ class NearestFrontierParams(MethodParams):
     blacklist_s: float = Field(30.0, ge=0.0)  # ignore a reached goal still unseen this long [s]
 
 
-@register
-class NearestFrontierMethod(Method):
-    """Go to the nearest frontier; on detection, close in on the target's Kalman estimate."""
+class NearestFrontierAgent(AgentPolicy):
+    """One agent of ``nearest-frontier``: decides from its own belief alone, sends nothing."""
 
-    name = "nearest-frontier"
-    Params = NearestFrontierParams
+    def __init__(self, params: NearestFrontierParams) -> None:
+        self.params = params
 
-    def reset(self, ctx: MissionContext) -> None:
+    def reset(self, ctx: MissionContext, index: int) -> None:
         self.ctx = ctx
-        n = ctx.team.n
         self.graph = cell_graph_for(ctx.planner, ctx.geometry)
-        self.goal = np.full(n, -1, dtype=np.int64)  # belief cell each agent is heading for
-        self.next_replan = np.zeros(n)
+        self.goal = -1  # belief cell the agent is heading for
+        self.next_replan = 0.0
         # A frontier the agent reached without seeing past it (its unknown neighbour is hidden
         # behind a corner from there) is ignored for a while, or the agent would stay on it.
-        self.banned_until = np.zeros((n, ctx.geometry.n_cells))
-        self.u = ctx.scenario.belief.unknown_threshold
+        self.banned_until = np.zeros(ctx.geometry.n_cells)
+        self.u = ctx.belief.unknown_threshold
 
-    def act(self, view: TeamView) -> Commands:
+    def decide(self, view: AgentView, inbox: Sequence[Message]) -> Command | None:
         ctx, p = self.ctx, self.params
-        cmds = Commands()
-        tracking = view.own_track_counts() > 0
-        due = view.path_done | (view.t >= self.next_replan) | (self.goal < 0)
-        for a in np.flatnonzero(tracking | due):
-            belief = view.belief(a)
-            pose = view.pose[a]
-            if tracking[a]:
-                # Own tracks of cleared targets are dropped at once, so every live one counts.
-                self._track(a, view, pose, belief.tracks(), cmds)
-                continue
-            self.next_replan[a] = view.t + ctx.replan_period_s
-            g = self.goal[a]
-            if g >= 0 and self._is_frontier(belief, np.array([g]))[0]:
-                near = np.hypot(*(ctx.geometry.cell_xy[g] - pose)) < ctx.geometry.resolution_m
-                if not (view.path_done[a] or near):
-                    continue  # still a frontier: keep going
-                self.banned_until[a, g] = view.t + p.blacklist_s
-            path, goal = self._nearest(a, pose, belief, view.t)
-            self.goal[a] = goal
-            if path is not None:
-                cmds.paths[a] = path
-        return cmds
+        belief = view.belief
+        pose = view.pose
+        if belief.track_count() > 0:
+            # Own tracks of cleared targets are dropped at once, so every live one counts.
+            return self._track(view, pose, belief.tracks())
+        if not (view.path_done or view.t >= self.next_replan or self.goal < 0):
+            return None
+        self.next_replan = view.t + ctx.replan_period_s
+        g = self.goal
+        if g >= 0 and self._is_frontier(belief, np.array([g]))[0]:
+            near = np.hypot(*(ctx.geometry.cell_xy[g] - pose)) < ctx.geometry.resolution_m
+            if not (view.path_done or near):
+                return None  # still a frontier: keep going
+            self.banned_until[g] = view.t + p.blacklist_s
+        path, goal = self._nearest(pose, belief, view.t)
+        self.goal = goal
+        return Command(path=path) if path is not None else None
 
-    def _track(self, a: int, view: TeamView, pose: np.ndarray, tracks, cmds: Commands) -> None:
+    def _track(self, view: AgentView, pose: np.ndarray, tracks: list[Track]) -> Command | None:
         ctx, p = self.ctx, self.params
         d = [float(np.hypot(*(tr.position - pose))) for tr in tracks]
         target = tracks[int(np.argmin(d))].position
-        self.goal[a] = -1
+        self.goal = -1
         gap = min(d)
         if gap <= p.standoff_m:
-            cmds.stop.add(a)
-        elif ctx.planner.segment_free(pose[None], target[None])[0]:
+            return Command(stop=True)
+        if ctx.planner.segment_free(pose[None], target[None])[0]:
             speed = min(ctx.team.speed_mps, (gap - p.standoff_m) / ctx.dt_s)
-            cmds.velocities[a] = (target - pose) / gap * speed
-        elif view.path_done[a] or view.t >= self.next_replan[a]:
+            return Command(velocity=(target - pose) / gap * speed)
+        if view.path_done or view.t >= self.next_replan:
+            self.next_replan = view.t + ctx.replan_period_s
             path = ctx.planner.shortest_path(pose, target, limit_m=3.0 * gap + 10.0)
             if len(path):
-                cmds.paths[a] = path
-            self.next_replan[a] = view.t + ctx.replan_period_s
+                return Command(path=path)
+        return None
 
     def _is_frontier(self, belief: BeliefView, cells: np.ndarray) -> np.ndarray:
         return is_frontier(belief, cells, self.ctx.geometry.neighbours, self.u)
 
     def _nearest(
-        self, a: int, pose: np.ndarray, belief: BeliefView, t: float
+        self, pose: np.ndarray, belief: BeliefView, t: float
     ) -> tuple[np.ndarray | None, int]:
         """Path to the nearest frontier cell (or, with none, to the most uncertain cell)."""
         geo = self.ctx.geometry
@@ -106,9 +105,7 @@ class NearestFrontierMethod(Method):
         for limit in (*self.params.search_radii_m, np.inf):
             dist, pred = self.graph.distances(np.array([start]), limit, predecessors=True)
             reached = np.flatnonzero(np.isfinite(dist))
-            cand = reached[
-                self._is_frontier(belief, reached) & (self.banned_until[a, reached] <= t)
-            ]
+            cand = reached[self._is_frontier(belief, reached) & (self.banned_until[reached] <= t)]
             if cand.size:
                 goal = int(cand[np.argmin(dist[cand])])
                 return self.graph.path(pose, pred, goal), goal
@@ -120,3 +117,14 @@ class NearestFrontierMethod(Method):
             return None, -1
         goal = int(np.flatnonzero(reach)[np.argmin(far[reach])])
         return self.graph.path(pose, pred, goal), goal
+
+
+@register
+class NearestFrontierMethod(Method[NearestFrontierParams]):
+    """Go to the nearest frontier; on detection, close in on the target's Kalman estimate."""
+
+    name = "nearest-frontier"
+    Params = NearestFrontierParams
+
+    def agent(self) -> AgentPolicy:
+        return NearestFrontierAgent(self.params)

@@ -12,10 +12,12 @@ an agent ever learns about the targets.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from searchtrack.errors import ConfigError
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.visibility import BeliefGeometry, segments_clear
 
@@ -173,3 +175,35 @@ class Sensor:
         )
         var = p.measurement_var(ai, d_all)
         return Readings(pose, view_agent, view_cell, ai, labels, z, var)
+
+
+#: A sensor-model factory: (map, belief geometry, team parameters, occlusion) -> a sensor with
+#: :meth:`Sensor.sense` and :meth:`Sensor.view`.
+SensorFactory = Callable[[OccupancyMap, BeliefGeometry, TeamParams, bool], Sensor]
+
+_SENSORS: dict[str, SensorFactory] = {"camera": Sensor}
+
+
+def register_sensor(name: str) -> Callable[[SensorFactory], SensorFactory]:
+    """Decorator adding a sensor-model factory under ``name`` (``sensor.model`` in a scenario).
+    ``camera`` is the model above (noise growing linearly with distance, SPEC 5)."""
+
+    def add(factory: SensorFactory) -> SensorFactory:
+        _SENSORS[name] = factory
+        return factory
+
+    return add
+
+
+def sensor_names() -> list[str]:
+    """Registered sensor models."""
+    return sorted(_SENSORS)
+
+
+def make_sensor(
+    name: str, grid_map: OccupancyMap, geometry: BeliefGeometry, params: TeamParams, occlusion: bool
+) -> Sensor:
+    """Build sensor model ``name``."""
+    if name not in _SENSORS:
+        raise ConfigError(f"unknown sensor model '{name}' (known: {', '.join(sensor_names())})")
+    return _SENSORS[name](grid_map, geometry, params, occlusion)

@@ -1,42 +1,50 @@
-"""The mission engine: one fixed-step loop from the scenario to the metrics (SPEC 11).
+"""The mission engine: a steppable, sealed simulation of one mission (SPEC 11, 13).
 
-Per step of ``dt_s``: targets move; agents move along their commands; sensors read the world;
-agents update their beliefs; messages travel (with losses); reporters report; HQ ticks when due;
-the method decides. Ground truth (true target positions, which report is made up) never leaves
-this module: the method gets a :class:`~searchtrack.methods.base.TeamView` built from readings.
+``Mission(scenario, method=...)``; :meth:`Mission.reset` builds the world for a seed and takes
+the first readings; each :meth:`Mission.step` lets the method decide (agents' status messages,
+HQ's tick when due, the agents' commands — or commands from outside for the agents they name),
+then advances ``dt_s``: targets move, agents move, sensors read the world, the belief layer
+applies the readings, third-party reports arrive, and on HQ ticks the agents' evidence travels
+to HQ and the team belief back. :attr:`Mission.done` says when every target is cleared or the
+cap is reached; :meth:`Mission.result` gives the metrics. :meth:`Mission.run` is that loop.
+
+The engine owns the truth (target states, true agent positions, every random stream, the
+radio). Methods receive views built from readings, beliefs and delivered messages only
+(:mod:`searchtrack.methods.base`).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from searchtrack.belief.team import TeamPerception
+from searchtrack.comms.channel import Radio, make_channel
+from searchtrack.comms.messages import HQ, Message
 from searchtrack.errors import ConfigError
 from searchtrack.methods.base import (
-    Commands,
+    AgentPolicy,
+    AgentView,
+    BeliefView,
+    Command,
     Detection,
+    HQPolicy,
+    HQView,
     Method,
     MissionContext,
-    TeamView,
     make_method,
 )
-from searchtrack.sensing.channel import Channel
+from searchtrack.scenario import Scenario
 from searchtrack.sensing.reporters import Report, Reporters
-from searchtrack.sensing.sensor import Sensor, TeamParams
-from searchtrack.sim.perception import TeamPerception
+from searchtrack.sensing.sensor import Readings, TeamParams, make_sensor
+from searchtrack.sim.kinematics import Kinematics
+from searchtrack.sim.metrics import mission_metrics
 from searchtrack.sim.rng import stream
-from searchtrack.sim.scenario import Scenario
-from searchtrack.targets.motion import (
-    PathFollower,
-    RandomWaypointMotion,
-    ReplayMotion,
-    StationaryMotion,
-    TargetMotion,
-    load_trajectories,
-)
+from searchtrack.targets.motion import TargetMotion, make_motion
 from searchtrack.world.builtin import load_env
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.loaders import load_map
@@ -68,7 +76,7 @@ class MissionResult:
     """Metrics and recordings of one mission.
 
     Attributes:
-        metrics: the mission's metrics (see :meth:`Mission.metrics`).
+        metrics: the mission's metrics (see :func:`searchtrack.sim.metrics.mission_metrics`).
         times: (T,) simulation time of each recorded step [s].
         agent_xy: (T, n, 2) true agent positions [m].
         target_xy: (T, m, 2) true target positions [m] (NaN after a target is cleared).
@@ -78,6 +86,8 @@ class MissionResult:
         reports: third-party reports as sent, with whether each was lost.
         final_belief: (n_cells,) HQ's (or, without sharing, the agents' mean) search belief at
             the end.
+        comm: per sender (rows 0..n−1 agents, row n HQ) messages sent and delivered and bytes
+            sent, and the same per message kind.
         scenario, method: what ran.
     """
 
@@ -94,6 +104,7 @@ class MissionResult:
     map: OccupancyMap = field(repr=False)
     scenario: Scenario = field(repr=False)
     method: str = ""
+    comm: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def __getattr__(self, name: str) -> Any:
         metrics = self.__dict__.get("metrics", {})
@@ -102,26 +113,60 @@ class MissionResult:
         raise AttributeError(name)
 
 
+def _masked(r: Readings, off: np.ndarray) -> Readings:
+    """Readings without those of the agents in ``off`` (broken down: their sensors are dead)."""
+    v = ~off[r.view_agent]
+    d = ~off[r.det_agent]
+    return Readings(
+        r.pose, r.view_agent[v], r.view_cell[v], r.det_agent[d], r.det_label[d], r.det_z[d],
+        r.det_var[d],
+    )  # fmt: skip
+
+
 class Mission:
-    """One mission: the world, the team, the method and the loop.
+    """One mission, driven step by step (or to the end with :meth:`run`).
 
     Args:
         scenario: the scenario.
-        method: a :class:`Method` instance, or None to build ``scenario.method``.
+        method: a registered method name, a :class:`Method` instance, or None for
+            ``scenario.method``.
+        agent_start, target_start: (n, 2) / (m, 2) start positions for controlled experiments
+            (default: drawn from the position seed).
+        target_motion: a motion model instance to use instead of the scenario's.
+
+    The constructor builds the world and resets the mission (:meth:`reset`).
     """
 
     def __init__(
         self,
         scenario: Scenario,
-        method: Method | None = None,
+        method: str | Method[Any] | None = None,
         agent_start: np.ndarray | None = None,
         target_start: np.ndarray | None = None,
         target_motion: TargetMotion | None = None,
     ) -> None:
-        self.scenario = sc = scenario
-        self.method = (
-            method if method is not None else make_method(sc.method.name, sc.method.params)
+        if isinstance(method, str):
+            params = scenario.method.params if scenario.method.name == method else {}
+            scenario = scenario.replace(method={"name": method, "params": params})
+            method = None
+        self.scenario = scenario
+        self.method: Method[Any] = (
+            method
+            if method is not None
+            else make_method(scenario.method.name, scenario.method.params)
         )
+        self._agent_start = agent_start
+        self._target_start = target_start
+        self._target_motion = target_motion
+        self.reset()
+
+    # ------------------------------------------------------------------ building
+    def reset(self, seed: int | None = None) -> list[AgentView]:
+        """Build the world for ``seed`` (default: the scenario's), place everyone, take the
+        first readings; returns the agents' first views."""
+        if seed is not None:
+            self.scenario = self.scenario.replace(seed=seed)
+        sc = self.scenario
         self.map = scenario_map(sc)
         self.planner: GridPlanner = planner_for(self.map, sc.agents.radius_m)
         seed = sc.seed
@@ -153,20 +198,41 @@ class Mission:
             self.map, sc.belief.resolution_m, float(a.range_m[1]), sc.sensor.occlusion
         )
         pos_rng = stream(sc.effective_positions_seed, "positions")
-        self.agent_xy = self.planner.sample_free(pos_rng, n, SPAWN_SEPARATION_M)
-        drawn = self.planner.sample_free(pos_rng, m, SPAWN_SEPARATION_M, avoid=self.agent_xy)
+        agent_xy = self.planner.sample_free(pos_rng, n, SPAWN_SEPARATION_M)
+        drawn = self.planner.sample_free(pos_rng, m, SPAWN_SEPARATION_M, avoid=agent_xy)
         # Controlled experiments may place the agents and targets themselves.
-        if agent_start is not None:
-            self.agent_xy = self._placed(agent_start, n, "agent")
-        if target_start is None:
-            target_start = drawn
-        else:
-            target_start = self._placed(target_start, m, "target")
+        if self._agent_start is not None:
+            agent_xy = self._placed(self._agent_start, n, "agent")
+        target_start = (
+            drawn if self._target_start is None else self._placed(self._target_start, m, "target")
+        )
+        self.kin = Kinematics(self.planner, agent_xy, a.speed_mps, a.min_separation_m)
 
-        self.targets = target_motion if target_motion is not None else self._target_motion()
+        self.targets = (
+            self._target_motion
+            if self._target_motion is not None
+            else make_motion(sc.targets.motion, self.planner, sc.targets, sc.dt_s)
+        )
         self.targets.reset(target_start, [stream(seed, "targets", k) for k in range(m)])
         self.sense_rng = stream(seed, "sensing")
-        self.channel = Channel(sc.comm.loss_prob, stream(seed, "comm"))
+        hq_xy = (
+            np.array(sc.comm.hq_xy, dtype=float)
+            if sc.comm.hq_xy is not None
+            else self.planner.node_xy[self.planner.node_at(agent_xy.mean(axis=0))]
+        )
+        loss = np.zeros(n)
+        for f in sc.faults.publisher_loss:
+            loss[f.agent] = f.prob
+        self.radio = Radio(
+            make_channel(sc.comm.model, sc.comm, self.map, stream(seed, "comm")),
+            n,
+            hq_xy,
+            loss,
+            stream(seed, "faults"),
+        )
+        self.radio.agent_xy = self.kin.xy
+        self.breakdown = sorted((f.at_s, f.agent) for f in sc.faults.breakdown)
+        self.broken = np.zeros(n, dtype=bool)
         free_pts = self.planner.node_xy[self.planner.main_nodes]
         self.reporters = Reporters(
             reporter_sigma,
@@ -177,7 +243,8 @@ class Mission:
             free_pts,
             stream(seed, "reports"),
         )
-        self.sensor = Sensor(self.map, self.geometry, self.team, sc.sensor.occlusion)
+        self.sensor = make_sensor(sc.sensor.model, self.map, self.geometry, self.team,
+                                  sc.sensor.occlusion)  # fmt: skip
         time_varying = (
             sc.belief.time_varying if self.method.time_varying is None else self.method.time_varying
         )
@@ -187,33 +254,56 @@ class Mission:
             self.geometry,
             self.team,
             reporter_sigma,
-            self.channel,
             sharing=self.method.sharing,
             time_varying=time_varying,
             n_targets=n_known,
         )
+        cell_node = self.planner.node_at(self.geometry.cell_xy)
+        cell_node.flags.writeable = False
+        start = agent_xy.copy()
+        start.flags.writeable = False
         self.ctx = MissionContext(
             map=self.map,
             planner=self.planner,
             geometry=self.geometry,
-            cell_node=self.planner.node_at(self.geometry.cell_xy),
-            team=self.team,
-            start=self.agent_xy.copy(),
+            cell_node=cell_node,
+            team=MissionContext.published(self.team),
+            start=start,
             n_targets=n_known,
             dt_s=sc.dt_s,
             hq_period_s=sc.hq_period_s,
             replan_period_s=sc.replan_period_s,
-            scenario=sc,
+            cap_s=sc.cap_s,
+            target_speed_mps=sc.targets.speed_mps,
+            belief=sc.belief,
+            tracking=sc.tracking,
+            occlusion=sc.sensor.occlusion,
             rng=stream(seed, "method"),
-            channel=self.channel,
         )
-        self.followers: list[PathFollower | None] = [None] * n
-        self.velocity: dict[int, np.ndarray] = {}
-        self.distance_m = np.zeros(n)
+        self.agents: list[AgentPolicy] = [self.method.agent() for _ in range(n)]
+        for i, pol in enumerate(self.agents):
+            pol.reset(self.ctx, i)
+        self.hq: HQPolicy | None = self.method.hq()
+        if self.hq is not None:
+            self.hq.reset(self.ctx)
+        self.inbox: list[list[Message]] = [[] for _ in range(n)]
+        self.hq_inbox: list[Message] = []
+
+        cap = sc.cap_s if sc.cap_s is not None else UNCAPPED_LIMIT_S
+        self.max_steps = round(cap / sc.dt_s)
+        self.hq_every = max(1, round(sc.hq_period_s / sc.dt_s))
+        self.step_index = 0
+        self.t = 0.0
         self.first_detection = np.full(m, np.nan)
         self.clear_time = np.full(m, np.nan)
         self.detections: list[tuple[float, int, int, float, float]] = []
         self.reports: list[Report] = []
+        self._times = [0.0]
+        self._agent_hist = [self.kin.xy.copy()]
+        self._target_hist = [self.targets.positions.copy()]
+        self._wall_s = 0.0
+        self._sense()
+        return self.views
 
     def _placed(self, xy: np.ndarray, count: int, what: str) -> np.ndarray:
         xy = np.array(xy, dtype=float).reshape(-1, 2)
@@ -223,240 +313,190 @@ class Mission:
             raise ConfigError(f"a {what} start position lies in an obstacle or off the map")
         return xy
 
-    def _target_motion(self) -> TargetMotion:
-        t = self.scenario.targets
-        if t.motion == "stationary":
-            return StationaryMotion()
-        if t.motion == "replay":
-            assert t.replay_file is not None
-            return ReplayMotion(
-                self.planner, load_trajectories(t.replay_file), t.speed_mps, self.scenario.dt_s
-            )
-        return RandomWaypointMotion(self.planner, t.speed_mps)
+    # ------------------------------------------------------------------ state
+    @property
+    def agent_xy(self) -> np.ndarray:
+        """(n, 2) true agent positions [m] (engine side: never handed to methods)."""
+        return self.kin.xy
 
-    # ------------------------------------------------------------------ agent motion
-    def _move_agents(self) -> None:
-        """Advance every agent one step along its velocity command or path."""
-        dt, speed = self.scenario.dt_s, self.team.speed_mps
-        step_m = speed * dt
-        old = self.agent_xy
-        cand = old.copy()
-        saved: dict[int, tuple[int, np.ndarray, bool]] = {}
-        for a in range(len(old)):
-            v = self.velocity.get(a)
-            if v is not None:
-                norm = float(np.hypot(*v))
-                if norm > speed:
-                    v = v * (speed / norm)
-                cand[a] = old[a] + v * dt
-                continue
-            f = self.followers[a]
-            if f is not None and not f.done:
-                saved[a] = (f.seg, f.pos.copy(), f.done)
-                cand[a] = f.advance(step_m)
-        moved = np.flatnonzero(np.any(cand != old, axis=1))
-        if moved.size == 0:
-            return
-        # Every move must land in free space. Paths are planned free, but from the agent's
-        # estimated pose; a step that would still end in an obstacle is not taken, and the path
-        # is dropped so that the method plans again from where the agent really is.
-        free = self.planner.is_free(cand[moved])
-        for who, ok in zip(moved.tolist(), free, strict=True):
-            if not ok:
-                cand[who] = old[who]
-                if who in saved:
-                    del saved[who]
-                    self.followers[who] = None
-        final = self._separate(old, cand)
-        for a, (seg, pos, done) in saved.items():
-            if not np.array_equal(final[a], cand[a]):
-                f = self.followers[a]
-                assert f is not None
-                f.seg, f.pos, f.done = seg, pos, done
-        self.distance_m += np.hypot(*(final - old).T)
-        self.agent_xy = final
+    @property
+    def done(self) -> bool:
+        """Every target cleared, or the cap reached."""
+        return not self.targets.active.any() or self.step_index >= self.max_steps
 
-    def _separate(self, old: np.ndarray, cand: np.ndarray) -> np.ndarray:
-        """Keep agents ``min_separation_m`` apart: a move that closes in on another agent
-        inside that distance is replaced by a sidestep, or cancelled."""
-        sep = self.scenario.agents.min_separation_m
-        n = len(old)
-        if n < 2 or sep <= 0:
-            return cand
-        d_new = np.hypot(*(cand[:, None] - cand[None]).transpose(2, 0, 1))
-        np.fill_diagonal(d_new, np.inf)
-        if d_new.min() >= sep:
-            return cand
-        final = cand.copy()
-        for a in range(n):
-            others = np.delete(final, a, axis=0)
-            d_after = np.hypot(*(others - final[a]).T)
-            if d_after.min() >= sep:
-                continue
-            d_before = np.hypot(*(others - old[a]).T)
-            if np.all((d_after >= sep) | (d_after >= d_before - 1e-9)):
-                continue  # not closing in on anyone it is too near
-            move = cand[a] - old[a]
-            final[a] = old[a]
-            for angle in (np.pi / 3, -np.pi / 3, 2 * np.pi / 3, -2 * np.pi / 3):
-                c, s = np.cos(angle), np.sin(angle)
-                trial = old[a] + np.array([c * move[0] - s * move[1], s * move[0] + c * move[1]])
-                d_t = np.hypot(*(others - trial).T)
-                ok = np.all((d_t >= sep) | (d_t >= d_before - 1e-9))
-                if ok and self.planner.is_free(trial[None])[0]:
-                    final[a] = trial
-                    break
-        return final
+    @property
+    def views(self) -> list[AgentView]:
+        """Each agent's view at the current step (what its policy decides from)."""
+        return self._views
 
-    def _apply(self, cmds: Commands) -> None:
-        for a in cmds.stop:
-            self.followers[a] = None
-        for a, path in cmds.paths.items():
-            path = np.asarray(path, dtype=float)
-            if path.ndim != 2 or path.shape[1] != 2 or len(path) == 0:
-                raise ValueError(f"method {self.method.name}: agent {a} got a malformed path")
-            # A path starts where the agent believes it is; join it from where it really is
-            # (through the believed start when the direct join is not clear).
-            here = self.agent_xy[a][None]
-            if len(path) > 1 and self.planner.segment_free(here, path[1:2])[0]:
-                path = np.vstack([here, path[1:]])
-            else:
-                path = np.vstack([here, path])
-            self.followers[a] = PathFollower(path)
-        self.velocity = {a: np.asarray(v, dtype=float) for a, v in cmds.velocities.items()}
+    def hq_view(self) -> HQView:
+        """HQ's view at the current step."""
+        p = self.perception
+        return HQView(self.t, self.step_index, p.n, BeliefView(p, p.hq, self.t))
 
-    # ------------------------------------------------------------------ the loop
-    def run(self, record: bool = True, wall_limit_s: float | None = None) -> MissionResult:
-        """Run the mission to completion or the cap and return its result.
+    # ------------------------------------------------------------------ one step
+    def step(self, commands: Mapping[int, Command] | None = None) -> list[AgentView]:
+        """Decide (the method, or ``commands`` for the agents they name) and advance ``dt_s``.
 
-        Args:
-            record: keep per-step trajectories.
-            wall_limit_s: give up after this much wall-clock time (checked every
-                :data:`WALL_CHECK_STEPS` steps) by raising :class:`WallTimeExceeded`; sweeps use
-                it so that one stuck run cannot hold a worker for ever.
+        An agent named in ``commands`` is driven from outside this step: its policy does not
+        run (it sends no status, answers no bids, and the messages that reached it are
+        dropped). Returns the agents' new views.
         """
-        sc = self.scenario
+        if self.done:
+            raise RuntimeError("the mission is over (reset it to start again)")
         wall0 = time.perf_counter()
-        dt = sc.dt_s
-        cap = sc.cap_s if sc.cap_s is not None else UNCAPPED_LIMIT_S
-        max_steps = round(cap / dt)
-        hq_every = max(1, round(sc.hq_period_s / dt))
-        n, m = self.team.n, len(self.targets.positions)
-        self.method.reset(self.ctx)
+        external = dict(commands or {})
+        for a in external:
+            if not 0 <= a < self.team.n:
+                raise ValueError(f"command for agent {a}: the team has agents 0..{self.team.n - 1}")
+        self._decide(external)
+        self._advance()
+        self._sense()
+        self._wall_s += time.perf_counter() - wall0
+        return self.views
 
-        times = [0.0]
-        agent_hist = [self.agent_xy.copy()]
-        target_hist = [self.targets.positions.copy()]
-        synced = np.zeros(n, dtype=bool)
-        step = 0
-        t = 0.0
-        while True:
-            readings = self.sensor.sense(
-                self.agent_xy, self.targets.positions, self.targets.active, self.sense_rng
-            )
-            events = self.perception.step(t, readings, step)
-            self._record_detections(t, readings)
-            for _, label in events.cleared:
-                if self.targets.active[label]:
-                    self.targets.deactivate(label)
-                    self.clear_time[label] = t
-            if step > 0:
-                reports = self.reporters.step(t, self.targets.positions, self.targets.active)
-                self.reports.extend(reports)
-                self.perception.add_reports(t, reports)
-            hq_tick = step % hq_every == 0 and step > 0
-            synced = self.perception.hq_tick(t) if hq_tick else np.zeros(n, dtype=bool)
-            if not self.targets.active.any() or step >= max_steps:
-                break
-            view = TeamView(
+    def _send(self, messages: Sequence[Message]) -> None:
+        """Messages through the radio into their receivers' inboxes."""
+        if not messages:
+            return
+        ok = self.radio.send(messages, self.t)
+        for msg, good in zip(messages, ok.tolist(), strict=True):
+            if not good:
+                continue
+            if msg.receiver == HQ:
+                self.hq_inbox.append(msg)
+            else:
+                self.inbox[msg.receiver].append(msg)
+
+    def _ask(self, request: Message) -> Message | None:
+        """HQ asks agent ``request.receiver``; request and answer both travel."""
+        if request.sender != HQ or not 0 <= request.receiver < self.team.n:
+            raise ValueError(f"method {self.method.name}: HQ sent a request that is not its own")
+        if not self.radio.send([request], self.t)[0]:
+            return None
+        a = request.receiver
+        if self.broken[a] or a in self._external:
+            return None
+        reply = self.agents[a].answer(self._views[a], request)
+        if reply is None:
+            return None
+        if reply.sender != a or reply.receiver != HQ:
+            raise ValueError(f"method {self.method.name}: agent {a} answered as someone else")
+        return reply if self.radio.send([reply], self.t)[0] else None
+
+    def _decide(self, external: dict[int, Command]) -> None:
+        self._external = external
+        views = self._views
+        n = self.team.n
+        live = [a for a in range(n) if not self.broken[a] and a not in external]
+        out: list[Message] = []
+        for a in live:
+            msgs = self.agents[a].status(views[a])
+            for msg in msgs:
+                if msg.sender != a:
+                    raise ValueError(f"method {self.method.name}: agent {a} sent as {msg.sender}")
+            out.extend(msgs)
+        self._send(out)
+        if self._hq_due and self.hq is not None:
+            inbox, self.hq_inbox = self.hq_inbox, []
+            msgs = self.hq.tick(self.hq_view(), inbox, self._ask)
+            if any(m.sender != HQ for m in msgs):
+                raise ValueError(f"method {self.method.name}: HQ sent as an agent")
+            self._send(msgs)
+        paths: dict[int, np.ndarray] = {}
+        velocities: dict[int, np.ndarray] = {}
+        stop: set[int] = set()
+        for a in range(n):
+            inbox, self.inbox[a] = self.inbox[a], []
+            if self.broken[a]:
+                continue
+            cmd = external[a] if a in external else self.agents[a].decide(views[a], inbox)
+            if cmd is None:
+                continue
+            if cmd.stop:
+                stop.add(a)
+            if cmd.path is not None:
+                paths[a] = cmd.path
+            if cmd.velocity is not None:
+                velocities[a] = cmd.velocity
+        try:
+            self.kin.command(paths, velocities, stop)
+        except ValueError as exc:
+            raise ValueError(f"method {self.method.name}: {exc}") from None
+
+    def _advance(self) -> None:
+        sc = self.scenario
+        self.step_index += 1
+        self.t = t = self.step_index * sc.dt_s
+        while self.breakdown and self.breakdown[0][0] <= t:
+            _, a = self.breakdown.pop(0)
+            self.broken[a] = True
+            self.radio.silent[a] = True
+            self.kin.stop_agent(a)
+        self.targets.step(sc.dt_s)
+        self.kin.move(sc.dt_s)
+        self.radio.agent_xy = self.kin.xy
+        if self._record:
+            self._times.append(t)
+            self._agent_hist.append(self.kin.xy.copy())
+            tp = self.targets.positions.copy()
+            tp[~self.targets.active] = np.nan
+            self._target_hist.append(tp)
+
+    _record = True
+
+    def _sense(self) -> None:
+        """Readings at the current time, the belief layer's step, reports and HQ fusion."""
+        t, step = self.t, self.step_index
+        readings = self.sensor.sense(
+            self.kin.xy, self.targets.positions, self.targets.active, self.sense_rng
+        )
+        if self.broken.any():
+            readings = _masked(readings, self.broken)
+        events = self.perception.step(t, readings, step)
+        self._record_detections(t, readings)
+        for _, label in events.cleared:
+            if self.targets.active[label]:
+                self.targets.deactivate(label)
+                self.clear_time[label] = t
+        if step > 0:
+            reports = self.reporters.step(t, self.targets.positions, self.targets.active)
+            self.reports.extend(reports)
+            self.perception.add_reports(t, [(r.reporter, r.z) for r in reports if not r.lost])
+        self._hq_due = step % self.hq_every == 0 and step > 0
+        n = self.team.n
+        synced = (
+            self.perception.hq_tick(t, lambda msgs: self.radio.send(msgs, t))
+            if self._hq_due
+            else np.zeros(n, dtype=bool)
+        )
+        by_agent: list[list[Detection]] = [[] for _ in range(n)]
+        for a, k, z, v in zip(
+            readings.det_agent.tolist(),
+            readings.det_label.tolist(),
+            readings.det_z,
+            readings.det_var.tolist(),
+            strict=True,
+        ):
+            by_agent[a].append(Detection(a, k, z.copy(), v))
+        done = self.kin.path_done()
+        p = self.perception
+        self._views = [
+            AgentView(
                 t=t,
                 step=step,
-                hq_tick=hq_tick,
-                synced=synced,
-                pose=readings.pose,
-                path_done=np.array([f is None or f.done for f in self.followers]),
-                detections=[
-                    Detection(int(a), int(k), z, float(v))
-                    for a, k, z, v in zip(
-                        readings.det_agent,
-                        readings.det_label,
-                        readings.det_z,
-                        readings.det_var,
-                        strict=True,
-                    )
-                ],
-                perception=self.perception,
+                index=a,
+                pose=readings.pose[a].copy(),
+                path_done=bool(done[a]),
+                detections=tuple(by_agent[a]),
+                belief=BeliefView(p, a, t),
+                hq_due=self._hq_due,
+                synced=bool(synced[a]),
             )
-            self._apply(self.method.act(view))
-            step += 1
-            if wall_limit_s is not None and step % WALL_CHECK_STEPS == 0:
-                spent = time.perf_counter() - wall0
-                if spent > wall_limit_s:
-                    raise WallTimeExceeded(
-                        f"stopped after {spent:.0f} s of wall time at sim time {t:.1f} s "
-                        f"(limit {wall_limit_s:g} s)"
-                    )
-            t = step * dt
-            self.targets.step(dt)
-            self._move_agents()
-            if record:
-                times.append(t)
-                agent_hist.append(self.agent_xy.copy())
-                tp = self.targets.positions.copy()
-                tp[~self.targets.active] = np.nan
-                target_hist.append(tp)
-        wall = time.perf_counter() - wall0
+            for a in range(n)
+        ]
 
-        cleared = np.isfinite(self.clear_time)
-        completed = bool(cleared.all())
-        mission_time = (
-            float(self.clear_time.max())
-            if completed
-            else float(step * dt if sc.cap_s is None else sc.cap_s)
-        )
-        track_time = self.clear_time[cleared] - self.first_detection[cleared]
-        metrics: dict[str, Any] = {
-            "mission_time_s": round(mission_time, 6),
-            "completed": completed,
-            "tracked_ratio": float(cleared.mean()) if m else 1.0,
-            "mean_tracking_time_s": float(track_time.mean()) if track_time.size else None,
-            "mean_distance_m": float(self.distance_m.mean()),
-            "sim_time_s": round(step * dt, 6),
-            "wall_time_s": wall,
-            "real_time_factor": (step * dt) / wall if wall > 0 else float("inf"),
-            "steps": step,
-            "method": self.method.name,
-            "env": sc.map.label,
-            "seed": sc.seed,
-            "agents": n,
-            "targets": m,
-            "detected_ratio": float(np.isfinite(self.first_detection).mean()) if m else 1.0,
-            "messages_sent": self.channel.sent,
-            "messages_lost": self.channel.lost,
-        }
-        hq_row = self.perception.hq
-        if self.method.sharing:
-            belief = self.perception.grid.values(hq_row, t)
-        else:
-            belief = np.mean([self.perception.grid.values(a, t) for a in range(n)], axis=0)
-        det = np.array(self.detections, dtype=float).reshape(-1, 5)
-        return MissionResult(
-            metrics=metrics,
-            times=np.array(times),
-            agent_xy=np.array(agent_hist),
-            target_xy=np.array(target_hist),
-            first_detection_s=self.first_detection.copy(),
-            clear_s=self.clear_time.copy(),
-            detections=det,
-            reports=self.reports,
-            final_belief=belief,
-            geometry=self.geometry,
-            map=self.map,
-            scenario=sc,
-            method=self.method.name,
-        )
-
-    def _record_detections(self, t: float, readings) -> None:
+    def _record_detections(self, t: float, readings: Readings) -> None:
         labels = readings.det_label
         if labels.size == 0:
             return
@@ -466,10 +506,84 @@ class Mission:
         for a, k, z in zip(readings.det_agent, labels, readings.det_z, strict=True):
             self.detections.append((t, int(a), int(k), float(z[0]), float(z[1])))
 
+    # ------------------------------------------------------------------ to the end
+    def run(self, record: bool = True, wall_limit_s: float | None = None) -> MissionResult:
+        """Step until :attr:`done` and return :meth:`result`.
+
+        Args:
+            record: keep per-step trajectories.
+            wall_limit_s: give up after this much wall-clock time (checked every
+                :data:`WALL_CHECK_STEPS` steps) by raising :class:`WallTimeExceeded`; sweeps use
+                it so that one stuck run cannot hold a worker for ever.
+        """
+        self._record = record
+        wall0 = time.perf_counter()
+        while not self.done:
+            self.step()
+            if wall_limit_s is not None and self.step_index % WALL_CHECK_STEPS == 0:
+                spent = time.perf_counter() - wall0
+                if spent > wall_limit_s:
+                    raise WallTimeExceeded(
+                        f"stopped after {spent:.0f} s of wall time at sim time {self.t:.1f} s "
+                        f"(limit {wall_limit_s:g} s)"
+                    )
+        return self.result()
+
+    def result(self) -> MissionResult:
+        """The metrics and recordings of the mission so far."""
+        sc = self.scenario
+        n = self.team.n
+        t = self.t
+        metrics = mission_metrics(
+            clear_time=self.clear_time,
+            first_detection=self.first_detection,
+            distance_m=self.kin.distance_m,
+            sim_time_s=self.step_index * sc.dt_s,
+            cap_s=sc.cap_s,
+            wall_s=self._wall_s,
+            radio=self.radio,
+        )
+        metrics.update(
+            steps=self.step_index,
+            method=self.method.name,
+            env=sc.map.label,
+            seed=sc.seed,
+            agents=n,
+            targets=len(self.clear_time),
+        )
+        grid = self.perception.grid
+        if self.method.sharing:
+            belief = grid.values(self.perception.hq, t)
+        else:
+            belief = np.mean([grid.values(a, t) for a in range(n)], axis=0)
+        det = np.array(self.detections, dtype=float).reshape(-1, 5)
+        comm = {
+            "sent": self.radio.sent.copy(),
+            "delivered": self.radio.delivered.copy(),
+            "bytes": self.radio.bytes.copy(),
+            "by_kind": {k: tuple(v) for k, v in self.radio.by_kind.items()},
+        }
+        return MissionResult(
+            metrics=metrics,
+            times=np.array(self._times),
+            agent_xy=np.array(self._agent_hist),
+            target_xy=np.array(self._target_hist),
+            first_detection_s=self.first_detection.copy(),
+            clear_s=self.clear_time.copy(),
+            detections=det,
+            reports=self.reports,
+            final_belief=belief,
+            geometry=self.geometry,
+            map=self.map,
+            scenario=sc,
+            method=self.method.name,
+            comm=comm,
+        )
+
 
 def run_mission(
     scenario: Scenario | None = None,
-    method: str | Method | None = None,
+    method: str | Method[Any] | None = None,
     seed: int | None = None,
     record: bool = True,
     **overrides: Any,

@@ -19,6 +19,7 @@ STREAMS: dict[str, int] = {
     "reports": 5,  # third-party report times, choices and noise
     "comm": 6,  # message losses
     "method": 7,  # the method's own randomness
+    "faults": 8,  # agents' failing radios (publisher loss)
 }
 
 

@@ -8,7 +8,9 @@ was. Each target draws from its own random stream, so clearing one never changes
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -203,3 +205,49 @@ def load_trajectories(path: str | Path) -> list[np.ndarray]:
                 f"{path}: trajectory {k} must be (T>=2, 3) rows of increasing t, x, y"
             )
     return tracks
+
+
+#: A motion-model factory: (planner, target spec, dt_s) -> a fresh :class:`TargetMotion`.
+MotionFactory = Callable[[GridPlanner, Any, float], TargetMotion]
+
+_MOTIONS: dict[str, MotionFactory] = {}
+
+
+def register_motion(name: str) -> Callable[[MotionFactory], MotionFactory]:
+    """Decorator adding a motion-model factory under ``name`` (``targets.motion`` in a
+    scenario). The factory gets the planner, the scenario's ``targets`` section and dt [s]."""
+
+    def add(factory: MotionFactory) -> MotionFactory:
+        _MOTIONS[name] = factory
+        return factory
+
+    return add
+
+
+def motion_names() -> list[str]:
+    """Registered target motion models."""
+    return sorted(_MOTIONS)
+
+
+def make_motion(name: str, planner: GridPlanner, spec: Any, dt_s: float) -> TargetMotion:
+    """Build motion model ``name`` (an unknown name is a :class:`ConfigError`)."""
+    if name not in _MOTIONS:
+        raise ConfigError(f"unknown motion model '{name}' (known: {', '.join(motion_names())})")
+    return _MOTIONS[name](planner, spec, dt_s)
+
+
+@register_motion("random_waypoint")
+def _random_waypoint(planner: GridPlanner, spec: Any, dt_s: float) -> TargetMotion:
+    return RandomWaypointMotion(planner, spec.speed_mps)
+
+
+@register_motion("stationary")
+def _stationary(planner: GridPlanner, spec: Any, dt_s: float) -> TargetMotion:
+    return StationaryMotion()
+
+
+@register_motion("replay")
+def _replay(planner: GridPlanner, spec: Any, dt_s: float) -> TargetMotion:
+    if spec.replay_file is None:
+        raise ConfigError("motion = 'replay' needs targets.replay_file")
+    return ReplayMotion(planner, load_trajectories(spec.replay_file), spec.speed_mps, dt_s)

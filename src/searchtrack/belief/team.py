@@ -11,12 +11,20 @@ Per step (SPEC 6, 9):
    dropped; an agent's track that reaches tr(Σ_pos) ≤ threshold clears its target;
 4. with belief sharing on, each agent collects its evidence (per cell: steps in view without and
    with a detection) and its detections for its next message to HQ;
-5. on an HQ tick, the agents' messages travel over the lossy channel; HQ adds the evidence of
+5. on an HQ tick, the agents' messages (:class:`~searchtrack.comms.messages.BeliefUpdate`)
+   travel over the radio; HQ adds the evidence of
    those that arrive, tempered by the agent's reliability w̃_a, then fuses the agents' tracks it
    received (covariance intersection) and sends the
    team belief back; an agent that receives it adopts the cells where HQ's information is newer,
    HQ's fused tracks (as *team tracks*, separate from its own), the report hypotheses, and the
    list of cleared targets.
+
+The team's beliefs never touch the radio themselves: :meth:`TeamPerception.hq_tick` is handed
+the engine's ``send`` for the duration of the call (messages in, delivered mask out), so nothing
+reachable from a belief leads to the radio's random streams or to the true positions it knows.
+
+Rows are stored together (batched over agents, for speed). Methods read them only through
+:class:`~searchtrack.methods.base.BeliefView`, one row per view.
 
 With ``fusion = "average"``, HQ instead sets its grid to the reliability-weighted average of the
 agents' grids it received (the paper's Eq. 4 taken literally), for comparison.
@@ -24,6 +32,7 @@ agents' grids it received (the paper's Eq. 4 taken literally), for comparison.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,10 +41,9 @@ from searchtrack.belief.fusion import average_weights, covariance_intersection, 
 from searchtrack.belief.reports import Hypotheses, ReportBelief
 from searchtrack.belief.search_grid import SearchGrid, detection_increments
 from searchtrack.belief.tracks import TrackBank
-from searchtrack.sensing.channel import Channel
-from searchtrack.sensing.reporters import Report
+from searchtrack.comms.messages import HQ, BeliefUpdate, Message, TeamBelief
 from searchtrack.sensing.sensor import Readings, TeamParams
-from searchtrack.sim.scenario import Scenario
+from searchtrack.scenario import Scenario
 from searchtrack.world.visibility import BeliefGeometry
 
 #: Tracks more uncertain than this are forgotten: tr Σ_pos of a (20 m)² blob per axis [m²].
@@ -66,7 +74,6 @@ class TeamPerception:
         geometry: belief grid geometry.
         params: the team's parameters.
         reporter_sigma_m: (E,) reporters' stated noise [m].
-        channel: the lossy channel (shared with the method's own messages).
         sharing: agents exchange beliefs with HQ (False: each agent alone).
         time_varying: relax unseen cells (False: a static belief, as in central-kf).
         n_targets: number of targets if known to the team (stops relaxation of cells below 0.5
@@ -79,7 +86,6 @@ class TeamPerception:
         geometry: BeliefGeometry,
         params: TeamParams,
         reporter_sigma_m: np.ndarray,
-        channel: Channel,
         sharing: bool,
         time_varying: bool,
         n_targets: int | None,
@@ -88,7 +94,6 @@ class TeamPerception:
         self.params = params
         self.n = params.n
         self.hq = self.n
-        self.channel = channel
         self.sharing = sharing
         self.n_targets = n_targets
         b, tr = scenario.belief, scenario.tracking
@@ -312,14 +317,35 @@ class TeamPerception:
             for a, k, z, v in zip(r.det_agent, r.det_label, r.det_z, r.det_var, strict=True):
                 self._ev_detections.append((int(a), int(k), z, float(v)))
 
-    def _receive_observations(self, t: float) -> None:
+    def _uplink(self) -> list[Message]:
+        """Each agent's belief update of the last HQ period (one message per agent)."""
+        cells = np.count_nonzero((self._ev_miss > 0) | (self._ev_hit > 0), axis=1)
+        dets = np.bincount(
+            np.array([d[0] for d in self._ev_detections], dtype=np.int64), minlength=self.n
+        )
+        n_slots = self.tracks.n_slots
+        tracks = self.tracks.alive[: self.n, :n_slots].sum(axis=1)
+        return [
+            BeliefUpdate(a, HQ, int(cells[a]), int(dets[a]), int(tracks[a])) for a in range(self.n)
+        ]
+
+    def _downlink(self, t: float) -> list[Message]:
+        """HQ's team belief for each agent: the cells changed since that agent last heard."""
+        changed = (self.grid.t_last[self.hq][None, :] > self.last_sync[:, None]).sum(axis=1)
+        n_tracks = int(self.tracks.alive[self.hq, : self.tracks.n_slots].sum())
+        n_hyp = len(self.reports.mean)
+        n_clr = len(self.cleared[self.hq])
+        return [
+            TeamBelief(HQ, a, int(changed[a]), n_tracks, n_hyp, n_clr) for a in range(self.n)
+        ]
+
+    def _receive_observations(self, t: float, ok: np.ndarray) -> None:
         """Agents' messages of the last HQ period reach HQ (or not); HQ applies what arrives.
 
         Evidence is sent once per HQ period: per cell, the number of steps it was in view
         without and with a detection. In log-odds the steps' increments add, so HQ applies
         their sum, each agent's tempered by its reliability w̃_a.
         """
-        ok = self.channel.deliver(self.n)
         agents = np.flatnonzero(ok)
         if agents.size and self.fusion == "evidence":
             miss, hit = self._ev_miss[agents], self._ev_hit[agents]
@@ -353,25 +379,26 @@ class TeamPerception:
         self._ev_hit[:] = 0
         self._ev_detections.clear()
 
-    def add_reports(self, t: float, reports: list[Report]) -> None:
-        """Reports that reached HQ (lost ones are skipped)."""
+    def add_reports(self, t: float, reports: Sequence[tuple[int, np.ndarray]]) -> None:
+        """Third-party reports that reached HQ, as (reporter, position [m]): what HQ hears,
+        with no word of which target (if any) a report is about."""
         if not self.sharing:
             return
         tb = self.tracks
-        for rep in reports:
-            if rep.lost:
-                continue
+        for reporter, z in reports:
             live = tb.live(self.hq)
             mean = np.array([x[:2] for _, x, _ in live]).reshape(-1, 2)
             var = np.array([0.5 * (p[0, 0] + p[1, 1]) for _, _, p in live])
-            self.reports.add_report(rep.z, rep.reporter, t, mean, var)
+            self.reports.add_report(z, reporter, t, mean, var)
 
     # ------------------------------------------------------------------ HQ tick
-    def hq_tick(self, t: float) -> np.ndarray:
-        """Fuse tracks at HQ and send the team belief back; returns which agents received it."""
+    def hq_tick(self, t: float, send: Callable[[list[Message]], np.ndarray]) -> np.ndarray:
+        """Agents' belief updates up to HQ, fusion at HQ, the team belief back down; returns
+        which agents received it. ``send`` is the radio's (messages -> delivered mask), lent
+        for this call only."""
         if not self.sharing:
             return np.zeros(self.n, dtype=bool)
-        self._receive_observations(t)
+        self._receive_observations(t, send(self._uplink()))
         self._fuse_tracks()
         if self.fusion == "average" and self._received_avg:
             agents = sorted(self._received_avg)
@@ -383,7 +410,7 @@ class TeamPerception:
             self.grid.set_row(self.hq, p, tl)
             self.grid.t_last[self.hq] = np.where(p == 0.5, self.grid.t_last[self.hq], t)
         self._forget_cleared()
-        got = self.channel.deliver(self.n)
+        got = send(self._downlink(t))
         snap = self.reports.snapshot(t)
         hq_labels = [label for label, _, _ in self.tracks.live(self.hq)]
         if got.any():

@@ -144,10 +144,19 @@ class TargetSpec(_Spec):
 
     count: Annotated[Count, Field(ge=1, le=1024)] = 5
     speed_mps: Positive = 0.2  # s_o [m/s]
-    motion: Literal["random_waypoint", "replay", "stationary"] = "random_waypoint"
+    motion: str = "random_waypoint"  # a registered motion model (searchtrack.targets.motion)
     replay_file: Path | None = None  # .npz or .csv trajectories for motion = "replay"
     known_count: bool = True  # the team knows how many targets there are
     allow_fast: bool = False  # permit s_o >= s_a (the problem assumes s_o < s_a)
+
+    @field_validator("motion")
+    @classmethod
+    def _motion(cls, v: str) -> str:
+        from searchtrack.targets.motion import motion_names
+
+        if v not in motion_names():
+            raise ValueError(f"unknown motion model '{v}' (known: {', '.join(motion_names())})")
+        return v
 
     @model_validator(mode="after")
     def _replay(self) -> TargetSpec:
@@ -159,8 +168,18 @@ class TargetSpec(_Spec):
 class SensorSpec(_Spec):
     """Sensor effects shared by the team."""
 
+    model: str = "camera"  # a registered sensor model (searchtrack.sensing.sensor)
     false_positive_prob: Probability = 0.0  # beta, per agent and step
     occlusion: bool = True  # obstacles block the sensor's line of sight
+
+    @field_validator("model")
+    @classmethod
+    def _model(cls, v: str) -> str:
+        from searchtrack.sensing.sensor import sensor_names
+
+        if v not in sensor_names():
+            raise ValueError(f"unknown sensor model '{v}' (known: {', '.join(sensor_names())})")
+        return v
 
 
 class ReporterSpec(_Spec):
@@ -186,9 +205,64 @@ class ReporterSpec(_Spec):
 
 
 class CommSpec(_Spec):
-    """The agent <-> HQ channel."""
+    """The agent <-> HQ radio (SPEC 13): which messages get through.
 
+    ``model = "iid"`` is the paper's: every message is lost with ``loss_prob`` (p_cf).
+    ``model = "range"``: a message between two ends within ``close_m`` and in line of sight
+    always goes; within ``far_m`` at most ``far_rate_hz`` messages per second per sender get
+    through; beyond, none. ``loss_prob`` applies on top. HQ stands at ``hq_xy`` (default: the
+    centroid of the agents' start positions).
+    """
+
+    model: str = "iid"  # a registered channel model (searchtrack.comms.channel)
     loss_prob: Probability = 0.0  # p_cf: any message is lost with this probability
+    close_m: Positive = 5.0  # [m] full rate within this distance and in line of sight
+    far_m: Positive = 20.0  # [m] reduced rate up to this distance, nothing beyond
+    far_rate_hz: Positive = 1.0  # [1/s] per sender, between close_m and far_m
+    hq_xy: tuple[float, float] | None = None  # HQ's position [m]; default: agents' centroid
+
+    @field_validator("model")
+    @classmethod
+    def _model(cls, v: str) -> str:
+        from searchtrack.comms.channel import channel_names
+
+        if v not in channel_names():
+            raise ValueError(f"unknown channel model '{v}' (known: {', '.join(channel_names())})")
+        return v
+
+    @model_validator(mode="after")
+    def _distances(self) -> CommSpec:
+        if self.far_m < self.close_m:
+            raise ValueError(f"far_m ({self.far_m}) is below close_m ({self.close_m})")
+        return self
+
+
+class Breakdown(_Spec):
+    """Agent ``agent`` stops at ``at_s``: it no longer moves, senses or sends."""
+
+    agent: Annotated[Count, Field(ge=0)]
+    at_s: NonNegative  # [s]
+
+
+class PublisherLoss(_Spec):
+    """Every message agent ``agent`` sends fails with ``prob`` (on top of the channel)."""
+
+    agent: Annotated[Count, Field(ge=0)]
+    prob: Probability
+
+
+def _as_list(value: Any) -> Any:
+    """A single table stands for a list of one."""
+    return [value] if isinstance(value, dict) else value
+
+
+class FaultSpec(_Spec):
+    """Robot faults (SPEC 13): breakdowns and failing radios, per agent."""
+
+    breakdown: Annotated[list[Breakdown], BeforeValidator(_as_list)] = Field(default_factory=list)
+    publisher_loss: Annotated[list[PublisherLoss], BeforeValidator(_as_list)] = Field(
+        default_factory=list
+    )
 
 
 class BeliefSpec(_Spec):
@@ -249,6 +323,7 @@ class Scenario(_Spec):
     sensor: SensorSpec = Field(default_factory=SensorSpec)
     reporters: ReporterSpec = Field(default_factory=ReporterSpec)
     comm: CommSpec = Field(default_factory=CommSpec)
+    faults: FaultSpec = Field(default_factory=FaultSpec)
     belief: BeliefSpec = Field(default_factory=BeliefSpec)
     tracking: TrackingSpec = Field(default_factory=TrackingSpec)
     method: MethodSpec = Field(default_factory=MethodSpec)
@@ -270,6 +345,16 @@ class Scenario(_Spec):
             )
         if self.agents.speed_mps * self.dt_s > 2.0:
             raise ValueError("agents.speed_mps * dt_s must be at most 2 m per step")
+        n = self.agents.count
+        for kind, faults in (
+            ("breakdown", self.faults.breakdown),
+            ("publisher_loss", self.faults.publisher_loss),
+        ):
+            for f in faults:
+                if f.agent >= n:
+                    raise ValueError(
+                        f"faults.{kind}: agent {f.agent} does not exist (agents 0..{n - 1})"
+                    )
         return self
 
     @property

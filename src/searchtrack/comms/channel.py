@@ -1,0 +1,218 @@
+"""The radio between agents and HQ: which messages get through (SPEC 5, 13).
+
+A :class:`Radio` carries every message of a mission. A pluggable **channel model** decides, per
+message, whether it arrives:
+
+- ``iid`` (the paper's): each message is lost with probability p_cf, independently.
+- ``range`` (as multi-robot search stacks over ROS 2 meet it): between two ends within
+  ``close_m`` and in line of sight, every message goes; within ``far_m`` a sender gets at most
+  ``far_rate_hz`` messages per second through (a token bucket of one message); beyond, nothing.
+  p_cf applies on top. HQ stands at a fixed position.
+
+On top of the channel, **faults** of the scenario: an agent that has broken down sends nothing,
+and an agent with a failing publisher loses each outgoing message with its probability (drawn
+from the separate ``faults`` stream, so that adding a fault does not shift the channel's own
+draws). The radio counts, per sender, the messages sent and delivered and their bytes.
+
+Channel models register by name with :func:`register_channel`.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from searchtrack.comms.messages import HQ, Message
+from searchtrack.errors import ConfigError
+from searchtrack.world.grid import OccupancyMap
+from searchtrack.world.visibility import segments_clear
+
+
+class ChannelModel(ABC):
+    """Decides which of a batch of messages arrive, given where their ends are."""
+
+    @abstractmethod
+    def passes(
+        self, senders: np.ndarray, src_xy: np.ndarray, dst_xy: np.ndarray, t: float
+    ) -> np.ndarray:
+        """For messages from ``senders`` between true positions ``src_xy`` and ``dst_xy``
+        (K, 2) [m] at time ``t`` [s], whether each arrives (bool (K,))."""
+
+
+class IIDChannel(ChannelModel):
+    """Each message lost with probability p_cf (no draw at all when p_cf = 0)."""
+
+    def __init__(self, loss_prob: float, rng: np.random.Generator) -> None:
+        self.loss_prob = float(loss_prob)
+        self.rng = rng
+
+    def passes(
+        self, senders: np.ndarray, src_xy: np.ndarray, dst_xy: np.ndarray, t: float
+    ) -> np.ndarray:
+        k = len(senders)
+        if self.loss_prob <= 0.0:
+            return np.ones(k, dtype=bool)
+        return self.rng.random(k) >= self.loss_prob
+
+
+class RangeChannel(ChannelModel):
+    """Distance and line of sight decide the rate (see the module docstring); p_cf on top."""
+
+    def __init__(
+        self,
+        grid_map: OccupancyMap,
+        close_m: float,
+        far_m: float,
+        far_rate_hz: float,
+        loss: IIDChannel,
+    ) -> None:
+        self.map = grid_map
+        self.close_m, self.far_m = float(close_m), float(far_m)
+        self.period_s = 1.0 / float(far_rate_hz)
+        self.loss = loss
+        self._next_far: dict[int, float] = {}  # per sender: when its next far message may go
+
+    def passes(
+        self, senders: np.ndarray, src_xy: np.ndarray, dst_xy: np.ndarray, t: float
+    ) -> np.ndarray:
+        k = len(senders)
+        ok = self.loss.passes(senders, src_xy, dst_xy, t)
+        if k == 0:
+            return ok
+        d = np.hypot(*(np.asarray(dst_xy) - np.asarray(src_xy)).T)
+        close = d <= self.close_m
+        if close.any() and self.map.occupied.any():
+            idx = np.flatnonzero(close)
+            close[idx] = segments_clear(self.map, self.map.occupied, src_xy[idx], dst_xy[idx])
+        for i in range(k):
+            if close[i]:
+                continue
+            if d[i] > self.far_m:
+                ok[i] = False
+                continue
+            s = int(senders[i])
+            if t + 1e-9 >= self._next_far.get(s, -np.inf):
+                self._next_far[s] = t + self.period_s  # the bucket empties, lost or not
+            else:
+                ok[i] = False
+        return ok
+
+
+#: A channel-model factory: (comm spec, map, comm stream) -> model.
+ChannelFactory = Callable[[Any, OccupancyMap, np.random.Generator], ChannelModel]
+
+_CHANNELS: dict[str, ChannelFactory] = {
+    "iid": lambda spec, m, rng: IIDChannel(spec.loss_prob, rng),
+    "range": lambda spec, m, rng: RangeChannel(
+        m, spec.close_m, spec.far_m, spec.far_rate_hz, IIDChannel(spec.loss_prob, rng)
+    ),
+}
+
+
+def register_channel(name: str) -> Callable[[ChannelFactory], ChannelFactory]:
+    """Decorator adding a channel-model factory under ``name`` (``comm.model``)."""
+
+    def add(factory: ChannelFactory) -> ChannelFactory:
+        _CHANNELS[name] = factory
+        return factory
+
+    return add
+
+
+def channel_names() -> list[str]:
+    """Registered channel models."""
+    return sorted(_CHANNELS)
+
+
+def make_channel(
+    name: str, spec: Any, grid_map: OccupancyMap, rng: np.random.Generator
+) -> ChannelModel:
+    """Build channel model ``name``."""
+    if name not in _CHANNELS:
+        raise ConfigError(f"unknown channel model '{name}' (known: {', '.join(channel_names())})")
+    return _CHANNELS[name](spec, grid_map, rng)
+
+
+class Radio:
+    """Carries every message of a mission through a channel model and the team's faults.
+
+    The engine keeps it (it holds the communication random streams and true positions);
+    methods never see it: they hand messages to the engine and find delivered ones in their
+    inboxes.
+
+    Args:
+        model: the channel model.
+        n_agents: team size.
+        hq_xy: HQ's position (2,) [m].
+        publisher_loss: (n,) per agent, probability that each of its messages fails.
+        fault_rng: the ``faults`` stream (drawn from only for agents with a publisher loss).
+    """
+
+    def __init__(
+        self,
+        model: ChannelModel,
+        n_agents: int,
+        hq_xy: np.ndarray,
+        publisher_loss: np.ndarray,
+        fault_rng: np.random.Generator,
+    ) -> None:
+        self.model = model
+        self.n = n_agents
+        self.hq_xy = np.asarray(hq_xy, dtype=float)
+        self.publisher_loss = np.asarray(publisher_loss, dtype=float)
+        self.fault_rng = fault_rng
+        self.agent_xy = np.zeros((n_agents, 2))
+        self.silent = np.zeros(n_agents, dtype=bool)  # broken-down agents
+        # Per sender (row n: HQ): messages sent, delivered, bytes sent.
+        self.sent = np.zeros(n_agents + 1, dtype=np.int64)
+        self.delivered = np.zeros(n_agents + 1, dtype=np.int64)
+        self.bytes = np.zeros(n_agents + 1, dtype=np.int64)
+        self.by_kind: dict[str, list[int]] = {}  # kind -> [sent, delivered, bytes]
+
+    def _xy(self, who: np.ndarray) -> np.ndarray:
+        out = np.empty((len(who), 2))
+        hq = who == HQ
+        out[hq] = self.hq_xy
+        out[~hq] = self.agent_xy[who[~hq]]
+        return out
+
+    def send(self, messages: Sequence[Message], t: float) -> np.ndarray:
+        """Send ``messages`` at time ``t``; returns which arrive (bool, one per message)."""
+        k = len(messages)
+        if k == 0:
+            return np.zeros(0, dtype=bool)
+        src = np.fromiter((m.sender for m in messages), dtype=np.int64, count=k)
+        dst = np.fromiter((m.receiver for m in messages), dtype=np.int64, count=k)
+        ok = self.model.passes(src, self._xy(src), self._xy(dst), t)
+        agent = src >= 0
+        if agent.any():
+            ok[agent] &= ~self.silent[src[agent]]
+            ok[dst >= 0] &= ~self.silent[dst[dst >= 0]]
+            flaky = agent & (self.publisher_loss[np.maximum(src, 0)] > 0)
+            if flaky.any():
+                draw = self.fault_rng.random(int(flaky.sum()))
+                ok[flaky] &= draw >= self.publisher_loss[src[flaky]]
+        row = np.where(agent, src, self.n)
+        size = np.fromiter((m.size_bytes() for m in messages), dtype=np.int64, count=k)
+        np.add.at(self.sent, row, 1)
+        np.add.at(self.delivered, row, ok.astype(np.int64))
+        np.add.at(self.bytes, row, size)
+        for m, good, b in zip(messages, ok.tolist(), size.tolist(), strict=True):
+            rec = self.by_kind.setdefault(m.kind, [0, 0, 0])
+            rec[0] += 1
+            rec[1] += int(good)
+            rec[2] += b
+        return ok
+
+    @property
+    def total_sent(self) -> int:
+        """Messages sent in all."""
+        return int(self.sent.sum())
+
+    @property
+    def total_lost(self) -> int:
+        """Messages lost in all."""
+        return int(self.sent.sum() - self.delivered.sum())

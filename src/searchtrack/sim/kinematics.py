@@ -1,0 +1,142 @@
+"""Agent kinematics (SPEC 5): holonomic point robots at speed ≤ s_a, following waypoint paths
+or per-step velocity commands, never stepping into an obstacle, keeping apart from each other."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from searchtrack.targets.motion import PathFollower
+from searchtrack.world.planner import GridPlanner
+
+
+class Kinematics:
+    """The true motion of the team: positions, paths being followed, distance travelled.
+
+    Args:
+        planner: the planner of the map (free-space tests).
+        start: (n, 2) true start positions [m].
+        speed_mps: s_a [m/s].
+        min_separation_m: agents keep at least this far apart [m].
+    """
+
+    def __init__(
+        self, planner: GridPlanner, start: np.ndarray, speed_mps: float, min_separation_m: float
+    ) -> None:
+        self.planner = planner
+        self.xy = np.array(start, dtype=float)
+        self.speed_mps = float(speed_mps)
+        self.min_separation_m = float(min_separation_m)
+        n = len(self.xy)
+        self.followers: list[PathFollower | None] = [None] * n
+        self.velocity: dict[int, np.ndarray] = {}
+        self.distance_m = np.zeros(n)
+        self.stopped = np.zeros(n, dtype=bool)  # broken down: never moves again
+
+    def path_done(self) -> np.ndarray:
+        """(n,) bool: the agent has no path left to follow."""
+        return np.array([f is None or f.done for f in self.followers])
+
+    def command(
+        self,
+        paths: dict[int, np.ndarray],
+        velocities: dict[int, np.ndarray],
+        stop: set[int],
+    ) -> None:
+        """Take this step's commands: ``stop`` drops paths, ``paths`` replace paths (joined
+        from where each agent really is), ``velocities`` hold for this step only."""
+        for a in stop:
+            self.followers[a] = None
+        for a, path in paths.items():
+            path = np.asarray(path, dtype=float)
+            if path.ndim != 2 or path.shape[1] != 2 or len(path) == 0:
+                raise ValueError(f"agent {a} got a malformed path {path.shape}")
+            # A path starts where the agent believes it is; join it from where it really is
+            # (through the believed start when the direct join is not clear).
+            here = self.xy[a][None]
+            if len(path) > 1 and self.planner.segment_free(here, path[1:2])[0]:
+                path = np.vstack([here, path[1:]])
+            else:
+                path = np.vstack([here, path])
+            self.followers[a] = PathFollower(path)
+        self.velocity = {a: np.asarray(v, dtype=float) for a, v in velocities.items()}
+
+    def stop_agent(self, a: int) -> None:
+        """Agent ``a`` breaks down: it drops its path and never moves again."""
+        self.stopped[a] = True
+        self.followers[a] = None
+        self.velocity.pop(a, None)
+
+    def move(self, dt_s: float) -> None:
+        """Advance every agent one step along its velocity command or path."""
+        speed = self.speed_mps
+        step_m = speed * dt_s
+        old = self.xy
+        cand = old.copy()
+        saved: dict[int, tuple[int, np.ndarray, bool]] = {}
+        for a in range(len(old)):
+            if self.stopped[a]:
+                continue
+            v = self.velocity.get(a)
+            if v is not None:
+                norm = float(np.hypot(*v))
+                if norm > speed:
+                    v = v * (speed / norm)
+                cand[a] = old[a] + v * dt_s
+                continue
+            f = self.followers[a]
+            if f is not None and not f.done:
+                saved[a] = (f.seg, f.pos.copy(), f.done)
+                cand[a] = f.advance(step_m)
+        moved = np.flatnonzero(np.any(cand != old, axis=1))
+        if moved.size == 0:
+            return
+        # Every move must land in free space. Paths are planned free, but from the agent's
+        # estimated pose; a step that would still end in an obstacle is not taken, and the path
+        # is dropped so that the method plans again from where the agent really is.
+        free = self.planner.is_free(cand[moved])
+        for who, ok in zip(moved.tolist(), free, strict=True):
+            if not ok:
+                cand[who] = old[who]
+                if who in saved:
+                    del saved[who]
+                    self.followers[who] = None
+        final = self._separate(old, cand)
+        for a, (seg, pos, done) in saved.items():
+            if not np.array_equal(final[a], cand[a]):
+                f = self.followers[a]
+                assert f is not None
+                f.seg, f.pos, f.done = seg, pos, done
+        self.distance_m += np.hypot(*(final - old).T)
+        self.xy = final
+
+    def _separate(self, old: np.ndarray, cand: np.ndarray) -> np.ndarray:
+        """Keep agents ``min_separation_m`` apart: a move that closes in on another agent
+        inside that distance is replaced by a sidestep, or cancelled."""
+        sep = self.min_separation_m
+        n = len(old)
+        if n < 2 or sep <= 0:
+            return cand
+        d_new = np.hypot(*(cand[:, None] - cand[None]).transpose(2, 0, 1))
+        np.fill_diagonal(d_new, np.inf)
+        if d_new.min() >= sep:
+            return cand
+        final = cand.copy()
+        for a in range(n):
+            others = np.delete(final, a, axis=0)
+            d_after = np.hypot(*(others - final[a]).T)
+            if d_after.min() >= sep:
+                continue
+            d_before = np.hypot(*(others - old[a]).T)
+            if np.all((d_after >= sep) | (d_after >= d_before - 1e-9)):
+                continue  # not closing in on anyone it is too near
+            move = cand[a] - old[a]
+            final[a] = old[a]
+            for angle in (np.pi / 3, -np.pi / 3, 2 * np.pi / 3, -2 * np.pi / 3):
+                c, s = np.cos(angle), np.sin(angle)
+                trial = old[a] + np.array([c * move[0] - s * move[1], s * move[0] + c * move[1]])
+                d_t = np.hypot(*(others - trial).T)
+                ok = np.all((d_t >= sep) | (d_t >= d_before - 1e-9))
+                if ok and self.planner.is_free(trial[None])[0]:
+                    final[a] = trial
+                    break
+        return final
