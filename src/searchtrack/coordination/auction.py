@@ -15,7 +15,7 @@ offered to the agents that may take them; each agent's bid comes back over the l
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -24,7 +24,7 @@ Bid = Callable[[int, int], float | None]
 
 def assign_tracks(
     targets: Sequence[int],
-    bidders: dict[int, Sequence[int]],
+    bidders: Mapping[int, Sequence[int]],
     bid: Bid,
     current: dict[int, int],
     hysteresis: float = 0.2,

@@ -19,16 +19,18 @@ are compared with Welch's t-test (negative t: the LSTM is faster).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
 
-from searchtrack.methods.base import BeliefView, Commands, TeamView
-from searchtrack.methods.ours import OursMethod, OursParams
+from searchtrack.comms.messages import Message
+from searchtrack.methods.base import AgentPolicy, AgentView, Command, HQPolicy
+from searchtrack.methods.ours import OursAgent, OursMethod, OursParams
+from searchtrack.scenario import Scenario
 from searchtrack.sim.engine import Mission
 from searchtrack.sim.rng import stream
-from searchtrack.scenario import Scenario
 from searchtrack.targets.motion import ReplayMotion
 from searchtrack.world.builtin import load_env
 from searchtrack.world.planner import planner_for
@@ -38,31 +40,36 @@ RANGE_M = 6.0
 CAP_S = 120.0
 
 
-class TrackOnlyMethod(OursMethod):
+class TrackOnlyAgent(OursAgent):
     """The proposed method's track mode alone: no HQ, no search, no reports.
 
     While the agent holds a track it decides as ``ours`` does in track mode; when it has lost
-    the track it heads for the target's last predicted position.
+    the track it heads for the end of its last planned trajectory.
     """
+
+    def decide(self, view: AgentView, inbox: Sequence[Message]) -> Command | None:
+        belief = view.belief
+        tracks = [tr for tr in belief.tracks() if tr.label not in belief.cleared]
+        if tracks:
+            target = min(tracks, key=lambda tr: tr.trace)
+            self.mode, self.target = "track", target.label
+            return self._track(view, target)
+        if self.target is not None:
+            return Command(velocity=self._pursuit_velocity(view.pose, self.plan_xy[None], 0))
+        return None
+
+
+class TrackOnlyMethod(OursMethod):
+    """``ours`` reduced to :class:`TrackOnlyAgent` (no sharing, no HQ)."""
 
     name = "track-only"
     sharing = False
 
-    def act(self, view: TeamView) -> Commands:
-        cmds = Commands()
-        self._remember(view)
-        for a in range(view.n_agents):
-            belief: BeliefView = view.belief(a)
-            tracks = [tr for tr in belief.tracks() if tr.label not in belief.cleared]
-            st = self.agents[a]
-            if tracks:
-                target = min(tracks, key=lambda tr: tr.trace)
-                st.mode, st.target = "track", target.label
-                self._track(a, view, belief, target, cmds)
-            elif st.target is not None:
-                goal = self.hq_plan[a]
-                cmds.velocities[a] = self._pursuit_velocity(view.pose[a], goal[None], 0)
-        return cmds
+    def agent(self) -> AgentPolicy:
+        return TrackOnlyAgent(self.params, self._shared)
+
+    def hq(self) -> HQPolicy | None:
+        return None
 
 
 @dataclass(frozen=True)

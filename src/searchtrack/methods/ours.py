@@ -16,9 +16,25 @@ step when no candidate satisfies it), with w = 0.3 in search and 0.2 in track.
 - **HQ** (every ``hq_period_s``): track auction first (targets closest to being cleared first,
   bids from the agents that see them, shared targets, hysteresis), then search auction over the
   frontiers of the fused belief and the report hypotheses, in order of team utility, among the
-  agents left. Bids and assignments travel over the lossy channel.
+  agents left.
 - **Fallback** (Alg. 2): an agent without a fresh assignment picks its own best goal from its own
   belief; an agent that detects a target switches to track at once and reports to HQ.
+
+**Messages** (all through the radio, each lost with p_cf; SPEC 13):
+
+- agent → HQ, on HQ-tick steps: :class:`~searchtrack.comms.messages.Status` (estimated pose,
+  mode, target tracked, search goal, end of its planned trajectory);
+- HQ → agent: :class:`~searchtrack.methods.messages.TrackBidRequest` /
+  :class:`~searchtrack.methods.messages.SearchBidRequest`, answered by a
+  :class:`~searchtrack.methods.messages.Bid` computed by the agent from its own belief (a lost
+  request or answer is no bid); :class:`~searchtrack.methods.messages.TrackAssignment` /
+  :class:`~searchtrack.methods.messages.GoalAssignment` to the winners; and every tick a
+  :class:`~searchtrack.methods.messages.PlanTable` to each agent (where every agent is headed,
+  as far as HQ heard), which is all an agent knows of its teammates (the spread constraint
+  D(τ) reads it). Beliefs, tracks and reports travel in the belief layer's own messages.
+
+HQ knows of the agents only what their status messages and bids said; an agent knows of the
+others only the last plan table it received (until then: the known start poses).
 
 Ablations (each a registered method name):
 
@@ -31,21 +47,35 @@ Ablations (each a registered method name):
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from pydantic import Field
 
+from searchtrack.comms.messages import HQ, Message, Status
 from searchtrack.coordination.auction import assign_frontiers, assign_tracks
 from searchtrack.methods.base import (
+    AgentPolicy,
+    AgentView,
+    Ask,
     BeliefView,
-    Commands,
+    Command,
+    HQPolicy,
+    HQView,
     Method,
     MethodParams,
     MissionContext,
-    TeamView,
     Track,
     register,
+)
+from searchtrack.methods.messages import (
+    Bid,
+    GoalAssignment,
+    PlanTable,
+    SearchBidRequest,
+    TrackAssignment,
+    TrackBidRequest,
 )
 from searchtrack.planning.evaluation import is_frontier, pick_track
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
@@ -86,116 +116,272 @@ class OursParams(MethodParams):
     cluster_extent_m: float = Field(8.0, gt=0.0)  # frontier clusters are cut into tiles this big
 
 
-@dataclass
-class _Agent:
-    """One agent's decision state (its own memory, not shared)."""
+class _Shared:
+    """What every part of one mission's ``ours`` team derives from the context alone: the
+    road map, the predictor, each agent's footprint cut (from its published range) and the
+    track-mode velocity samples. Built once per mission; read-only."""
 
-    mode: str = "search"
-    target: int | None = None  # label tracked
-    goal: int = -1  # belief cell of the search goal
-    goal_t: float = -np.inf  # when the goal was chosen or assigned
-    assigned_target: tuple[int, float] | None = None  # (label, time received) from HQ
-    assigned_goal: tuple[int, np.ndarray, float] | None = None  # (cell, path, time received)
-    velocity: np.ndarray | None = None  # track-mode command held between decisions
-    pursue: tuple[float, np.ndarray] | None = None  # (decision time, predicted positions)
-    next_track_decision: float = 0.0
-    next_search_decision: float = 0.0
-    history: dict[int, deque] = field(default_factory=dict)  # label -> recent positions
-    plans: np.ndarray | None = None  # other agents' planned positions, as last heard from HQ
-    plan_labels: np.ndarray | None = None  # the target each agent tracks (NO_TARGET if none)
-    banned_until: dict[int, float] = field(default_factory=dict)
-
-
-@register
-class OursMethod(Method):
-    """The proposed method: information-driven search and track with HQ auctions."""
-
-    name = "ours"
-    Params = OursParams
-
-    # ------------------------------------------------------------------ set-up
-    def reset(self, ctx: MissionContext) -> None:
+    def __init__(self, ctx: MissionContext, params: OursParams) -> None:
         from searchtrack.prediction import load_predictor
 
-        self.ctx = ctx
-        p = self.params
-        n = ctx.team.n
         geo = ctx.geometry
         self.graph = cell_graph_for(ctx.planner, geo)
-        self.predictor = load_predictor(p.predictor)
-        self.agents = [_Agent() for _ in range(n)]
-        self.u = ctx.scenario.belief.unknown_threshold
-        self.clamp = ctx.scenario.belief.clamp
-        self.q = ctx.scenario.tracking.process_noise
-        self.clear_trace = ctx.scenario.tracking.clear_trace_m2
-        self.loc_var = ctx.team.localization_sigma_m**2
+        self.predictor = load_predictor(params.predictor)
         self.cut = geo.range_cuts(ctx.team.range_m)
+        self.cut.flags.writeable = False
+        ang = np.arange(params.headings) * (2 * np.pi / params.headings)
+        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        self.velocities = np.concatenate(
+            [dirs * f * ctx.team.speed_mps for f in params.speed_fractions]
+        )
+        self.steps = np.arange(1, params.horizon_steps + 1) * ctx.dt_s
+
+
+class _OursPart:
+    """What the agent and HQ parts share: set-up from the context, goals and their checks."""
+
+    def __init__(self, params: OursParams, shared: Callable[[MissionContext], _Shared]) -> None:
+        self.params = params
+        self._shared = shared
+
+    def _setup(self, ctx: MissionContext) -> None:
+        self.ctx = ctx
+        sh = self._shared(ctx)
+        self.graph = sh.graph
+        self.predictor = sh.predictor
+        self.cut = sh.cut
+        self.velocities = sh.velocities
+        self.steps = sh.steps
+        geo = ctx.geometry
+        self.u = ctx.belief.unknown_threshold
+        self.clamp = ctx.belief.clamp
+        self.q = ctx.tracking.process_noise
+        self.clear_trace = ctx.tracking.clear_trace_m2
+        self.loc_var = ctx.team.localization_sigma_m**2
         self.stamp = np.zeros(geo.n_cells, dtype=np.int64)
         self.epoch = 0
         self.grid = ctx.map.occupied
-        self.occlusion = ctx.scenario.sensor.occlusion and bool(ctx.map.occupied.any())
-        self.hq_plan = ctx.start.copy()  # HQ's view of where each agent is headed
-        self.hq_plan_label = np.full(n, NO_TARGET, dtype=np.int64)  # ... and what it tracks
-        self.hq_track_assign: dict[int, int] = {}
-        self.hq_search_assign: dict[int, int] = {}
-        self.hq_search_t: dict[int, float] = {}  # when each agent's search goal was given
-        for a in self.agents:
-            a.plans = ctx.start.copy()
-            a.plan_labels = self.hq_plan_label.copy()
-        # Velocity samples (unit directions x speeds), fixed for the mission.
-        ang = np.arange(p.headings) * (2 * np.pi / p.headings)
-        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-        self.velocities = np.concatenate([dirs * f * ctx.team.speed_mps for f in p.speed_fractions])
-        self.steps = np.arange(1, p.horizon_steps + 1) * ctx.dt_s
+        self.occlusion = ctx.occlusion and bool(ctx.map.occupied.any())
 
-    # ------------------------------------------------------------------ main loop
-    def act(self, view: TeamView) -> Commands:
-        cmds = Commands()
-        self._remember(view)
-        if view.hq_tick:
-            self._hq(view)
-        for a in range(view.n_agents):
-            st = self.agents[a]
-            if view.synced[a]:
-                st.plans = self.hq_plan.copy()
-                st.plan_labels = self.hq_plan_label.copy()
-            belief = view.belief(a)
-            target = self._pick_target(a, view, belief)
-            if target is not None:
-                if st.mode != "track" or st.target != target.label:
-                    st.next_track_decision = view.t  # switch at once
-                st.mode, st.target = "track", target.label
-                self._track(a, view, belief, target, cmds)
-            else:
-                if st.mode == "track":
-                    st.next_search_decision = view.t
-                    st.goal = -1
-                st.mode, st.target, st.velocity, st.pursue = "search", None, None, None
-                self._search(a, view, belief, cmds)
-        return cmds
-
-    def _remember(self, view: TeamView) -> None:
-        """Keep the last positions of each agent's own tracks (the predictor's input)."""
-        counts = view.own_track_counts()
-        for a in np.flatnonzero(counts > 0):
-            hist = self.agents[a].history
-            for tr in view.belief(a).tracks():
-                dq = hist.get(tr.label)
-                if dq is None:
-                    dq = hist[tr.label] = deque(maxlen=HISTORY_STEPS)
-                dq.append(tr.position.copy())
-
-    # ------------------------------------------------------------------ target choice
-    def _pick_target(self, a: int, view: TeamView, belief: BeliefView) -> Track | None:
-        """The target agent ``a`` tracks now, if any (HQ's assignment, else its own detection)."""
-        st = self.agents[a]
+    def _committed(self, belief: BeliefView, goal: int, pose: np.ndarray, age_s: float) -> bool:
+        """Whether to keep heading for ``goal``, chosen ``age_s`` ago: until it is reached, and
+        while it is still a frontier or was chosen less than ``commit_s`` ago (a frontier at the
+        edge of the sensor range stops being one as soon as the agent moves toward it; dropping
+        it then would make the agent turn at every step), but never beyond ``max_commit_s``."""
+        geo = self.ctx.geometry
         p = self.params
+        if np.hypot(*(geo.cell_xy[goal] - pose)) < geo.resolution_m or age_s > p.max_commit_s:
+            return False
+        return age_s < p.commit_s or bool(self._is_frontier(belief, np.array([goal]))[0])
+
+    def _is_frontier(self, belief: BeliefView, cells: np.ndarray) -> np.ndarray:
+        return is_frontier(belief, cells, self.ctx.geometry.neighbours, self.u)
+
+    def _goals(
+        self, belief: BeliefView, t: float, banned: dict[int, float] | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Goal cells: frontier-cluster goals of ``belief`` and, with TR, report hypotheses.
+
+        Returns the cells, a weight per goal (cluster size, or a hypothesis's trust weight) and
+        whether each goal is a hypothesis.
+        """
+        geo = self.ctx.geometry
+        mask = frontier_mask(belief.search(), geo.neighbours, self.u)
+        clusters = frontier_clusters(mask, geo, self.params.cluster_extent_m)
+        goals = [c.goal for c in clusters]
+        weight = [float(c.size) for c in clusters]
+        is_hyp = [False] * len(goals)
+        if self.params.third_party:
+            hyp = belief.hypotheses()
+            if len(hyp):
+                cells = geo.nearest_index(hyp.mean)
+                goals += cells.tolist()
+                weight += hyp.weight.tolist()
+                is_hyp += [True] * len(cells)
+        keep = [i for i, g in enumerate(goals) if not banned or banned.get(g, -np.inf) <= t]
+        if not keep:
+            return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=bool)
+        g = np.array(goals, dtype=np.int64)[keep]
+        w = np.array(weight)[keep]
+        hy = np.array(is_hyp)[keep]
+        _, first = np.unique(g, return_index=True)
+        first.sort()
+        return g[first], w[first], hy[first]
+
+    def _explore(self, a: int, belief: BeliefView, cells: Any, times: Any, ptr: Any) -> np.ndarray:
+        """J_explore of sampled paths for agent ``a`` (its range and α) on ``belief``."""
+        arr = belief.arrays()
+        gains, self.epoch = explore_gains(
+            self.ctx.geometry.fp_ptr,
+            self.ctx.geometry.fp_cells,
+            self.cut[a],
+            np.asarray(cells, dtype=np.int64),
+            np.asarray(times, dtype=float),
+            np.asarray(ptr, dtype=np.int64),
+            arr.p_last,
+            arr.t_last,
+            arr.rate_per_s,
+            arr.freeze_t,
+            float(self.ctx.team.miss_prob[a]),
+            float(self.ctx.team.false_positive_prob),
+            self.clamp[0],
+            self.clamp[1],
+            self.stamp,
+            self.epoch,
+        )
+        return gains
+
+    def _exploit(
+        self,
+        a: int,
+        samp_xy: Any,
+        samp_time: Any,
+        ptr: Any,
+        tgt_xy: Any,
+        tgt_p: Any,
+        tgt_w: Any,
+        t0: float,
+        tgt_clear: Any,
+    ) -> np.ndarray:
+        """J_exploit of sampled trajectories for agent ``a`` (SPEC 8)."""
+        m = self.ctx.map
+        return exploit_gains(
+            np.ascontiguousarray(samp_xy, dtype=float),
+            np.asarray(samp_time, dtype=float),
+            np.asarray(ptr, dtype=np.int64),
+            np.ascontiguousarray(tgt_xy, dtype=float),
+            np.ascontiguousarray(tgt_p, dtype=float),
+            np.asarray(tgt_w, dtype=float),
+            float(t0),
+            self.q,
+            float(self.ctx.team.range_m[a]),
+            float(self.ctx.team.miss_prob[a]),
+            float(self.ctx.team.noise_at_1m_m[a]),
+            self.loc_var,
+            self.grid,
+            m.origin_m[0],
+            m.origin_m[1],
+            m.resolution_m,
+            self.occlusion,
+            np.asarray(tgt_clear, dtype=float),
+        )
+
+
+class OursAgent(_OursPart, AgentPolicy):
+    """One agent of ``ours``: decides from its own belief, HQ's messages and its own memory."""
+
+    def reset(self, ctx: MissionContext, index: int) -> None:
+        self._setup(ctx)
+        self.index = index
+        n = ctx.team.n
+        self.mode = "search"
+        self.target: int | None = None  # label tracked
+        self.goal = -1  # belief cell of the search goal
+        self.goal_t = -np.inf  # when the goal was chosen or assigned
+        self.assigned_target: tuple[int, float] | None = None  # (label, time received)
+        self.assigned_goal: tuple[int, np.ndarray, float] | None = None  # (cell, path, time)
+        self.velocity: np.ndarray | None = None  # track-mode command held between decisions
+        self.pursue: tuple[float, np.ndarray] | None = None  # (decision time, predictions)
+        self.next_track_decision = 0.0
+        self.next_search_decision = 0.0
+        self.history: dict[int, deque[np.ndarray]] = {}  # label -> recent positions
+        # Other agents' planned positions and targets, as in the last plan table from HQ.
+        self.plans = ctx.start.copy()
+        self.plan_labels = np.full(n, NO_TARGET, dtype=np.int64)
+        self.plan_xy = ctx.start[index].copy()  # where this agent is headed
+        self.banned_until: dict[int, float] = {}
+        # The last search bid: goals asked and the paths to them, for a goal assignment.
+        self._bid: tuple[np.ndarray, Callable[[int], np.ndarray]] | None = None
+
+    # ------------------------------------------------------------------ messages
+    def status(self, view: AgentView) -> list[Message]:
+        self._remember(view)
+        if not view.hq_due:
+            return []
+        return [
+            Status(
+                self.index,
+                HQ,
+                view.pose.copy(),
+                1 if self.mode == "track" else 0,
+                -1 if self.target is None else self.target,
+                self.goal,
+                np.array(self.plan_xy, dtype=float),
+            )
+        ]
+
+    def answer(self, view: AgentView, request: Message) -> Message | None:
+        if isinstance(request, TrackBidRequest):
+            value = self._track_bid(view, Track(request.label, request.x, request.P))
+            return Bid(self.index, HQ, np.array([value]))
+        if isinstance(request, SearchBidRequest):
+            util, path, _ = self._search_utilities(view, request.goals, False, request.is_hyp)
+            if util is None or path is None:
+                self._bid = None
+                return Bid(self.index, HQ, np.zeros(0))
+            self._bid = (request.goals, path)
+            return Bid(self.index, HQ, util)
+        return None
+
+    def _read(self, view: AgentView, inbox: Sequence[Message]) -> None:
+        for msg in inbox:
+            if isinstance(msg, TrackAssignment):
+                self.assigned_target = (msg.label, view.t)
+                self.plan_xy = msg.plan_xy
+            elif isinstance(msg, GoalAssignment):
+                self.plan_xy = self.ctx.geometry.cell_xy[msg.cell]
+                self.assigned_goal = (msg.cell, self._path_to(view, msg.cell), view.t)
+            elif isinstance(msg, PlanTable):
+                self.plans = msg.plans.copy()
+                self.plan_labels = msg.labels.copy()
+        self._bid = None
+
+    def _path_to(self, view: AgentView, cell: int) -> np.ndarray:
+        """Path to an assigned goal: the one of the bid that won it, else planned anew."""
+        if self._bid is not None:
+            goals, path = self._bid
+            hit = np.flatnonzero(goals == cell)
+            if hit.size:
+                return path(int(hit[0]))
+        start = int(self.ctx.geometry.nearest_index(view.pose))
+        _, pred = self.graph.distances(np.array([start]), np.inf, predecessors=True)
+        return self.graph.path(view.pose, pred.astype(np.int64), cell)
+
+    # ------------------------------------------------------------------ decisions
+    def decide(self, view: AgentView, inbox: Sequence[Message]) -> Command | None:
+        self._read(view, inbox)
+        target = self._pick_target(view)
+        if target is not None:
+            if self.mode != "track" or self.target != target.label:
+                self.next_track_decision = view.t  # switch at once
+            self.mode, self.target = "track", target.label
+            return self._track(view, target)
+        if self.mode == "track":
+            self.next_search_decision = view.t
+            self.goal = -1
+        self.mode, self.target, self.velocity, self.pursue = "search", None, None, None
+        return self._search(view)
+
+    def _remember(self, view: AgentView) -> None:
+        """Keep the last positions of the agent's own tracks (the predictor's input)."""
+        if view.belief.track_count() == 0:
+            return
+        for tr in view.belief.tracks():
+            dq = self.history.get(tr.label)
+            if dq is None:
+                dq = self.history[tr.label] = deque(maxlen=HISTORY_STEPS)
+            dq.append(tr.position.copy())
+
+    def _pick_target(self, view: AgentView) -> Track | None:
+        """The target this agent tracks now, if any (HQ's assignment, else its own detection)."""
+        p = self.params
+        belief = view.belief
         cleared = belief.cleared
         own = {tr.label: tr for tr in belief.tracks() if tr.label not in cleared}
-        if st.assigned_target is not None:
-            label, t_rx = st.assigned_target
+        if self.assigned_target is not None:
+            label, t_rx = self.assigned_target
             if label in cleared or view.t - t_rx > p.fallback_after_s:
-                st.assigned_target = None
+                self.assigned_target = None
             else:
                 tr = own.get(label)
                 if tr is None:
@@ -205,13 +391,13 @@ class OursMethod(Method):
                     return tr
         # Keep the current one (no oscillation between own detections), else the closest to
         # clearing.
-        return pick_track(list(own.values()), cleared, st.target, p.lost_trace_m2)
+        return pick_track(list(own.values()), cleared, self.target, p.lost_trace_m2)
 
     # ------------------------------------------------------------------ track mode
-    def _predicted(self, a: int, tr: Track) -> np.ndarray:
+    def _predicted(self, tr: Track) -> np.ndarray:
         """Predicted positions (H, 2) of a tracked target over the horizon."""
         dt = self.ctx.dt_s
-        hist = self.agents[a].history.get(tr.label)
+        hist = self.history.get(tr.label)
         if hist is not None and len(hist) == HISTORY_STEPS:
             past = np.array(hist)
         else:
@@ -229,11 +415,13 @@ class OursMethod(Method):
         # (with 25 % slack), so a noisy history cannot send the agent after a phantom.
         steps = np.diff(np.vstack([past[-1:], fut]), axis=0)
         norm = np.hypot(steps[:, 0], steps[:, 1])
-        cap = 1.25 * self.ctx.scenario.targets.speed_mps * dt
+        cap = 1.25 * self.ctx.target_speed_mps * dt
         steps *= np.minimum(1.0, cap / np.maximum(norm, 1e-12))[:, None]
         return past[-1] + np.cumsum(steps, axis=0)
 
-    def _track_candidates(self, pose: np.ndarray, fut: np.ndarray) -> tuple[np.ndarray, list]:
+    def _track_candidates(
+        self, pose: np.ndarray, fut: np.ndarray
+    ) -> tuple[np.ndarray, list[tuple[str, np.ndarray]]]:
         """Candidate trajectories (K, H, 2) and, per candidate, the command that produces it.
 
         Velocity samples (kept if collision-free), standing still, and the path-following
@@ -247,7 +435,9 @@ class OursMethod(Method):
         traj = pose[None, None, :] + self.velocities[:, None, :] * steps[None, :, None]
         free = ctx.planner.is_free(traj.reshape(-1, 2)).reshape(traj.shape[:2]).all(axis=1)
         cands = [traj[i] for i in np.flatnonzero(free)]
-        cmds: list = [("v", self.velocities[i]) for i in np.flatnonzero(free)]
+        cmds: list[tuple[str, np.ndarray]] = [
+            ("v", self.velocities[i]) for i in np.flatnonzero(free)
+        ]
         cands.append(np.repeat(pose[None], h, axis=0))
         cmds.append(("v", np.zeros(2)))
         pursuit = self._pursuit(pose, fut)
@@ -305,29 +495,27 @@ class OursMethod(Method):
             return np.empty((0, 2))
         return self.graph.path(start, pred, dst)
 
-    def _track(
-        self, a: int, view: TeamView, belief: BeliefView, target: Track, cmds: Commands
-    ) -> None:
-        st = self.agents[a]
-        if view.t + 1e-9 < st.next_track_decision:
-            if st.velocity is not None:
-                cmds.velocities[a] = st.velocity
-            elif st.pursue is not None:
-                t0, fut = st.pursue
+    def _track(self, view: AgentView, target: Track) -> Command | None:
+        a, belief = self.index, view.belief
+        if view.t + 1e-9 < self.next_track_decision:
+            if self.velocity is not None:
+                return Command(velocity=self.velocity)
+            if self.pursue is not None:
+                t0, fut = self.pursue
                 i = min(round((view.t - t0) / self.ctx.dt_s), len(fut) - 1)
-                cmds.velocities[a] = self._pursuit_velocity(view.pose[a], fut, i)
-            return
+                return Command(velocity=self._pursuit_velocity(view.pose, fut, i))
+            return None
         ctx, p = self.ctx, self.params
-        st.next_track_decision = view.t + p.track_replan_s
-        pose = view.pose[a]
-        fut = self._predicted(a, target)
+        self.next_track_decision = view.t + p.track_replan_s
+        pose = view.pose
+        fut = self._predicted(target)
         cand, how = self._track_candidates(pose, fut)
         k, h = cand.shape[0], cand.shape[1]
         times = view.t + self.steps
         # J_exploit: the target and other known tracks/hypotheses nearby.
         tgt_xy = [np.repeat(fut[None], k, axis=0).reshape(k * h, 1, 2)]
         tgt_p, tgt_w, tgt_c = [target.P], [1.0], [self.clear_trace]
-        others = self._exploit_targets(a, belief, view.t, pose, exclude=target.label, times=times)
+        others = self._exploit_targets(belief, view.t, pose, exclude=target.label, times=times)
         if others is not None:
             oxy, op, ow, oc = others
             tgt_xy.append(np.tile(oxy, (k, 1, 1)))
@@ -351,36 +539,38 @@ class OursMethod(Method):
         j_explore = self._explore(
             a, belief, cells, np.tile(times[pick], k), np.arange(0, k * pick.size + 1, pick.size)
         )
-        spread = self._spread(a, cand, target.label)
+        spread = self._spread(cand, target.label)
         best = self._choose(p.w_track, j_explore, j_exploit, spread)
         kind, value = how[best]
-        st.pursue = None
+        self.pursue = None
+        self.plan_xy = cand[best][-1]
         if kind == "v":
-            st.velocity = value
-            cmds.velocities[a] = value
-        elif kind == "pursue":
-            st.velocity = None
-            st.pursue = (view.t, value)
-            cmds.velocities[a] = self._pursuit_velocity(pose, value, 0)
-        else:
-            st.velocity = None
-            cmds.paths[a] = value
-        self.hq_plan[a] = cand[best][-1]
+            self.velocity = value
+            return Command(velocity=value)
+        self.velocity = None
+        if kind == "pursue":
+            self.pursue = (view.t, value)
+            return Command(velocity=self._pursuit_velocity(pose, value, 0))
+        return Command(path=value)
 
     def _exploit_targets(
         self,
-        a: int,
         belief: BeliefView,
         t: float,
         pose: np.ndarray,
         exclude: int | None,
         times: np.ndarray,
-    ) -> tuple[np.ndarray, list, list, list] | None:
+    ) -> tuple[np.ndarray, list[np.ndarray], list[float], list[float]] | None:
         """Other tracks and hypotheses within reach, as constant-velocity predictions at
         ``times``: positions (len(times), T, 2), covariances, weights and clear thresholds."""
         ctx, p = self.ctx, self.params
-        reach = 2.0 * float(ctx.team.range_m[a]) + ctx.team.speed_mps * float(times[-1] - t)
-        xs, ps, ws, cs = [], [], [], []
+        reach = 2.0 * float(ctx.team.range_m[self.index]) + ctx.team.speed_mps * float(
+            times[-1] - t
+        )
+        xs: list[np.ndarray] = []
+        ps: list[np.ndarray] = []
+        ws: list[float] = []
+        cs: list[float] = []
         cleared = belief.cleared
         seen = set()
         for tr in belief.tracks() + belief.team_tracks():
@@ -399,7 +589,7 @@ class OursMethod(Method):
                 near = np.hypot(*(hyp.mean - pose).T) <= reach
                 for i in np.flatnonzero(near):
                     xs.append(np.repeat(hyp.mean[i][None], len(times), axis=0))
-                    s2 = ctx.scenario.targets.speed_mps**2
+                    s2 = ctx.target_speed_mps**2
                     ps.append(np.diag([var[i], var[i], s2, s2]))
                     ws.append(float(hyp.weight[i]))
                     cs.append(0.0)  # a report is never cleared
@@ -408,103 +598,58 @@ class OursMethod(Method):
         return np.stack(xs, axis=1), ps, ws, cs
 
     # ------------------------------------------------------------------ search mode
-    def _search(self, a: int, view: TeamView, belief: BeliefView, cmds: Commands) -> None:
-        st = self.agents[a]
+    def _search(self, view: AgentView) -> Command | None:
+        belief = view.belief
         p = self.params
-        if st.assigned_goal is not None:
-            cell, path, _ = st.assigned_goal
-            st.assigned_goal = None
-            if cell != st.goal or view.path_done[a]:
-                st.goal, st.goal_t = cell, view.t
-                cmds.paths[a] = path
-            st.next_search_decision = view.t + p.fallback_after_s
-            return
-        if view.t + 1e-9 < st.next_search_decision and not view.path_done[a]:
-            return
-        st.next_search_decision = view.t + self.ctx.replan_period_s
+        if self.assigned_goal is not None:
+            cell, path, _ = self.assigned_goal
+            self.assigned_goal = None
+            self.next_search_decision = view.t + p.fallback_after_s
+            if cell != self.goal or view.path_done:
+                self.goal, self.goal_t = cell, view.t
+                return Command(path=path)
+            return None
+        if view.t + 1e-9 < self.next_search_decision and not view.path_done:
+            return None
+        self.next_search_decision = view.t + self.ctx.replan_period_s
         if (
-            st.goal >= 0
-            and not view.path_done[a]
-            and self._goal_valid(belief, st.goal, view.pose[a], st, view.t)
+            self.goal >= 0
+            and not view.path_done
+            and self._goal_valid(belief, self.goal, view.pose, view.t)
         ):
-            return
-        goals, _, is_hyp = self._goals(belief, view.t, st.banned_until)
+            return None
+        goals, _, is_hyp = self._goals(belief, view.t, self.banned_until)
         if goals.size == 0:
-            return
-        util, paths, _ = self._search_utilities(a, view, belief, goals, True, is_hyp)
-        if util is None:
-            return
+            return None
+        util, paths, _ = self._search_utilities(view, goals, True, is_hyp)
+        if util is None or paths is None:
+            return None
         best = int(np.argmax(util))
-        st.goal, st.goal_t = int(goals[best]), view.t
-        cmds.paths[a] = paths(best)
-        self.hq_plan[a] = self.ctx.geometry.cell_xy[st.goal]
+        self.goal, self.goal_t = int(goals[best]), view.t
+        self.plan_xy = self.ctx.geometry.cell_xy[self.goal]
+        return Command(path=paths(best))
 
-    def _committed(self, belief: BeliefView, goal: int, pose: np.ndarray, age_s: float) -> bool:
-        """Whether to keep heading for ``goal``, chosen ``age_s`` ago: until it is reached, and
-        while it is still a frontier or was chosen less than ``commit_s`` ago (a frontier at the
-        edge of the sensor range stops being one as soon as the agent moves toward it; dropping
-        it then would make the agent turn at every step), but never beyond ``max_commit_s``."""
-        geo = self.ctx.geometry
-        p = self.params
-        if np.hypot(*(geo.cell_xy[goal] - pose)) < geo.resolution_m or age_s > p.max_commit_s:
-            return False
-        return age_s < p.commit_s or bool(self._is_frontier(belief, np.array([goal]))[0])
-
-    def _goal_valid(
-        self, belief: BeliefView, goal: int, pose: np.ndarray, st: _Agent, t: float
-    ) -> bool:
+    def _goal_valid(self, belief: BeliefView, goal: int, pose: np.ndarray, t: float) -> bool:
         """Agent side of :meth:`_committed`; a goal reached while still a frontier (its unknown
         side hidden from there) is banned for ``blacklist_s``."""
         geo = self.ctx.geometry
         near = np.hypot(*(geo.cell_xy[goal] - pose)) < geo.resolution_m
         if near and self._is_frontier(belief, np.array([goal]))[0]:
-            st.banned_until[goal] = t + self.params.blacklist_s
+            self.banned_until[goal] = t + self.params.blacklist_s
             return False
-        return self._committed(belief, goal, pose, t - st.goal_t)
-
-    def _is_frontier(self, belief: BeliefView, cells: np.ndarray) -> np.ndarray:
-        return is_frontier(belief, cells, self.ctx.geometry.neighbours, self.u)
-
-    def _goals(
-        self, belief: BeliefView, t: float, banned: dict[int, float] | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Goal cells: frontier-cluster goals of ``belief`` and, with TR, report hypotheses.
-
-        Returns the cells, a weight per goal (cluster size, or a hypothesis's trust weight) and
-        whether each goal is a hypothesis.
-        """
-        geo = self.ctx.geometry
-        mask = frontier_mask(belief.search(), geo.neighbours, self.u)
-        clusters = frontier_clusters(mask, geo, self.params.cluster_extent_m)
-        goals = [c.goal for c in clusters]
-        weight = [float(c.size) for c in clusters]
-        is_hyp = [False] * len(goals)
-        if self.params.third_party:
-            hyp = belief.hypotheses()
-            if len(hyp):
-                cells = geo.nearest_index(hyp.mean)
-                goals += cells.tolist()
-                weight += hyp.weight.tolist()
-                is_hyp += [True] * len(cells)
-        keep = [i for i, g in enumerate(goals) if not banned or banned.get(g, -np.inf) <= t]
-        if not keep:
-            return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=bool)
-        g = np.array(goals, dtype=np.int64)[keep]
-        w = np.array(weight)[keep]
-        hy = np.array(is_hyp)[keep]
-        _, first = np.unique(g, return_index=True)
-        first.sort()
-        return g[first], w[first], hy[first]
+        return self._committed(belief, goal, pose, t - self.goal_t)
 
     def _search_utilities(
         self,
-        a: int,
-        view: TeamView,
-        belief: BeliefView,
+        view: AgentView,
         goals: np.ndarray,
         normalise: bool,
         must_reach: np.ndarray | None = None,
-    ):
+    ) -> tuple[
+        np.ndarray | None,
+        Callable[[int], np.ndarray] | None,
+        tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    ]:
         """Utility of each goal for agent ``a``: information per second along its path.
 
         Returns (utility (G,), path(i) -> waypoints, raw (explore, exploit, travel)); goals the
@@ -513,7 +658,8 @@ class OursMethod(Method):
         """
         ctx, p = self.ctx, self.params
         geo = ctx.geometry
-        pose = view.pose[a]
+        a, belief = self.index, view.belief
+        pose = view.pose
         start = int(geo.nearest_index(pose))
         limit = p.lookahead_s * ctx.team.speed_mps * 1.25
         dist, pred = self.graph.distances(np.array([start]), limit, predecessors=True)
@@ -538,7 +684,7 @@ class OursMethod(Method):
         j_explore = self._explore(a, belief, cells, times, ptr)
         j_exploit = np.zeros(idx.size)
         if p.third_party or belief.team_tracks():
-            others = self._exploit_targets(a, belief, view.t, pose, exclude=None, times=times)
+            others = self._exploit_targets(belief, view.t, pose, exclude=None, times=times)
             if others is not None:
                 oxy, op, ow, oc = others
                 j_exploit = self._exploit(
@@ -556,8 +702,7 @@ class OursMethod(Method):
         e, x = j_explore * per_s, j_exploit * per_s
         util = np.full(goals.size, -np.inf)
         if normalise:
-            plans = self.agents[a].plans
-            spread = self._spread_goals(a, geo.cell_xy[goals[idx]], plans)
+            spread = self._spread_goals(geo.cell_xy[goals[idx]])
             util[idx] = self._objective(p.w_search, e, x, spread)
         else:
             util[idx] = p.w_search * e + (1 - p.w_search) * x
@@ -568,67 +713,19 @@ class OursMethod(Method):
         return util, path, (e, x, travel)
 
     # ------------------------------------------------------------------ utilities
-    def _explore(self, a: int, belief: BeliefView, cells, times, ptr) -> np.ndarray:
-        grid = belief._p.grid
-        row = belief.row
-        gains, self.epoch = explore_gains(
-            self.ctx.geometry.fp_ptr,
-            self.ctx.geometry.fp_cells,
-            self.cut[a],
-            np.asarray(cells, dtype=np.int64),
-            np.asarray(times, dtype=float),
-            np.asarray(ptr, dtype=np.int64),
-            grid.p_last[row],
-            grid.t_last[row],
-            grid.rate_per_s,
-            float(grid.freeze_t[row]),
-            float(self.ctx.team.miss_prob[a]),
-            float(self.ctx.team.false_positive_prob),
-            self.clamp[0],
-            self.clamp[1],
-            self.stamp,
-            self.epoch,
-        )
-        return gains
-
-    def _exploit(
-        self, a, samp_xy, samp_time, ptr, tgt_xy, tgt_p, tgt_w, t0, tgt_clear
-    ) -> np.ndarray:
-        m = self.ctx.map
-        return exploit_gains(
-            np.ascontiguousarray(samp_xy, dtype=float),
-            np.asarray(samp_time, dtype=float),
-            np.asarray(ptr, dtype=np.int64),
-            np.ascontiguousarray(tgt_xy, dtype=float),
-            np.ascontiguousarray(tgt_p, dtype=float),
-            np.asarray(tgt_w, dtype=float),
-            float(t0),
-            self.q,
-            float(self.ctx.team.range_m[a]),
-            float(self.ctx.team.miss_prob[a]),
-            float(self.ctx.team.noise_at_1m_m[a]),
-            self.loc_var,
-            self.grid,
-            m.origin_m[0],
-            m.origin_m[1],
-            m.resolution_m,
-            self.occlusion,
-            np.asarray(tgt_clear, dtype=float),
-        )
-
-    def _spread(self, a: int, cand: np.ndarray, label: int) -> np.ndarray:
+    def _spread(self, cand: np.ndarray, label: int) -> np.ndarray:
         """D(τ): smallest distance over the horizon to the other agents' planned positions
         (agents tracking the same target are left out: they are meant to close in on it)."""
-        st = self.agents[a]
-        mask = (np.arange(len(st.plans)) != a) & (st.plan_labels != label)
-        others = st.plans[mask]
+        mask = (np.arange(len(self.plans)) != self.index) & (self.plan_labels != label)
+        others = self.plans[mask]
         if len(others) == 0:
             return np.full(len(cand), np.inf)
         d = np.hypot(*(cand[:, :, None, :] - others[None, None]).transpose(3, 0, 1, 2))
         return d.min(axis=(1, 2))
 
-    def _spread_goals(self, a: int, goal_xy: np.ndarray, plans: np.ndarray) -> np.ndarray:
-        others = np.delete(plans, a, axis=0)
+    def _spread_goals(self, goal_xy: np.ndarray) -> np.ndarray:
+        """Distance from each goal to the nearest other agent's planned position."""
+        others = np.delete(self.plans, self.index, axis=0)
         if len(others) == 0:
             return np.full(len(goal_xy), np.inf)
         return np.hypot(*(goal_xy[:, None] - others[None]).transpose(2, 0, 1)).min(axis=1)
@@ -651,15 +748,69 @@ class OursMethod(Method):
                 return np.where(ok, value, -np.inf)
         return value
 
-    def _choose(self, w: float, j_explore, j_exploit, spread) -> int:
+    def _choose(
+        self, w: float, j_explore: np.ndarray, j_exploit: np.ndarray, spread: np.ndarray
+    ) -> int:
         return int(np.argmax(self._objective(w, j_explore, j_exploit, spread)))
 
-    # ------------------------------------------------------------------ HQ
-    def _hq(self, view: TeamView) -> None:
-        """Track auction, then search auction (Alg. 1 and 3), over the lossy channel."""
+    def _track_bid(self, view: AgentView, target: Track) -> float:
+        """This agent's bid for tracking ``target`` (HQ's estimate, used when the agent holds
+        no track of its own of it): the best expected entropy reduction of it over the horizon
+        among its track candidates."""
+        a = self.index
+        own = {tr.label: tr for tr in view.belief.tracks()}
+        tr = own.get(target.label, target)
+        pose = view.pose
+        fut = self._predicted(tr)
+        cand, _ = self._track_candidates(pose, fut)
+        k, h = cand.shape[0], cand.shape[1]
+        times = view.t + self.steps
+        gains = self._exploit(
+            a,
+            cand.reshape(-1, 2),
+            np.tile(times, k),
+            np.arange(0, k * h + 1, h),
+            np.repeat(fut[None], k, axis=0).reshape(k * h, 1, 2),
+            tr.P[None],
+            np.ones(1),
+            view.t,
+            np.array([self.clear_trace]),
+        )
+        return float(gains.max())
+
+
+class OursHQ(_OursPart, HQPolicy):
+    """HQ of ``ours``: auctions tracks and search goals among the agents it hears from."""
+
+    def reset(self, ctx: MissionContext) -> None:
+        self._setup(ctx)
+        n = ctx.team.n
+        # What HQ heard of each agent (status messages): pose, search goal.
+        self.pose = ctx.start.copy()
+        self.goal = np.full(n, -1, dtype=np.int64)
+        self.hq_plan = ctx.start.copy()  # where each agent is headed, as far as HQ knows
+        self.hq_plan_label = np.full(n, NO_TARGET, dtype=np.int64)  # ... and what it tracks
+        self.hq_track_assign: dict[int, int] = {}
+        self.hq_search_assign: dict[int, int] = {}
+        self.hq_search_t: dict[int, float] = {}  # when each agent's search goal was given
+
+    def tick(self, view: HQView, inbox: Sequence[Message], ask: Ask) -> list[Message]:
+        """Track auction, then search auction (Alg. 1 and 3); bids are asked of the agents,
+        assignments and the plan table sent to them (all over the radio)."""
+        for msg in inbox:
+            if isinstance(msg, Status):
+                self.pose[msg.sender] = msg.pose
+                self.goal[msg.sender] = msg.goal
+                self.hq_plan[msg.sender] = msg.plan_xy
+        out: list[Message] = []
+        self._auctions(view, ask, out)
+        for a in range(view.n_agents):
+            out.append(PlanTable(HQ, a, self.hq_plan.copy(), self.hq_plan_label.copy()))
+        return out
+
+    def _auctions(self, view: HQView, ask: Ask, out: list[Message]) -> None:
         ctx, p = self.ctx, self.params
-        chan = ctx.channel
-        hq = view.hq()
+        hq = view.belief
         cleared = hq.cleared
         # ---- track auction
         tracks = [tr for tr in hq.tracks() if tr.label not in cleared]
@@ -671,10 +822,11 @@ class OursMethod(Method):
 
         def track_bid(a: int, k: int) -> float | None:
             if (a, k) not in cache:
-                if not (chan.deliver_one() and chan.deliver_one()):
-                    cache[(a, k)] = None
-                else:
-                    cache[(a, k)] = self._track_bid(a, view, by_label[k])
+                tr = by_label[k]
+                reply = ask(TrackBidRequest(HQ, a, k, tr.x, tr.P))
+                cache[(a, k)] = (
+                    float(reply.values[0]) if isinstance(reply, Bid) and reply.values.size else None
+                )
             return cache[(a, k)]
 
         current = {a: k for a, k in self.hq_track_assign.items() if k in by_label}
@@ -692,8 +844,7 @@ class OursMethod(Method):
         for a, k in assign.items():
             self.hq_plan[a] = by_label[k].position
             self.hq_plan_label[a] = k
-            if chan.deliver_one():
-                self.agents[a].assigned_target = (k, view.t)
+            out.append(TrackAssignment(HQ, a, k, by_label[k].position.copy()))
         # ---- search auction among the others (HQ knows who reported tracking)
         busy = set(assign)
         for k, who in seen_by.items():
@@ -706,7 +857,7 @@ class OursMethod(Method):
         for a in searching:
             g = self.hq_search_assign.get(a, -1)
             if g >= 0 and self._committed(
-                hq, g, view.pose[a], view.t - self.hq_search_t.get(a, -np.inf)
+                hq, g, self.pose[a], view.t - self.hq_search_t.get(a, -np.inf)
             ):
                 keep[a] = g
         free = [a for a in searching if a not in keep]
@@ -724,24 +875,20 @@ class OursMethod(Method):
         team_util = self._team_utility(hq, goals, weight, is_hyp, view.t)
         order = np.argsort(-team_util, kind="stable")[: p.max_goals]
         goals, is_hyp = goals[order], is_hyp[order]
-        utils: dict[int, tuple] = {}
+        utils: dict[int, np.ndarray | None] = {}
 
         def search_bid(a: int, g: int) -> float | None:
             if a not in utils:
-                if not (chan.deliver_one() and chan.deliver_one()):
-                    utils[a] = (None, None)
-                else:
-                    util, path, _ = self._search_utilities(
-                        a, view, view.belief(a), goals, False, is_hyp
-                    )
-                    utils[a] = (util, path)
-            util, _ = utils[a]
+                reply = ask(SearchBidRequest(HQ, a, goals.copy(), is_hyp.copy()))
+                ok = isinstance(reply, Bid) and reply.values.size == goals.size
+                utils[a] = reply.values if ok and isinstance(reply, Bid) else None
+            util = utils[a]
             if util is None:
                 return None
             i = int(np.flatnonzero(goals == g)[0])
             return float(util[i]) if np.isfinite(util[i]) else None
 
-        current_goal = {a: self.agents[a].goal for a in free if self.agents[a].goal >= 0}
+        current_goal = {a: int(self.goal[a]) for a in free if self.goal[a] >= 0}
         won = assign_frontiers(
             goals.tolist(),
             ctx.geometry.cell_xy[goals],
@@ -755,10 +902,7 @@ class OursMethod(Method):
         for a, g in won.items():
             self.hq_search_t[a] = view.t
             self.hq_plan[a] = ctx.geometry.cell_xy[g]
-            if chan.deliver_one():
-                _, path = utils[a]
-                i = int(np.flatnonzero(goals == g)[0])
-                self.agents[a].assigned_goal = (g, path(i), view.t)
+            out.append(GoalAssignment(HQ, a, int(g)))
 
     def _team_utility(
         self, hq: BeliefView, goals: np.ndarray, weight: np.ndarray, is_hyp: np.ndarray, t: float
@@ -772,29 +916,29 @@ class OursMethod(Method):
         top = float(gain.max()) if gain.size else 1.0
         return gain + np.where(is_hyp, weight * top, 0.0)
 
-    def _track_bid(self, a: int, view: TeamView, target: Track) -> float | None:
-        """Agent ``a``'s bid for tracking ``target``: the best expected entropy reduction of it
-        over the horizon among its track candidates."""
-        belief = view.belief(a)
-        own = {tr.label: tr for tr in belief.tracks()}
-        tr = own.get(target.label, target)
-        pose = view.pose[a]
-        fut = self._predicted(a, tr)
-        cand, _ = self._track_candidates(pose, fut)
-        k, h = cand.shape[0], cand.shape[1]
-        times = view.t + self.steps
-        gains = self._exploit(
-            a,
-            cand.reshape(-1, 2),
-            np.tile(times, k),
-            np.arange(0, k * h + 1, h),
-            np.repeat(fut[None], k, axis=0).reshape(k * h, 1, 2),
-            tr.P[None],
-            np.ones(1),
-            view.t,
-            np.array([self.clear_trace]),
-        )
-        return float(gains.max())
+
+@register
+class OursMethod(Method[OursParams]):
+    """The proposed method: information-driven search and track with HQ auctions."""
+
+    name = "ours"
+    Params = OursParams
+
+    def __init__(self, params: OursParams | None = None) -> None:
+        super().__init__(params)
+        self._cache: tuple[tuple[int, bytes], _Shared] | None = None
+
+    def _shared(self, ctx: MissionContext) -> _Shared:
+        key = (id(ctx), ctx.team.range_m.tobytes())
+        if self._cache is None or self._cache[0] != key:
+            self._cache = (key, _Shared(ctx, self.params))
+        return self._cache[1]
+
+    def agent(self) -> AgentPolicy:
+        return OursAgent(self.params, self._shared)
+
+    def hq(self) -> HQPolicy | None:
+        return OursHQ(self.params, self._shared)
 
 
 @register

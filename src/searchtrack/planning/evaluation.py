@@ -35,8 +35,13 @@ from searchtrack.world.visibility import BeliefGeometry
 class TrackLike(Protocol):
     """A track as methods see it (e.g. :class:`~searchtrack.methods.base.Track`)."""
 
-    label: int
-    x: np.ndarray  # (x, y, vx, vy)
+    @property
+    def label(self) -> int: ...
+
+    @property
+    def x(self) -> np.ndarray:
+        """State (x, y, vx, vy)."""
+        ...
 
     @property
     def position(self) -> np.ndarray: ...
