@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from searchtrack.comms.channel import Channel
 from searchtrack.sensing.reporters import Reporters
 from searchtrack.sensing.sensor import Sensor, TeamParams, measurement_std
 from searchtrack.world.grid import OccupancyMap
@@ -119,15 +118,6 @@ def test_view_respects_each_agents_range():
     n5, n8 = (agents == 0).sum(), (agents == 1).sum()
     assert n5 == pytest.approx(np.pi * 25, rel=0.15)
     assert n8 == pytest.approx(np.pi * 64, rel=0.15)
-
-
-def test_channel_loss_rate():
-    ch = Channel(0.3, np.random.default_rng(5))
-    ok = ch.deliver(20000)
-    assert ok.mean() == pytest.approx(0.7, abs=0.015)
-    assert ch.sent == 20000 and ch.lost == int((~ok).sum())
-    assert Channel(0.0, np.random.default_rng(0)).deliver(10).all()
-    assert not Channel(1.0, np.random.default_rng(0)).deliver(10).any()
 
 
 def test_reporters_rate_noise_loss_and_unreliability():
