@@ -480,13 +480,16 @@ class Mission:
         ):
             by_agent[a].append(Detection(a, k, z.copy(), v))
         done = self.kin.path_done()
+        pose = [readings.pose[a].copy() for a in range(n)]  # no view of the others' poses
+        for row in pose:
+            row.flags.writeable = False
         p = self.perception
         self._views = [
             AgentView(
                 t=t,
                 step=step,
                 index=a,
-                pose=readings.pose[a].copy(),
+                pose=pose[a],
                 path_done=bool(done[a]),
                 detections=tuple(by_agent[a]),
                 belief=BeliefView(p, a, t),
