@@ -35,6 +35,7 @@ _FLAG_FIELDS = {
     "--reporters": "reporters.count",
     "--p-ef": "reporters.loss_prob",
     "--p-cf": "comm.loss_prob",
+    "--radio": "comm.model",
     "--false-positive": "sensor.false_positive_prob",
 }
 """Scenario field set by each `run` option (error messages name both)."""
@@ -135,6 +136,29 @@ def run(
         float | None,
         typer.Option("--p-ef", help="Third-party report loss probability (default 0)."),
     ] = None,
+    radio: Annotated[
+        str | None,
+        typer.Option(
+            "--radio",
+            help="Channel model: 'iid' (each message lost with --p-cf; default) or 'range' "
+            "(full rate within comm.close_m in line of sight, comm.far_rate_hz up to "
+            "comm.far_m, nothing beyond; --p-cf on top).",
+        ),
+    ] = None,
+    breakdown: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--breakdown",
+            help="AGENT@SECONDS: that agent stops and falls silent at that time (repeatable).",
+        ),
+    ] = None,
+    publisher_loss: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--publisher-loss",
+            help="AGENT=PROB: each message that agent sends fails with PROB (repeatable).",
+        ),
+    ] = None,
     false_positive: Annotated[
         float | None, typer.Option(help="Per-step false-positive probability beta (default 0).")
     ] = None,
@@ -192,7 +216,18 @@ def run(
     if p_ef is not None:
         changes.setdefault("reporters", {})["loss_prob"] = p_ef
     if p_cf is not None:
-        changes["comm"] = {"loss_prob": p_cf}
+        changes.setdefault("comm", {})["loss_prob"] = p_cf
+    if radio is not None:
+        changes.setdefault("comm", {})["model"] = radio
+    if breakdown:
+        changes.setdefault("faults", {})["breakdown"] = [
+            {"agent": a, "at_s": v} for a, v in _agent_pairs(breakdown, "@", "--breakdown")
+        ]
+    if publisher_loss:
+        changes.setdefault("faults", {})["publisher_loss"] = [
+            {"agent": a, "prob": v}
+            for a, v in _agent_pairs(publisher_loss, "=", "--publisher-loss")
+        ]
     if false_positive is not None:
         changes["sensor"] = {"false_positive_prob": false_positive}
     if no_occlusion:
@@ -228,6 +263,18 @@ def run(
         typer.echo(f"picture written to {render}", err=as_json)
 
 
+def _agent_pairs(items: list[str], sep: str, flag: str) -> list[tuple[int, float]]:
+    """``AGENT<sep>NUMBER`` items as (agent, number); a malformed one is a ConfigError."""
+    out = []
+    for item in items:
+        agent, _, value = item.partition(sep)
+        try:
+            out.append((int(agent), float(value)))
+        except ValueError:
+            raise ConfigError(f"{flag} {item!r}: expected AGENT{sep}NUMBER") from None
+    return out
+
+
 def _print_metrics(metrics: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -253,7 +300,17 @@ def _print_metrics(metrics: dict[str, Any]) -> None:
         ("mission time", fmt(m["mission_time_s"], " s")),
         ("completed", fmt(m["completed"])),
         ("tracked ratio", f"{100 * m['tracked_ratio']:.0f} %"),
+        ("mean clear time per target", fmt(m["mean_clear_time_s"], " s")),
         ("mean tracking time", fmt(m["mean_tracking_time_s"], " s")),
+        (
+            "messages per agent",
+            f"{m['comm_sent_per_agent_s']:.2f}/s sent, "
+            f"{m['comm_delivered_per_agent_s']:.2f}/s delivered",
+        ),
+        (
+            "bytes per agent",
+            f"{m['comm_bytes_per_agent_s']:.0f} B/s (HQ: {m['comm_hq_bytes_per_s']:.0f} B/s)",
+        ),
         ("mean distance per agent", fmt(m["mean_distance_m"], " m")),
         ("simulated time", fmt(m["sim_time_s"], " s")),
         ("wall time", fmt(m["wall_time_s"], " s")),

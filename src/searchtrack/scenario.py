@@ -26,6 +26,7 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import (
     BaseModel,
     BeforeValidator,
@@ -257,12 +258,37 @@ def _as_list(value: Any) -> Any:
 
 
 class FaultSpec(_Spec):
-    """Robot faults (SPEC 13): breakdowns and failing radios, per agent."""
+    """Robot faults (SPEC 13): breakdowns and failing radios, per agent.
+
+    ``breakdown`` and ``publisher_loss`` name agents one by one; the scalar keys are shortcuts
+    for sweeps (one number per factor level): agents 0..``broken_agents``−1 break down at
+    ``broken_at_s``, agents 0..``lossy_agents``−1 lose each outgoing message with
+    ``lossy_prob``.
+    """
 
     breakdown: Annotated[list[Breakdown], BeforeValidator(_as_list)] = Field(default_factory=list)
     publisher_loss: Annotated[list[PublisherLoss], BeforeValidator(_as_list)] = Field(
         default_factory=list
     )
+    broken_agents: Annotated[Count, Field(ge=0)] = 0
+    broken_at_s: NonNegative = 60.0  # [s]
+    lossy_agents: Annotated[Count, Field(ge=0)] = 0
+    lossy_prob: Probability = 0.5
+
+    def breakdowns(self) -> list[tuple[float, int]]:
+        """(time [s], agent) of every breakdown, explicit and shortcut."""
+        out = {f.agent: f.at_s for f in self.breakdown}
+        for a in range(self.broken_agents):
+            out[a] = min(out.get(a, np.inf), self.broken_at_s)
+        return sorted((t, a) for a, t in out.items())
+
+    def publisher_losses(self, n_agents: int) -> np.ndarray:
+        """(n,) probability that each agent's outgoing messages fail."""
+        loss = np.zeros(n_agents)
+        loss[: min(self.lossy_agents, n_agents)] = self.lossy_prob
+        for f in self.publisher_loss:
+            loss[f.agent] = f.prob
+        return loss
 
 
 class BeliefSpec(_Spec):
@@ -346,6 +372,13 @@ class Scenario(_Spec):
         if self.agents.speed_mps * self.dt_s > 2.0:
             raise ValueError("agents.speed_mps * dt_s must be at most 2 m per step")
         n = self.agents.count
+        if self.faults.broken_agents >= n:
+            raise ValueError(
+                f"faults.broken_agents ({self.faults.broken_agents}) must leave at least one of "
+                f"the {n} agents working"
+            )
+        if self.faults.lossy_agents > n:
+            raise ValueError(f"faults.lossy_agents ({self.faults.lossy_agents}) exceeds {n} agents")
         for kind, faults in (
             ("breakdown", self.faults.breakdown),
             ("publisher_loss", self.faults.publisher_loss),

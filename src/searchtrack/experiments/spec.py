@@ -189,7 +189,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "robustness": {
         "name": "robustness",
-        "description": "Paper §5.4: ours under message loss, report loss and false positives.",
+        "description": "Paper §5.4: ours under message loss, report loss and false positives; "
+        "beyond the paper: a range-limited radio, one agent breaking down at 60 s, and agents "
+        "whose outgoing messages fail half the time.",
         "envs": ["open"],
         "agents": [2, 4, 8],
         "targets": [10],
@@ -204,6 +206,9 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "key": "sensor.false_positive_prob",
                 "values": [0.01, 0.02, 0.03, 0.04, 0.05],
             },
+            {"label": "radio", "key": "comm.model", "values": ["range"]},
+            {"label": "breakdown", "key": "faults.broken_agents", "values": [1]},
+            {"label": "lossy", "key": "faults.lossy_agents", "values": [1, 2]},
         ],
     },
     "aquatic": {

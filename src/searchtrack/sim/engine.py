@@ -220,9 +220,7 @@ class Mission:
             if sc.comm.hq_xy is not None
             else self.planner.node_xy[self.planner.node_at(agent_xy.mean(axis=0))]
         )
-        loss = np.zeros(n)
-        for f in sc.faults.publisher_loss:
-            loss[f.agent] = f.prob
+        loss = sc.faults.publisher_losses(n)
         self.radio = Radio(
             make_channel(sc.comm.model, sc.comm, self.map, stream(seed, "comm")),
             n,
@@ -231,7 +229,7 @@ class Mission:
             stream(seed, "faults"),
         )
         self.radio.agent_xy = self.kin.xy
-        self.breakdown = sorted((f.at_s, f.agent) for f in sc.faults.breakdown)
+        self.breakdown = sc.faults.breakdowns()
         self.broken = np.zeros(n, dtype=bool)
         free_pts = self.planner.node_xy[self.planner.main_nodes]
         self.reporters = Reporters(
