@@ -12,7 +12,6 @@ import pytest
 from searchtrack import Scenario
 from searchtrack.errors import ConfigError
 from searchtrack.methods import make_method, method_names
-from searchtrack.methods.central_kf import CentralKFMethod
 from searchtrack.methods.independent import IndependentMethod
 from searchtrack.methods.random_frontier import RandomFrontierMethod
 from searchtrack.planning.evaluation import BeliefArrays, ExploreEvaluator
@@ -22,11 +21,6 @@ from searchtrack.world.visibility import segments_clear
 from tests.helpers import without_wall
 
 NAMES = ["random", "independent", "central-kf"]
-CLASSES = {
-    "random": RandomFrontierMethod,
-    "independent": IndependentMethod,
-    "central-kf": CentralKFMethod,
-}
 #: A seed on which every baseline completes the small open mission.
 OPEN_SEED = 2
 
@@ -56,21 +50,61 @@ def wrap_act(method, check):
     method.act = wrapped
 
 
+def spied(method_cls, check):
+    """A ``method_cls`` whose agents call ``check(agent, view, inbox, cmd)`` after each of
+    their decisions (``agent``: the agent's policy, its state as the decision left it)."""
+    agent_cls = type(method_cls().agent())
+
+    class SpyAgent(agent_cls):
+        def decide(self, view, inbox):
+            cmd = super().decide(view, inbox)
+            check(self, view, inbox, cmd)
+            return cmd
+
+    class SpyMethod(method_cls):
+        def agent(self):
+            return SpyAgent(self.params)
+
+    return SpyMethod()
+
+
+def goal_log(mission):
+    """The random agents' goals so far, as (time, agent, cell), in decision order."""
+    return sorted((t, a, g) for a, pol in enumerate(mission.agents) for t, g in pol.goal_log)
+
+
 # ---------------------------------------------------------------------------- registry
 
 
-def test_registered_with_the_documented_class_attributes():
-    for name in NAMES:
-        assert name in method_names()
-        m = make_method(name)
-        assert type(m) is CLASSES[name] and m.name == name
-    assert IndependentMethod.sharing is False
-    assert RandomFrontierMethod.sharing is True and CentralKFMethod.sharing is True
-    assert CentralKFMethod.time_varying is False
-    assert RandomFrontierMethod.time_varying is None and IndependentMethod.time_varying is None
+def method_class(name):
+    """The class documented as ``name`` (central-kf imported on use: it is converted apart)."""
+    if name == "central-kf":
+        from searchtrack.methods.central_kf import CentralKFMethod
+
+        return CentralKFMethod
+    return {"random": RandomFrontierMethod, "independent": IndependentMethod}[name]
+
+
+#: name -> (sharing, time_varying)
+ATTRIBUTES = {"random": (True, None), "independent": (False, None), "central-kf": (True, False)}
+#: The baselines that have no HQ part.
+AGENTS_ONLY = {"random", "independent"}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_registered_with_the_documented_class_attributes(name):
+    cls = method_class(name)
+    assert name in method_names()
+    m = make_method(name)
+    assert type(m) is cls and m.name == name
+    sharing, time_varying = ATTRIBUTES[name]
+    assert cls.sharing is sharing and cls.time_varying is time_varying
+    if name in AGENTS_ONLY:
+        assert m.hq() is None
     with pytest.raises(ConfigError, match="nope"):
-        make_method("central-kf", {"nope": 1})
-    assert make_method("independent", {"lead_s": 0.5}).params.lead_s == 0.5
+        make_method(name, {"nope": 1})
+    if name == "independent":
+        assert make_method("independent", {"lead_s": 0.5}).params.lead_s == 0.5
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -84,54 +118,60 @@ def test_completes_a_small_open_mission(name):
 
 
 def test_random_goals_are_random_frontier_cells_of_the_own_belief():
-    mission = Mission(scenario(agents=3, cap_s=80.0, name="random"))
-    meth = mission.method
-    seen = [0]
+    seen: dict[int, int] = {}
     nearest = []
+    checked = [0]
 
-    def check(view, cmds):
-        for t, a, goal in meth.goal_log[seen[0] :]:
+    def check(agent, view, inbox, cmd):
+        a = view.index
+        for t, goal in agent.goal_log[seen.get(a, 0) :]:
             assert t == view.t
-            p = view.belief(a).search()
-            assert frontier_mask(p, mission.geometry.neighbours, meth.u)[goal]
-            assert a in cmds.paths
-            assert np.allclose(cmds.paths[a][-1], mission.geometry.cell_xy[goal])
+            p = view.belief.search()
+            assert frontier_mask(p, mission.geometry.neighbours, agent.u)[goal]
+            assert cmd is not None and cmd.path is not None
+            assert np.allclose(cmd.path[-1], mission.geometry.cell_xy[goal])
             # Was it the nearest frontier cell? (a random walk should rarely pick it)
-            front = np.flatnonzero(frontier_mask(p, mission.geometry.neighbours, meth.u))
-            d = np.hypot(*(mission.geometry.cell_xy[front] - view.pose[a]).T)
+            front = np.flatnonzero(frontier_mask(p, mission.geometry.neighbours, agent.u))
+            d = np.hypot(*(mission.geometry.cell_xy[front] - view.pose).T)
             nearest.append(goal == front[np.argmin(d)])
-        seen[0] = len(meth.goal_log)
+            checked[0] += 1
+        seen[a] = len(agent.goal_log)
 
-    mission.method.reset = _after(mission.method.reset, lambda: wrap_act(meth, check))
-    mission.run(record=False)
-    assert len(meth.goal_log) >= 6
+    mission = Mission(
+        scenario(agents=3, cap_s=80.0, name="random"), spied(RandomFrontierMethod, check)
+    )
+    while not mission.done:
+        mission.step()
+    goals = goal_log(mission)
+    assert len(goals) >= 6 and checked[0] == len(goals)
+    assert len({a for _, a, _ in goals}) == 3  # every agent drew goals
     assert np.mean(nearest) < 0.5
     # Draws depend on the method's stream: another method seed gives other goals.
     other = Mission(
         scenario(agents=3, cap_s=80.0, name="random", seed=OPEN_SEED + 1, positions_seed=OPEN_SEED)
     )
     other.run(record=False)
-    assert [g for *_, g in other.method.goal_log[:6]] != [g for *_, g in meth.goal_log[:6]]
+    assert [g for *_, g in goal_log(other)[:6]] != [g for *_, g in goals[:6]]
 
 
 def test_random_tracker_heads_for_the_last_measured_position_not_a_prediction():
-    mission = Mission(scenario(name="random"))
-    meth = mission.method
     checked = [0]
 
-    def check(view, cmds):
-        for a, v in cmds.velocities.items():
-            label = meth.target[a]
-            if label is None or not np.any(v):
-                continue
-            t_meas, spot = meth.last_known[a][label]
-            slot = view.perception.tracks.slot_of[label]
-            assert view.perception.tracks.t_update[a, slot] == t_meas
-            d = spot - view.pose[a]
-            assert np.allclose(v / np.hypot(*v), d / np.hypot(*d), atol=1e-9)
-            checked[0] += 1
+    def check(agent, view, inbox, cmd):
+        if cmd is None or cmd.velocity is None:
+            return
+        v, label = cmd.velocity, agent.target
+        if label is None or not np.any(v):
+            return
+        t_meas, spot = agent.last_known[label]
+        # The engine's own record of the agent's track: last measured at t_meas.
+        tracks = mission.perception.tracks
+        assert tracks.t_update[view.index, tracks.slot_of[label]] == t_meas
+        d = spot - view.pose
+        assert np.allclose(v / np.hypot(*v), d / np.hypot(*d), atol=1e-9)
+        checked[0] += 1
 
-    mission.method.reset = _after(mission.method.reset, lambda: wrap_act(meth, check))
+    mission = Mission(scenario(name="random"), spied(RandomFrontierMethod, check))
     r = mission.run(record=False)
     assert r.metrics["completed"]
     assert checked[0] > 10
@@ -150,19 +190,21 @@ def _after(fn, then):
 
 
 def test_independent_agents_exchange_nothing():
-    mission = Mission(scenario(cap_s=60.0, name="independent", targets=3))
     synced = []
 
-    def check(view, cmds):
-        synced.append(bool(view.synced.any()))
-        for a in range(view.n_agents):
-            assert len(view.belief(a).hypotheses()) == 0  # reports never reach an agent
-            assert view.belief(a).team_tracks() == []
+    def check(agent, view, inbox, cmd):
+        synced.append(view.synced)
+        assert list(inbox) == []  # no messages reach an agent
+        assert len(view.belief.hypotheses()) == 0  # reports never reach an agent
+        assert view.belief.team_tracks() == []
 
-    mission.method.reset = _after(mission.method.reset, lambda: wrap_act(mission.method, check))
+    mission = Mission(
+        scenario(cap_s=60.0, name="independent", targets=3), spied(IndependentMethod, check)
+    )
     mission.run(record=False)
     p = mission.perception
-    assert mission.channel.sent == 0
+    assert mission.radio.total_sent == 0
+    assert len(synced) == 2 * mission.step_index
     assert not any(synced)
     hq = p.hq
     assert np.all(p.grid.p_last[hq] == 0.5) and np.all(p.grid.t_last[hq] == 0.0)
@@ -177,21 +219,20 @@ def test_independent_agents_exchange_nothing():
 
 
 def test_independent_tracker_follows_the_constant_velocity_prediction():
-    mission = Mission(scenario(name="independent"))
-    meth = mission.method
-    lead = meth.params.lead_s
     checked = [0]
 
-    def check(view, cmds):
-        for a, v in cmds.velocities.items():
-            if meth.target[a] is None or not np.any(v):
-                continue
-            tr = {t.label: t for t in view.belief(a).tracks()}[meth.target[a]]
-            d = tr.position + tr.x[2:] * lead - view.pose[a]
-            assert np.allclose(v / np.hypot(*v), d / np.hypot(*d), atol=1e-9)
-            checked[0] += 1
+    def check(agent, view, inbox, cmd):
+        if cmd is None or cmd.velocity is None:
+            return
+        v = cmd.velocity
+        if agent.target is None or not np.any(v):
+            return
+        tr = {t.label: t for t in view.belief.tracks()}[agent.target]
+        d = tr.position + tr.x[2:] * agent.params.lead_s - view.pose
+        assert np.allclose(v / np.hypot(*v), d / np.hypot(*d), atol=1e-9)
+        checked[0] += 1
 
-    mission.method.reset = _after(mission.method.reset, lambda: wrap_act(meth, check))
+    mission = Mission(scenario(name="independent"), spied(IndependentMethod, check))
     assert mission.run(record=False).metrics["completed"]
     assert checked[0] > 10
 
@@ -199,23 +240,59 @@ def test_independent_tracker_follows_the_constant_velocity_prediction():
 # ---------------------------------------------------------------------------- central-kf
 
 
-def test_central_kf_belief_never_relaxes():
-    snap = {}
+def central_kf_spy():
+    """A ``central-kf`` whose HQ keeps (time, inbox, messages sent) of every tick and whose
+    agents keep (time, goal cells received, goal after deciding, tracking) of every decision."""
+    from searchtrack.methods.central_kf import (
+        CentralKFAgent,
+        CentralKFHQ,
+        CentralKFMethod,
+        GoalAssignment,
+    )
 
+    class SpyHQ(CentralKFHQ):
+        def reset(self, ctx):
+            super().reset(ctx)
+            self.ticks = []
+
+        def tick(self, view, inbox, ask):
+            out = super().tick(view, inbox, ask)
+            self.ticks.append((view.t, list(inbox), out))
+            return out
+
+    class SpyAgent(CentralKFAgent):
+        def reset(self, ctx, index):
+            super().reset(ctx, index)
+            self.log = []
+
+        def decide(self, view, inbox):
+            cmd = super().decide(view, inbox)
+            got = [m.cell for m in inbox if isinstance(m, GoalAssignment)]
+            self.log.append((view.t, got, self.goal, self.target is not None))
+            return cmd
+
+    class SpyMethod(CentralKFMethod):
+        def agent(self):
+            return SpyAgent(self.params)
+
+        def hq(self):
+            return SpyHQ(self.params)
+
+    return SpyMethod()
+
+
+def test_central_kf_belief_never_relaxes():
     def run(name):
         mission = Mission(scenario(name=name, cap_s=120.0, targets=3))
-
-        def check(view, cmds):
-            if view.step == 100:  # t = 20 s
-                g = view.perception.grid
-                snap[name] = (g.values(g.n_rows - 1, view.t), g.t_last[g.n_rows - 1].copy())
-
-        mission.method.reset = _after(mission.method.reset, lambda: wrap_act(mission.method, check))
-        r = mission.run(record=False)
-        g = mission.perception.grid
-        p_then, t_then = snap[name]
-        same = (g.t_last[g.n_rows - 1] == t_then) & (t_then > 0)  # seen by then, not since
-        p_now = g.values(g.n_rows - 1, r.metrics["sim_time_s"])
+        g = mission.perception.grid  # engine side, read while stepping
+        hq = g.n_rows - 1
+        while not mission.done:
+            if mission.step_index == 100:  # t = 20 s
+                snap = (g.values(hq, mission.t), g.t_last[hq].copy())
+            mission.step()
+        p_then, t_then = snap
+        same = (g.t_last[hq] == t_then) & (t_then > 0)  # seen by then, not since
+        p_now = g.values(hq, mission.t)
         return g, same, p_then, p_now
 
     g, same, p_then, p_now = run("central-kf")
@@ -248,31 +325,31 @@ def test_central_kf_search_ignores_third_party_reports():
     assert len(m1.reports) > 20 and len(m0.reports) == 0
     assert np.isfinite(r0.first_detection_s).any()  # tracking happened too
     assert np.array_equal(r0.agent_xy, r1.agent_xy)
-    assert m0.method.assign_log == m1.method.assign_log
-    assert sum(len(w) for _, w in m0.method.assign_log) > 50
+    assert m0.hq.assign_log == m1.hq.assign_log
+    assert sum(len(w) for _, w in m0.hq.assign_log) > 50
 
 
 def test_central_kf_first_assignment_maximises_explore_minus_travel():
     mission = Mission(scenario(name="central-kf", agents=3, cap_s=3.0, seed=4))
-    meth = mission.method
+    hq = mission.hq
     calls = []
-    greedy = meth._greedy
+    greedy = hq._greedy
 
     def spy(agents, belief, goals, t):
         before = BeliefArrays(
             belief.p_last.copy(), belief.t_last.copy(), belief.rate_per_s, belief.freeze_t
         )
-        state = (meth.hq_pose.copy(), meth.hq_goal.copy())
+        state = (hq.hq_pose.copy(), hq.hq_goal.copy())
         out = greedy(agents, belief, goals, t)
         calls.append((list(agents), before, goals.copy(), t, state, out))
         return out
 
-    mission.method.reset = _after(mission.method.reset, lambda: setattr(meth, "_greedy", spy))
+    hq._greedy = spy
     mission.run(record=False)
     agents, belief, goals, t, (pose, current), out = calls[0]
     assert len(out) == len(agents) == 3 and len(set(out.values())) == 3  # distinct goals
-    ev = ExploreEvaluator(mission.geometry, meth.graph, mission.team, mission.scenario.belief.clamp)
-    p = meth.params
+    ev = ExploreEvaluator(mission.geometry, hq.graph, mission.team, mission.scenario.belief.clamp)
+    p = hq.params
     best = (-np.inf, -1, -1)
     for a in agents:
         gp = ev.paths(a, belief, pose[a], goals, t)
@@ -282,6 +359,58 @@ def test_central_kf_first_assignment_maximises_explore_minus_travel():
                 u += p.hysteresis * abs(u)
             best = max(best, (float(u), a, int(gp.goals[i])))
     assert out[best[1]] == best[2]
+
+
+def test_central_kf_status_and_assignments_travel_as_messages():
+    """Without losses: at every HQ tick HQ reads one status from each agent (its pose, its goal
+    before deciding, whether it tracks) and each assignment reaches its agent, which takes it."""
+    mission = Mission(scenario(name="central-kf", agents=3, cap_s=60.0, seed=4), central_kf_spy())
+    hq, agents = mission.hq, mission.agents
+    taken = 0
+    while not mission.done:
+        views = mission.views
+        goals = [pol.goal for pol in agents]
+        due = views[0].hq_due
+        mission.step()
+        if not due:
+            assert all(pol.log[-1][1] == [] for pol in agents)
+            continue
+        t, inbox, out = hq.ticks[-1]
+        assert sorted(m.sender for m in inbox) == [0, 1, 2]
+        for m in inbox:
+            a = m.sender
+            np.testing.assert_array_equal(m.pose, views[a].pose)
+            assert m.goal == goals[a]
+            assert m.tracking == agents[a].log[-1][3]  # what it did with that view
+            assert not m.tracking or a not in {g.receiver for g in out}
+        sent = {m.receiver: m.cell for m in out}
+        if out:
+            assert hq.assign_log[-1] == (t, sent)
+        for a, pol in enumerate(agents):
+            _, got, goal, tracking = pol.log[-1]
+            assert got == ([sent[a]] if a in sent else [])
+            if got and not tracking:
+                assert goal == got[0]
+                taken += 1
+    assert len(hq.ticks) > 10 and taken > 20
+
+
+def test_central_kf_runs_blind_when_every_message_is_lost():
+    sc = scenario(name="central-kf", agents=3, cap_s=60.0, seed=4, comm={"loss_prob": 1.0})
+    mission = Mission(sc, central_kf_spy())
+    r = mission.run(record=False)
+    steps = r.metrics["steps"]
+    assert mission.done and steps > 150  # it ran (here: until its own tracks cleared all)
+    hq = mission.hq
+    assert len(hq.ticks) > 10
+    assert all(inbox == [] for _, inbox, _ in hq.ticks)  # no status reached HQ
+    np.testing.assert_array_equal(hq.hq_pose, mission.ctx.start)  # HQ knows only the launch
+    assert not hq.hq_tracking.any()
+    for pol in mission.agents:
+        assert len(pol.log) == steps
+        assert all(got == [] for _, got, _, _ in pol.log)  # no assignment reached an agent
+    assert r.comm["by_kind"]["kf-status"][:2] == (3 * len(hq.ticks), 0)
+    assert r.metrics["mean_distance_m"] > 10.0  # the agents searched on their own
 
 
 # ---------------------------------------------------------------------------- all three

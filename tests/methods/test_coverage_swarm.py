@@ -6,8 +6,14 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from searchtrack import Scenario
-from searchtrack.methods import Commands, TeamView
 from searchtrack.methods.exhaustive import ExhaustiveMethod
+from searchtrack.methods.swarm import (
+    PositionReport,
+    PositionTable,
+    SwarmAgent,
+    SwarmHQ,
+    SwarmMethod,
+)
 from searchtrack.planning.coverage import (
     coverage_path,
     lawnmower_lanes,
@@ -94,17 +100,15 @@ def test_lawnmower_path_covers_its_cell_in_free_space(env, city):
         assert planner.segment_free(path[:-1], path[1:]).all()
 
 
-class _Recording(ExhaustiveMethod):
-    """``exhaustive``, keeping each step's mode and tour progress."""
-
-    def reset(self, ctx):
-        super().reset(ctx)
-        self.log = []
-
-    def act(self, view: TeamView) -> Commands:
-        cmds = super().act(view)
-        self.log.append((view.t, list(self.mode), self.done_m.copy(), view.pose.copy()))
-        return cmds
+def _recorded(mission: Mission) -> list:
+    """Step the mission, keeping each step's time, agents' modes, tour progress and poses."""
+    log = []
+    while not mission.done:
+        t, pose = mission.t, np.array([v.pose for v in mission.views])
+        mission.step()
+        agents = mission.agents
+        log.append((t, [ag.mode for ag in agents], np.array([ag.done_m for ag in agents]), pose))
+    return log
 
 
 def test_exhaustive_resumes_its_tour_where_it_left_after_a_clear():
@@ -117,22 +121,23 @@ def test_exhaustive_resumes_its_tour_where_it_left_after_a_clear():
             "seed": 3,  # agent 1 meets a target 40 m into its tour, at about 100 s
         }
     )
-    method = _Recording()
-    r = Mission(sc, method).run()
-    modes = np.array([row[1] for row in method.log])
-    done = np.array([row[2] for row in method.log])
-    pose = np.array([row[3] for row in method.log])
+    mission = Mission(sc, ExhaustiveMethod())
+    log = _recorded(mission)
+    r = mission.result()
+    modes = np.array([row[1] for row in log])
+    done = np.array([row[2] for row in log])
+    pose = np.array([row[3] for row in log])
     a = 1
     track = modes[:, a] == "track"
     first = int(np.flatnonzero(track)[0])
     last = first + int(np.flatnonzero(~track[first:])[0]) - 1  # last step of the spell
-    t_resume = method.log[last + 1][0]
+    t_resume = log[last + 1][0]
     assert np.nanmin(np.abs(r.clear_s - t_resume)) < 1e-9  # the spell ended with a clear
     left = done[first, a]
     assert left > 20.0  # it was well into its tour ...
     np.testing.assert_array_equal(done[first : last + 2, a], left)  # ... kept while tracking
     # Back on its tour where it left it (the tour point at arc length ``left``) ...
-    tour, arc = method.tours[a], method.arc[a]
+    tour, arc = mission.agents[a].tour, mission.agents[a].arc
     j = int(np.searchsorted(arc, left, side="right")) - 1
     p = tour[j] + (left - arc[j]) / (arc[j + 1] - arc[j]) * (tour[j + 1] - tour[j])
     back = last + 1 + int(np.flatnonzero(done[last + 1 :, a] > left)[0])
@@ -182,3 +187,103 @@ def test_swarm_does_not_get_stuck_on_a_city_map():
     win = np.lib.stride_tricks.sliding_window_view(r.agent_xy, w, axis=0)  # (T-w+1, n, 2, w)
     reach = np.hypot(*(win - win[..., :1]).transpose(2, 0, 1, 3)).max(axis=-1)
     assert reach.min() >= 1.0
+
+
+class _SpySwarmHQ(SwarmHQ):
+    """``swarm``'s HQ, keeping (time, inbox, messages sent) of every tick."""
+
+    def reset(self, ctx):
+        super().reset(ctx)
+        self.ticks = []
+
+    def tick(self, view, inbox, ask):
+        out = super().tick(view, inbox, ask)
+        self.ticks.append((view.t, list(inbox), out))
+        return out
+
+
+class _SpySwarmAgent(SwarmAgent):
+    """A ``swarm`` agent, keeping (time, tables received, command) of every decision."""
+
+    def reset(self, ctx, index):
+        super().reset(ctx, index)
+        self.log = []
+
+    def decide(self, view, inbox):
+        cmd = super().decide(view, inbox)
+        tables = [m for m in inbox if isinstance(m, PositionTable)]
+        self.log.append((view.t, tables, cmd))
+        return cmd
+
+
+class _SpySwarm(SwarmMethod):
+    def agent(self):
+        return _SpySwarmAgent(self.params)
+
+    def hq(self):
+        return _SpySwarmHQ()
+
+
+def _swarm_scenario(**extra):
+    spec = {
+        "map": {"env": "open"},
+        "agents": {"count": 3},
+        "targets": {"count": 2},
+        "cap_s": 30.0,
+        "seed": 3,
+        "method": {"name": "swarm"},
+    }
+    spec.update(extra)
+    return Scenario.build(spec)
+
+
+def test_swarm_relays_positions_through_hq():
+    """At every HQ tick each agent reports its pose and last commanded velocity, and HQ sends
+    the table of them back to everyone the same step; no table between ticks."""
+    mission = Mission(_swarm_scenario(), _SpySwarm())
+    hq, agents, n = mission.hq, mission.agents, 3
+    ticks = 0
+    while not mission.done:
+        views = mission.views
+        last_v = [pol.last_v.copy() for pol in agents]
+        due = views[0].hq_due
+        mission.step()
+        if not due:
+            assert all(pol.log[-1][1] == [] for pol in agents)
+            continue
+        ticks += 1
+        t, inbox, out = hq.ticks[-1]
+        assert t == views[0].t
+        assert sorted(m.sender for m in inbox) == list(range(n))
+        for m in inbox:
+            assert isinstance(m, PositionReport)
+            np.testing.assert_array_equal(m.pose, views[m.sender].pose)
+            np.testing.assert_array_equal(m.velocity, last_v[m.sender])
+        assert [m.receiver for m in out] == list(range(n))
+        for pol in agents:
+            (table,) = pol.log[-1][1]
+            assert table.t == t
+            for m in inbox:
+                np.testing.assert_array_equal(table.positions[m.sender], m.pose)
+                np.testing.assert_array_equal(table.velocities[m.sender], m.velocity)
+            np.testing.assert_array_equal(pol.known[0], table.positions)  # now in use
+    assert ticks == len(hq.ticks) > 10
+
+
+def test_swarm_runs_blind_when_every_message_is_lost():
+    mission = Mission(_swarm_scenario(comm={"loss_prob": 1.0}), _SpySwarm())
+    r = mission.run()
+    assert r.metrics["steps"] == 150  # ran to the cap
+    hq = mission.hq
+    assert len(hq.ticks) > 10
+    assert all(inbox == [] for _, inbox, _ in hq.ticks)  # no report reached HQ
+    assert all(len(out) == 3 for _, _, out in hq.ticks)  # it sent its (stale) table anyway
+    for pol in mission.agents:
+        assert len(pol.log) == 150
+        assert all(tables == [] for _, tables, _ in pol.log)  # no table reached an agent
+        pos, vel, t = pol.known  # the launch positions, never updated
+        np.testing.assert_array_equal(pos, mission.ctx.start)
+        assert not vel.any() and t == 0.0
+    assert r.comm["by_kind"]["position-report"][1] == 0
+    assert r.comm["by_kind"]["position-table"][1] == 0
+    assert r.metrics["mean_distance_m"] > 5.0  # the agents still moved on their own forces

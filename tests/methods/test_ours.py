@@ -4,19 +4,14 @@ Missions use ``ours-no-lstm`` (constant-velocity predictor) so that they run wit
 LSTM weights; ``ours`` itself is exercised too when :func:`load_predictor` can load them.
 """
 
-import math
-
 import numpy as np
 import pytest
 
 from searchtrack import Scenario, run_mission
 from searchtrack.methods import make_method, method_names
-from searchtrack.methods.base import TeamView
-from searchtrack.methods.ours import OursMethod, OursNoLSTM, OursParams
-from searchtrack.sensing.reporters import Report, Reporters
+from searchtrack.methods.messages import GoalAssignment, PlanTable, TrackAssignment
+from searchtrack.methods.ours import OursMethod, OursParams
 from searchtrack.sim.engine import Mission
-from searchtrack.targets.motion import TargetMotion
-from tests.honesty import reachable
 
 NAMES = ["ours", "ours-no-tr", "ours-no-tv", "ours-lstm-only", "ours-no-lstm"]
 #: What each ablation changes: parameter overrides and the class's ``time_varying``.
@@ -109,7 +104,7 @@ def test_parameters_are_validated():
 
 
 def test_spread_constraint_rules_out_close_candidates_when_some_are_far():
-    m = make_method("ours-no-lstm")
+    m = make_method("ours-no-lstm").agent()
     je = np.array([1.0, 2.0, 4.0, 3.0])
     jx = np.zeros(4)
     spread = np.array([5.0, 1.0, 2.0, 4.0])  # D(τ) [m]; D_thre = 3.5
@@ -120,7 +115,7 @@ def test_spread_constraint_rules_out_close_candidates_when_some_are_far():
 
 
 def test_spread_constraint_relaxes_when_no_candidate_meets_it():
-    m = make_method("ours-no-lstm")
+    m = make_method("ours-no-lstm").agent()
     je = np.array([1.0, 2.0, 4.0, 3.0])
     jx = np.array([0.0, 1.0, 0.0, 2.0])
     value = 0.3 * je / 4.0 + 0.7 * jx / 2.0
@@ -139,7 +134,7 @@ def test_spread_constraint_relaxes_when_no_candidate_meets_it():
 
 
 def test_objective_normalises_and_handles_all_zero_terms():
-    m = make_method("ours-no-lstm")
+    m = make_method("ours-no-lstm").agent()
     far = np.full(3, 10.0)
     v = m._objective(0.2, np.zeros(3), np.array([1.0, 4.0, 2.0]), far)
     np.testing.assert_allclose(v, 0.8 * np.array([0.25, 1.0, 0.5]))
@@ -285,28 +280,23 @@ def test_far_third_party_reports_also_lead_to_the_target():
 # ---------------------------------------------------------------------------- coordination
 
 
-class RecordingOurs(OursNoLSTM):
-    """``ours-no-lstm`` that records HQ's search assignments."""
-
-    name = "test-ours-recording"
-
-    def act(self, view: TeamView):
-        cmds = super().act(view)
-        if view.hq_tick:
-            self.log = getattr(self, "log", [])
-            self.log.append(dict(self.hq_search_assign))
-        return cmds
-
-
 def test_hq_search_goals_are_distinct_and_spread():
     sc = open_scenario(agents={"count": 4}, targets={"count": 3}, cap_s=40.0, seed=2)
-    meth = RecordingOurs()
-    mission = Mission(sc, meth)
+    mission = Mission(sc)
+    log: list[dict[int, int]] = []
+    tick = mission.hq.tick
+
+    def recording(view, inbox, ask):
+        out = tick(view, inbox, ask)
+        log.append(dict(mission.hq.hq_search_assign))
+        return out
+
+    mission.hq.tick = recording
     mission.run()
     geo = mission.geometry
-    assert len(meth.log) >= 30
+    assert len(log) >= 30
     multi = 0
-    for assign in meth.log:
+    for assign in log:
         goals = list(assign.values())
         assert len(set(goals)) == len(goals)
         if len(goals) >= 2:
@@ -314,7 +304,7 @@ def test_hq_search_goals_are_distinct_and_spread():
             xy = geo.cell_xy[goals]
             d = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
             np.fill_diagonal(d, np.inf)
-            assert d.min() >= meth.params.d_thre_m
+            assert d.min() >= mission.method.params.d_thre_m
     assert multi > 0
 
 
@@ -333,56 +323,43 @@ def test_same_seed_same_trajectories():
     assert a.agent_xy.shape != c.agent_xy.shape or not np.array_equal(a.agent_xy, c.agent_xy)
 
 
-# ---------------------------------------------------------------------------- honesty
-
-_TRUTH: list = []  # the running mission, kept where the method cannot reach it
+# ---------------------------------------------------------------------------- messages
 
 
-def _check_honest(objs, truth):
-    arrays = 0
-    for o in objs:
-        assert not isinstance(o, TargetMotion | Mission | Reporters | Report), type(o)
-        if isinstance(o, np.ndarray):
-            arrays += 1
-            assert not np.shares_memory(o, truth)
-    return arrays
+def test_agents_and_hq_talk_only_through_messages():
+    sc = open_scenario(agents={"count": 3}, targets={"count": 3}, cap_s=60.0, seed=2)
+    mission = Mission(sc)
+    got: dict[str, int] = {}
+    for pol in mission.agents:
+        decide = pol.decide
+
+        def spy(view, inbox, _decide=decide):
+            for msg in inbox:
+                got[type(msg).__name__] = got.get(type(msg).__name__, 0) + 1
+            return _decide(view, inbox)
+
+        pol.decide = spy
+    r = mission.run()
+    kinds = r.comm["by_kind"]
+    # Status up every HQ tick from every agent; a plan table down to every agent (HQ decides
+    # on every tick but the one that ends the mission).
+    ticks = (r.metrics["steps"] - 1) // round(sc.hq_period_s / sc.dt_s)
+    assert kinds["status"][0] == 3 * ticks
+    assert got[PlanTable.__name__] == kinds["plan-table"][1] == 3 * ticks
+    assert got.get(GoalAssignment.__name__, 0) + got.get(TrackAssignment.__name__, 0) > 0
+    assert kinds["bid"][0] > 0 and kinds["search-bid-request"][0] > 0
+    # What HQ knows of an agent's pose is the last status it heard: the estimate it sent.
+    for a in range(3):
+        assert np.hypot(*(mission.hq.pose[a] - mission.agent_xy[a])) < 1.0
 
 
-class SpyOurs(OursNoLSTM):
-    """``ours-no-lstm`` that walks its own state and its view at some steps."""
-
-    name = "test-ours-spy"
-
-    def act(self, view: TeamView):
-        cmds = super().act(view)
-        if view.step in (0, 6, 40, 150, 400):
-            truth = _TRUTH[0].targets.positions
-            self.checked = getattr(self, "checked", 0) + _check_honest(
-                reachable((self, view)), truth
-            )
-        return cmds
-
-
-def test_ours_cannot_reach_ground_truth():
-    sc = open_scenario(
-        agents={"count": 3},
-        targets={"count": 3},
-        cap_s=90.0,
-        seed=4,
-        reporters={"mean_period_s": 3.0},
-    )
-    spy = SpyOurs()
-    mission = Mission(sc, spy)
-    _TRUTH[:] = [mission]
-    try:
-        r = mission.run()
-    finally:
-        _TRUTH.clear()
-    assert getattr(spy, "checked", 0) > 50  # many arrays were looked at
-    # After the mission: the method's whole state.
-    assert _check_honest(reachable(spy), mission.targets.positions) > 10
-    # The method kept track histories: estimates, never the truth itself.
-    hist = [np.array(d) for st in spy.agents for d in st.history.values() if len(d)]
-    assert hist, "no agent ever tracked a target"
-    assert r.metrics["tracked_ratio"] > 0
-    assert not math.isnan(r.metrics["mean_distance_m"])
+def test_hq_knows_agents_only_from_their_status():
+    sc = open_scenario(agents={"count": 3}, cap_s=30.0, seed=1,
+                       faults={"publisher_loss": {"agent": 2, "prob": 1.0}})  # fmt: skip
+    mission = Mission(sc)
+    start = mission.ctx.start.copy()
+    mission.run()
+    # Agent 2's status never arrives: HQ still believes it is where it started.
+    np.testing.assert_array_equal(mission.hq.pose[2], start[2])
+    assert np.hypot(*(mission.agent_xy[2] - start[2])) > 1.0
+    assert not np.array_equal(mission.hq.pose[0], start[0])

@@ -2,11 +2,13 @@
 
 Class of approach: coverage path planning — search by sweeping all of the free space, blind to
 the search belief, the reports and the other agents once the space is divided.
+Agents only; no HQ part and no messages of their own.
 
 What it does:
 
-- **Partition** (once, in :meth:`~ExhaustiveMethod.reset`): the free space is split into
-  geodesic Voronoi cells of the agents' start positions (distance along the map grid).
+- **Partition** (once, in :meth:`~ExhaustiveAgent.reset`): the free space is split into
+  geodesic Voronoi cells of the agents' start positions ``ctx.start`` (distance along the map
+  grid) — known before the mission, so every agent computes the same partition alone.
 - **Coverage**: each agent sweeps its cell with a boustrophedon (lawnmower) tour: lanes along the
   cell's longer axis, ``spacing_factor`` × its sensor range apart, the free parts of each lane
   visited in order and joined by grid shortest paths, plus waypoints for what the lanes miss
@@ -23,15 +25,20 @@ What it does:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pydantic import Field
 
+from searchtrack.comms.messages import Message
 from searchtrack.methods.base import (
-    Commands,
+    AgentPolicy,
+    AgentView,
+    Command,
     Method,
     MethodParams,
     MissionContext,
-    TeamView,
+    Track,
     register,
 )
 from searchtrack.planning.coverage import coverage_path, voronoi_partition
@@ -51,60 +58,54 @@ class ExhaustiveParams(MethodParams):
     horizon_s: float = Field(2.0, ge=0.0)  # furthest Kalman prediction the agent aims at [s]
 
 
-@register
-class ExhaustiveMethod(Method):
-    """Sweep a geodesic Voronoi cell with a lawnmower tour; on detection follow the target's
-    Kalman prediction until cleared, then resume the tour where it was left."""
+class ExhaustiveAgent(AgentPolicy):
+    """One agent of ``exhaustive``: sweeps its own cell and follows its own tracks, sends
+    nothing; it knows of the other agents only through the Voronoi partition, computed from
+    their known start poses ``ctx.start`` before the mission."""
 
-    name = "exhaustive"
-    Params = ExhaustiveParams
-    params: ExhaustiveParams
+    def __init__(self, params: ExhaustiveParams) -> None:
+        self.params = params
 
-    def reset(self, ctx: MissionContext) -> None:
+    def reset(self, ctx: MissionContext, index: int) -> None:
         self.ctx = ctx
-        n = ctx.team.n
-        self.tours = _tours_for(ctx, self.params.spacing_factor)
-        self.arc = [_arc_length(t) for t in self.tours]
-        self.done_m = np.zeros(n)  # progress along each tour [m]
-        self.mode = ["resume"] * n  # "cover", "track" or "resume" (needs a path to its tour)
-        self.next_replan = np.zeros(n)
+        self.index = index
+        self.tour = _tours_for(ctx, self.params.spacing_factor)[index]
+        self.arc = _arc_length(self.tour)
+        self.done_m = 0.0  # progress along the tour [m]
+        self.mode = "resume"  # "cover", "track" or "resume" (needs a path to its tour)
+        self.next_replan = 0.0
 
-    def act(self, view: TeamView) -> Commands:
-        cmds = Commands()
-        counts = view.own_track_counts()
-        for a in range(view.n_agents):
-            if counts[a] > 0:
-                belief = view.belief(a)
-                tracks = [tr for tr in belief.tracks() if tr.label not in belief.cleared]
-                if tracks:
-                    self._track(a, view, tracks, cmds)
-                    continue
-            self._cover(a, view, cmds)
-        return cmds
+    def decide(self, view: AgentView, inbox: Sequence[Message]) -> Command | None:
+        belief = view.belief
+        if belief.track_count() > 0:
+            tracks = [tr for tr in belief.tracks() if tr.label not in belief.cleared]
+            if tracks:
+                return self._track(view, tracks)
+        return self._cover(view)
 
     # ------------------------------------------------------------------ coverage
-    def _cover(self, a: int, view: TeamView, cmds: Commands) -> None:
-        pose = view.pose[a]
-        if self.mode[a] != "cover":
-            self.mode[a] = "cover"
-            cmds.paths[a] = self._resume_path(a, pose)
-            return
-        self._progress(a, pose)
-        if view.path_done[a]:
-            if self.arc[a][-1] - self.done_m[a] <= 2.0 * ON_TOUR_M:
+    def _cover(self, view: AgentView) -> Command | None:
+        pose = view.pose
+        if self.mode != "cover":
+            self.mode = "cover"
+            return Command(path=self._resume_path(pose))
+        self._progress(pose)
+        if view.path_done:
+            if self.arc[-1] - self.done_m <= 2.0 * ON_TOUR_M:
                 # Tour finished: sweep it again, backwards, from where the agent stands.
-                self.tours[a] = self.tours[a][::-1].copy()
-                self.arc[a] = _arc_length(self.tours[a])
-                self.done_m[a] = 0.0
-            cmds.paths[a] = self._resume_path(a, pose)
+                self.tour = self.tour[::-1].copy()
+                self.arc = _arc_length(self.tour)
+                self.done_m = 0.0
+            return Command(path=self._resume_path(pose))
+        return None
 
-    def _progress(self, a: int, pose: np.ndarray) -> None:
-        """Advance ``done_m[a]`` to the nearest point of the tour near the last progress."""
-        tour, s = self.tours[a], self.arc[a]
+    def _progress(self, pose: np.ndarray) -> None:
+        """Advance ``done_m`` to the nearest point of the tour near the last progress."""
+        tour, s = self.tour, self.arc
         if len(tour) < 2:
             return
-        lo = max(int(np.searchsorted(s, self.done_m[a] - PROGRESS_WINDOW_M[0])) - 1, 0)
-        hi = min(int(np.searchsorted(s, self.done_m[a] + PROGRESS_WINDOW_M[1])) + 1, len(tour))
+        lo = max(int(np.searchsorted(s, self.done_m - PROGRESS_WINDOW_M[0])) - 1, 0)
+        hi = min(int(np.searchsorted(s, self.done_m + PROGRESS_WINDOW_M[1])) + 1, len(tour))
         a0, b0 = tour[lo : hi - 1], tour[lo + 1 : hi]
         if len(a0) == 0:
             return
@@ -115,14 +116,14 @@ class ExhaustiveMethod(Method):
         gap = np.hypot(*(near - pose).T)
         i = int(np.argmin(gap))
         if gap[i] <= ON_TOUR_M:
-            self.done_m[a] = max(self.done_m[a], float(s[lo + i] + f[i] * seg[i]))
+            self.done_m = max(self.done_m, float(s[lo + i] + f[i] * seg[i]))
 
-    def _resume_path(self, a: int, pose: np.ndarray) -> np.ndarray:
+    def _resume_path(self, pose: np.ndarray) -> np.ndarray:
         """Path from ``pose`` back onto the tour where it was left, then the rest of the tour."""
-        tour, s = self.tours[a], self.arc[a]
-        j = min(int(np.searchsorted(s, self.done_m[a], side="right")) - 1, len(tour) - 1)
+        tour, s = self.tour, self.arc
+        j = min(int(np.searchsorted(s, self.done_m, side="right")) - 1, len(tour) - 1)
         if j < len(tour) - 1:
-            f = (self.done_m[a] - s[j]) / max(s[j + 1] - s[j], 1e-12)
+            f = (self.done_m - s[j]) / max(s[j + 1] - s[j], 1e-12)
             join = tour[j] + f * (tour[j + 1] - tour[j])
         else:
             join = tour[-1]
@@ -136,14 +137,15 @@ class ExhaustiveMethod(Method):
         return np.vstack([lead, tour[j + 1 :]])
 
     # ------------------------------------------------------------------ tracking
-    def _track(self, a: int, view: TeamView, tracks, cmds: Commands) -> None:
+    def _track(self, view: AgentView, tracks: list[Track]) -> Command | None:
         ctx, p = self.ctx, self.params
         planner, speed = ctx.planner, ctx.team.speed_mps
-        pose = view.pose[a]
-        if self.mode[a] != "track":
-            self.mode[a] = "track"
-            self.next_replan[a] = view.t
-            cmds.stop.add(a)  # drop the tour; it is resumed from ``done_m`` later
+        pose = view.pose
+        stop = False
+        if self.mode != "track":
+            self.mode = "track"
+            self.next_replan = view.t
+            stop = True  # drop the tour; it is resumed from ``done_m`` later
         gaps = [float(np.hypot(*(tr.position - pose))) for tr in tracks]
         tr = tracks[int(np.argmin(gaps))]
         lead_s = min(min(gaps) / speed, p.horizon_s)
@@ -152,16 +154,19 @@ class ExhaustiveMethod(Method):
             aim = planner.node_xy[planner.node_at(aim)]
         v = approach_velocity(planner, pose, aim, p.standoff_m, speed, ctx.dt_s)
         if v is not None:
-            cmds.velocities[a] = v
             if v.any():
-                self.next_replan[a] = view.t  # a path is needed at once if the view closes
-            else:
-                cmds.stop.add(a)  # there (within the standoff)
-        elif view.t >= self.next_replan[a] or view.path_done[a]:
-            path = path_toward(planner, pose, aim)
-            if len(path):
-                cmds.paths[a] = path
-            self.next_replan[a] = view.t + ctx.replan_period_s
+                self.next_replan = view.t  # a path is needed at once if the view closes
+                return Command(velocity=v, stop=stop)
+            return Command(velocity=v, stop=True)  # there (within the standoff)
+        path: np.ndarray | None = None
+        if view.t >= self.next_replan or view.path_done:
+            self.next_replan = view.t + ctx.replan_period_s
+            way = path_toward(planner, pose, aim)
+            if len(way):
+                path = way
+        if path is None and not stop:
+            return None
+        return Command(path=path, stop=stop)
 
 
 def _arc_length(path: np.ndarray) -> np.ndarray:
@@ -191,8 +196,20 @@ def _tours_for(ctx: MissionContext, spacing_factor: float) -> list[np.ndarray]:
                 spacing_factor * float(r),
                 float(r),
                 ctx.start[a],
-                ctx.geometry if ctx.scenario.sensor.occlusion else None,
+                ctx.geometry if ctx.occlusion else None,
             )
             for a, r in enumerate(ctx.team.range_m)
         ]
     return [t.copy() for t in cache[key]]
+
+
+@register
+class ExhaustiveMethod(Method[ExhaustiveParams]):
+    """Sweep a geodesic Voronoi cell with a lawnmower tour; on detection follow the target's
+    Kalman prediction until cleared, then resume the tour where it was left."""
+
+    name = "exhaustive"
+    Params = ExhaustiveParams
+
+    def agent(self) -> AgentPolicy:
+        return ExhaustiveAgent(self.params)

@@ -5,7 +5,8 @@ the proposed method's search mode, but no HQ, no belief or track sharing, no ass
 spread constraint between agents.
 
 The class attribute ``sharing = False`` makes the engine keep every agent's belief private and
-skip HQ entirely (no messages are sent). Each agent:
+skip HQ entirely (the belief layer sends no messages); the method has no HQ part and its agents
+send no messages of their own. Each agent:
 
 - **Search**: candidates are the goals of the frontier clusters of its *own* belief, reached along
   the belief-cell road map. The utility of a goal is J_explore of the path to it (expected entropy
@@ -22,16 +23,20 @@ skip HQ entirely (no messages are sent). Each agent:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pydantic import Field
 
+from searchtrack.comms.messages import Message
 from searchtrack.methods.base import (
+    AgentPolicy,
+    AgentView,
     BeliefView,
-    Commands,
+    Command,
     Method,
     MethodParams,
     MissionContext,
-    TeamView,
     Track,
     register,
 )
@@ -61,89 +66,86 @@ class IndependentParams(MethodParams):
     lost_trace_m2: float = Field(300.0, gt=0.0)  # a track this uncertain is not followed [m²]
 
 
-@register
-class IndependentMethod(Method):
-    """Own information gain on own belief; follow the Kalman prediction when tracking."""
+class IndependentAgent(AgentPolicy):
+    """One agent of ``independent``: decides from its own, private belief alone and sends
+    nothing; it knows nothing of the other agents (no messages, no shared belief)."""
 
-    name = "independent"
-    sharing = False
-    Params = IndependentParams
-    params: IndependentParams
+    def __init__(self, params: IndependentParams) -> None:
+        self.params = params
 
-    def reset(self, ctx: MissionContext) -> None:
+    def reset(self, ctx: MissionContext, index: int) -> None:
         self.ctx = ctx
+        self.index = index
         p = self.params
-        n = ctx.team.n
         self.graph = cell_graph_for(ctx.planner, ctx.geometry)
         self.evaluator = ExploreEvaluator(
-            ctx.geometry, self.graph, ctx.team, ctx.scenario.belief.clamp,
+            ctx.geometry, self.graph, ctx.team, ctx.belief.clamp,
             p.lookahead_s, p.sample_spacing_m,
         )  # fmt: skip
-        self.u = ctx.scenario.belief.unknown_threshold
-        self.goal = np.full(n, -1, dtype=np.int64)
-        self.next_decision = np.zeros(n)
-        self.goal_t = np.zeros(n)  # when each agent's goal was chosen [s]
-        self.banned_until: list[dict[int, float]] = [{} for _ in range(n)]
-        self.target: list[int | None] = [None] * n
+        self.u = ctx.belief.unknown_threshold
+        self.goal = -1
+        self.next_decision = 0.0
+        self.goal_t = 0.0  # when the goal was chosen [s]
+        self.banned_until: dict[int, float] = {}
+        self.target: int | None = None
 
-    def act(self, view: TeamView) -> Commands:
-        cmds = Commands()
-        counts = view.own_track_counts()
-        lost = self.params.lost_trace_m2
-        for a in range(view.n_agents):
-            belief = view.belief(a)
-            # The current target while it is usable, else the own track closest to clearing.
-            target = (
-                pick_track(belief.tracks(), belief.cleared, self.target[a], lost)
-                if counts[a] > 0
-                else None
+    def decide(self, view: AgentView, inbox: Sequence[Message]) -> Command | None:
+        belief = view.belief
+        # The current target while it is usable, else the own track closest to clearing.
+        # (TrackLike declares settable label/x; the frozen Track only reads as one.)
+        target = (
+            pick_track(  # type: ignore[type-var]
+                belief.tracks(), belief.cleared, self.target, self.params.lost_trace_m2
             )
-            if target is not None:
-                self._track(a, view, target, cmds)
-            else:
-                if self.target[a] is not None:
-                    self.next_decision[a] = view.t  # back to search: decide at once
-                    self.goal[a] = -1
-                self.target[a] = None
-                self._search(a, view, belief, cmds)
-        return cmds
+            if belief.track_count() > 0
+            else None
+        )
+        if target is not None:
+            return self._track(view, target)
+        if self.target is not None:
+            self.next_decision = view.t  # back to search: decide at once
+            self.goal = -1
+        self.target = None
+        return self._search(view, belief)
 
     # ------------------------------------------------------------------ track
-    def _track(self, a: int, view: TeamView, target: Track, cmds: Commands) -> None:
+    def _track(self, view: AgentView, target: Track) -> Command | None:
         ctx, p = self.ctx, self.params
-        if self.target[a] != target.label:
-            self.next_decision[a] = view.t
-        self.target[a] = target.label
-        self.goal[a] = -1
-        pose = view.pose[a]
-        ahead = lead_point(ctx.planner, target, p.lead_s)  # constant-velocity prediction
+        if self.target != target.label:
+            self.next_decision = view.t
+        self.target = target.label
+        self.goal = -1
+        pose = view.pose
+        # Constant-velocity prediction (ignore: as for pick_track above).
+        ahead = lead_point(ctx.planner, target, p.lead_s)  # type: ignore[arg-type]
         v = approach_velocity(ctx.planner, pose, ahead, p.standoff_m, ctx.team.speed_mps, ctx.dt_s)
         if v is not None:
-            cmds.velocities[a] = v
-        elif view.path_done[a] or view.t >= self.next_decision[a]:
+            return Command(velocity=v)
+        if view.path_done or view.t >= self.next_decision:
+            self.next_decision = view.t + ctx.replan_period_s
             path = path_toward(ctx.planner, pose, ahead)
             if len(path):
-                cmds.paths[a] = path
-            self.next_decision[a] = view.t + ctx.replan_period_s
+                return Command(path=path)
+        return None
 
     # ------------------------------------------------------------------ search
-    def _search(self, a: int, view: TeamView, belief: BeliefView, cmds: Commands) -> None:
+    def _search(self, view: AgentView, belief: BeliefView) -> Command | None:
         ctx, p = self.ctx, self.params
         geo = ctx.geometry
-        if view.t + 1e-9 < self.next_decision[a] and not view.path_done[a]:
-            return
-        self.next_decision[a] = view.t + ctx.replan_period_s
-        pose = view.pose[a]
-        banned = self.banned_until[a]
-        g = int(self.goal[a])
+        if view.t + 1e-9 < self.next_decision and not view.path_done:
+            return None
+        self.next_decision = view.t + ctx.replan_period_s
+        pose = view.pose
+        banned = self.banned_until
+        g = self.goal
         if g >= 0:
             near = np.hypot(*(geo.cell_xy[g] - pose)) < geo.resolution_m
             frontier = is_frontier(belief, np.array([g]), geo.neighbours, self.u)[0]
             # A goal at the edge of the range stops being a frontier as soon as the agent heads
             # for it: keep it ``commit_s`` anyway, or the agent would turn at every decision.
-            fresh = view.t - self.goal_t[a] < p.commit_s
-            if not (near or view.path_done[a]) and (frontier or fresh):
-                return  # still worth going to
+            fresh = view.t - self.goal_t < p.commit_s
+            if not (near or view.path_done) and (frontier or fresh):
+                return None  # still worth going to
             if frontier:
                 banned[g] = view.t + p.blacklist_s
         prob = belief.search()
@@ -153,10 +155,22 @@ class IndependentMethod(Method):
             goals = np.array([int(np.argmin(np.abs(prob - 0.5)))])  # the most uncertain cell
         arrays = belief.arrays()
         limit = p.lookahead_s * ctx.team.speed_mps * 1.25
-        paths = self.evaluator.paths(a, arrays, pose, goals, view.t, limit)
+        paths = self.evaluator.paths(self.index, arrays, pose, goals, view.t, limit)
         if paths is None:
-            return
+            return None
         util = paths.explore / (np.minimum(paths.travel_s, p.lookahead_s) + p.time_offset_s)
         best = int(np.argmax(util))
-        self.goal[a], self.goal_t[a] = int(paths.goals[best]), view.t
-        cmds.paths[a] = paths.path(best)
+        self.goal, self.goal_t = int(paths.goals[best]), view.t
+        return Command(path=paths.path(best))
+
+
+@register
+class IndependentMethod(Method[IndependentParams]):
+    """Own information gain on own belief; follow the Kalman prediction when tracking."""
+
+    name = "independent"
+    sharing = False
+    Params = IndependentParams
+
+    def agent(self) -> AgentPolicy:
+        return IndependentAgent(self.params)

@@ -1,7 +1,8 @@
 """``random``: random walk on the frontier (the paper's "Random walk" baseline, §5.2).
 
 Class: undirected, uncoordinated frontier exploration — no utility, no assignment, no
-prediction; the floor any informed method has to beat.
+prediction; the floor any informed method has to beat. Agents only; no HQ part, no messages
+of their own (the belief layer still shares beliefs through HQ).
 
 Search: each agent draws a goal uniformly among the frontier cells of its own belief (which holds
 what HQ shared with it) that the belief-cell road map reaches, from the method's own random
@@ -20,16 +21,20 @@ the track up and resumes the random walk until that track is measured again.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pydantic import Field
 
+from searchtrack.comms.messages import Message
 from searchtrack.methods.base import (
+    AgentPolicy,
+    AgentView,
     BeliefView,
-    Commands,
+    Command,
     Method,
     MethodParams,
     MissionContext,
-    TeamView,
     register,
 )
 from searchtrack.planning.evaluation import approach_velocity, is_frontier, path_toward
@@ -44,91 +49,91 @@ class RandomFrontierParams(MethodParams):
     patience_s: float = Field(2.0, ge=0.0)  # wait there this long for the target to show [s]
 
 
-@register
-class RandomFrontierMethod(Method):
-    """Random frontier goals; on detection, go to the target's last known position."""
+class RandomFrontierAgent(AgentPolicy):
+    """One agent of ``random``: decides from its own belief and the method's random stream,
+    sends nothing; it knows of the other agents only through the team belief HQ shares into
+    its own."""
 
-    name = "random"
-    Params = RandomFrontierParams
-    params: RandomFrontierParams
+    def __init__(self, params: RandomFrontierParams) -> None:
+        self.params = params
 
-    def reset(self, ctx: MissionContext) -> None:
+    def reset(self, ctx: MissionContext, index: int) -> None:
         self.ctx = ctx
-        n = ctx.team.n
+        self.index = index
         self.graph = cell_graph_for(ctx.planner, ctx.geometry)
-        self.u = ctx.scenario.belief.unknown_threshold
-        self.goal = np.full(n, -1, dtype=np.int64)  # belief cell each agent is heading for
-        self.next_check = np.zeros(n)
-        # Per agent: label -> (time of the track's last measurement, position estimated then).
-        self.last_known: list[dict[int, tuple[float, np.ndarray]]] = [{} for _ in range(n)]
-        # Per agent: label -> measurement time of the last known position it reached in vain.
-        self.given_up: list[dict[int, float]] = [{} for _ in range(n)]
-        self.target: list[int | None] = [None] * n
-        #: Goals chosen so far: (time, agent, cell) (for inspection and tests).
-        self.goal_log: list[tuple[float, int, int]] = []
+        self.u = ctx.belief.unknown_threshold
+        self.goal = -1  # belief cell the agent is heading for
+        self.next_check = 0.0
+        # label -> (time of the track's last measurement, position estimated then).
+        self.last_known: dict[int, tuple[float, np.ndarray]] = {}
+        # label -> measurement time of the last known position it reached in vain.
+        self.given_up: dict[int, float] = {}
+        self.target: int | None = None
+        #: Goals chosen so far: (time, cell) (for inspection and tests).
+        self.goal_log: list[tuple[float, int]] = []
 
-    def act(self, view: TeamView) -> Commands:
-        cmds = Commands()
-        counts = view.own_track_counts()
-        for a in range(view.n_agents):
-            belief = view.belief(a)
-            if counts[a] > 0 and self._track(a, view, belief, cmds):
-                continue
-            self.target[a] = None
-            self._search(a, view, belief, cmds)
-        return cmds
+    def decide(self, view: AgentView, inbox: Sequence[Message]) -> Command | None:
+        belief = view.belief
+        if belief.track_count() > 0:
+            live = self._live(belief)
+            if live:
+                return self._track(view, live)
+        self.target = None
+        return self._search(view, belief)
 
     # ------------------------------------------------------------------ track
-    def _track(self, a: int, view: TeamView, belief: BeliefView, cmds: Commands) -> bool:
-        """Head for a target's last known position; False when there is none to go to."""
-        known = self.last_known[a]
+    def _live(self, belief: BeliefView) -> list[int]:
+        """Update the last known positions; the labels whose one is still worth going to."""
+        known = self.last_known
         live = []
         for tr in belief.tracks():
             t_meas = belief.track_updated_at(tr.label)
             if tr.label not in known or known[tr.label][0] < t_meas:
                 known[tr.label] = (t_meas, tr.position.copy())  # measured this step
-            if self.given_up[a].get(tr.label, -np.inf) < known[tr.label][0]:
+            if self.given_up.get(tr.label, -np.inf) < known[tr.label][0]:
                 live.append(tr.label)
-        if not live:
-            return False
-        pose = view.pose[a]
-        label = self.target[a] if self.target[a] in live else None
+        return live
+
+    def _track(self, view: AgentView, live: list[int]) -> Command | None:
+        """Head for the last known position of one of the ``live`` targets."""
+        known = self.last_known
+        pose = view.pose
+        label = self.target if self.target in live else None
         if label is None:
             label = min(live, key=lambda k: float(np.hypot(*(known[k][1] - pose))))
-        if self.target[a] != label:
-            self.next_check[a] = view.t  # new target: plan at once
-        self.target[a] = label
-        self.goal[a] = -1
+        if self.target != label:
+            self.next_check = view.t  # new target: plan at once
+        self.target = label
+        self.goal = -1
         t_meas, spot = known[label]
         ctx, p = self.ctx, self.params
         v = approach_velocity(ctx.planner, pose, spot, p.standoff_m, ctx.team.speed_mps, ctx.dt_s)
         if v is not None:
             if not v.any() and view.t - t_meas > p.patience_s:
-                self.given_up[a][label] = t_meas  # there, and the target is out of sight
-            cmds.velocities[a] = v
-        elif view.path_done[a] or view.t >= self.next_check[a]:
+                self.given_up[label] = t_meas  # there, and the target is out of sight
+            return Command(velocity=v)
+        if view.path_done or view.t >= self.next_check:
+            self.next_check = view.t + ctx.replan_period_s
             path = path_toward(ctx.planner, pose, spot)
             if len(path):
-                cmds.paths[a] = path
-            else:
-                self.given_up[a][label] = t_meas  # out of reach
-            self.next_check[a] = view.t + ctx.replan_period_s
-        return True
+                return Command(path=path)
+            self.given_up[label] = t_meas  # out of reach
+        return None
 
     # ------------------------------------------------------------------ search
-    def _search(self, a: int, view: TeamView, belief: BeliefView, cmds: Commands) -> None:
+    def _search(self, view: AgentView, belief: BeliefView) -> Command | None:
         ctx = self.ctx
         geo = ctx.geometry
-        g = self.goal[a]
-        if g >= 0 and not view.path_done[a]:
-            if view.t < self.next_check[a]:
-                return
-            self.next_check[a] = view.t + ctx.replan_period_s
-            reached = np.hypot(*(geo.cell_xy[g] - view.pose[a])) < geo.resolution_m
+        g = self.goal
+        if g >= 0 and not view.path_done:
+            if view.t < self.next_check:
+                return None
+            self.next_check = view.t + ctx.replan_period_s
+            reached = np.hypot(*(geo.cell_xy[g] - view.pose)) < geo.resolution_m
             if not reached and is_frontier(belief, np.array([g]), geo.neighbours, self.u)[0]:
-                return
-        self.next_check[a] = view.t + ctx.replan_period_s
-        start = int(geo.nearest_index(view.pose[a]))
+                return None
+        self.next_check = view.t + ctx.replan_period_s
+        start = int(geo.nearest_index(view.pose))
         dist, pred = self.graph.distances(np.array([start]), np.inf, predecessors=True)
         reach = np.isfinite(dist)
         reach[start] = False
@@ -141,9 +146,20 @@ class RandomFrontierMethod(Method):
         if cand.size == 0:
             cand = np.flatnonzero(reach)
         if cand.size == 0:
-            self.goal[a] = -1
-            return
+            self.goal = -1
+            return None
         goal = int(cand[ctx.rng.integers(cand.size)])
-        self.goal[a] = goal
-        self.goal_log.append((view.t, a, goal))
-        cmds.paths[a] = self.graph.path(view.pose[a], pred, goal)
+        self.goal = goal
+        self.goal_log.append((view.t, goal))
+        return Command(path=self.graph.path(view.pose, pred, goal))
+
+
+@register
+class RandomFrontierMethod(Method[RandomFrontierParams]):
+    """Random frontier goals; on detection, go to the target's last known position."""
+
+    name = "random"
+    Params = RandomFrontierParams
+
+    def agent(self) -> AgentPolicy:
+        return RandomFrontierAgent(self.params)

@@ -17,8 +17,10 @@ Forces on agent a at position x (each a vector in units of "full push"):
 - **formation**: from every other agent closer than ``spacing_m`` a push
   ``w_agent · (spacing_m / d − 1)``, and toward those between ``spacing_m`` and ``cohesion_m``
   a weak pull ``w_cohesion`` — preferred inter-agent distance ``spacing_m``; the other agents'
-  positions are those HQ last sent (what they reported at its tick, moved on by the velocity
-  they were commanded then, for at most ``extrapolate_s``);
+  positions are those of the last :class:`PositionTable` the agent received (see *Messages*),
+  moved on by the velocities in it for at most ``extrapolate_s`` past the table's time (an
+  entry HQ did not refresh at that tick too; before any table: the launch positions, standing
+  still);
 - **obstacles**: away from the inflated obstacles within ``obstacle_margin_m``, along the
   gradient of the map's distance field, growing linearly to ``w_obstacle`` at contact;
 - **inertia**: ``w_inertia`` times the previous step's heading (smooth paths, no dithering);
@@ -26,26 +28,48 @@ Forces on agent a at position x (each a vector in units of "full push"):
   less than ``stuck_m`` in ``stuck_s`` without a target to chase, a random heading from the
   method's random stream is added for ``escape_s``.
 
-The command is a velocity (``Commands.velocities``) along the net force, at full speed once the
+The command is a velocity (``Command.velocity``) along the net force, at full speed once the
 force reaches ``full_force`` (slower below, so it settles at a target's standoff), capped at the
 agent speed. It never drives into an obstacle: a step whose segment leaves the free space has its
 component toward the nearest obstacle removed (sliding along the wall); failing that, rotated
 headings are tried, and failing those the agent stays put.
+
+**Messages** (all through the engine's lossy radio; each may be lost). On every step where HQ
+ticks (``view.hq_due``):
+
+1. each agent sends HQ a :class:`PositionReport` (its estimated pose and the velocity it
+   commanded the step before), before the tick;
+2. at the tick HQ updates its table of last known positions and velocities with the reports that
+   reached it (an agent not heard keeps its older entry) and sends the whole table, stamped with
+   the tick's time, to every agent as a :class:`PositionTable`;
+3. an agent that receives the table uses it, from that step on, until the next one arrives.
+
+Agents know other agents only through those tables (and the team belief HQ shares into their
+own beliefs); HQ knows the agents' positions only through their reports.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from pydantic import Field
 from scipy import ndimage
 
+from searchtrack.comms.messages import HQ, Message
 from searchtrack.methods.base import (
+    AgentPolicy,
+    AgentView,
+    Ask,
     BeliefView,
-    Commands,
+    Command,
+    HQPolicy,
+    HQView,
     Method,
     MethodParams,
     MissionContext,
-    TeamView,
     register,
 )
 
@@ -82,68 +106,102 @@ class SwarmParams(MethodParams):
     stuck_s: float = Field(8.0, gt=0.0)  # [s]
 
 
-@register
-class SwarmMethod(Method):
-    """Every agent follows the sum of target, exploration, formation and obstacle forces."""
+@dataclass(frozen=True)
+class PositionReport(Message):
+    """Agent → HQ, on HQ-tick steps: its estimated pose (2,) [m] and the velocity (2,) [m/s] it
+    commanded the step before."""
 
-    name = "swarm"
-    Params = SwarmParams
-    params: SwarmParams
+    kind: ClassVar[str] = "position-report"
+    pose: np.ndarray
+    velocity: np.ndarray
+
+
+@dataclass(frozen=True)
+class PositionTable(Message):
+    """HQ → agent, at each HQ tick: the last known position (n, 2) [m] and velocity (n, 2)
+    [m/s] of every agent, as HQ has them at time ``t`` [s]."""
+
+    kind: ClassVar[str] = "position-table"
+    positions: np.ndarray
+    velocities: np.ndarray
+    t: float
+
+
+class SwarmHQ(HQPolicy):
+    """HQ of ``swarm``: relays the agents' reported positions to the whole team."""
 
     def reset(self, ctx: MissionContext) -> None:
+        n = ctx.team.n
+        # What HQ last heard of each agent (position, velocity).
+        self.pos, self.vel = ctx.start.copy(), np.zeros((n, 2))
+
+    def tick(self, view: HQView, inbox: Sequence[Message], ask: Ask) -> list[Message]:
+        for msg in inbox:
+            if isinstance(msg, PositionReport):
+                self.pos[msg.sender] = msg.pose
+                self.vel[msg.sender] = msg.velocity
+        return [
+            PositionTable(HQ, a, self.pos.copy(), self.vel.copy(), view.t)
+            for a in range(view.n_agents)
+        ]
+
+
+class SwarmAgent(AgentPolicy):
+    """One agent of ``swarm``: reports its position at HQ ticks and follows its forces."""
+
+    def __init__(self, params: SwarmParams) -> None:
+        self.params = params
+
+    def reset(self, ctx: MissionContext, index: int) -> None:
         self.ctx = ctx
+        self.index = index
         n = ctx.team.n
         self.dist_m, self.grad = _distance_field(ctx)
         geo = ctx.geometry
-        u0 = 1.0 - abs(2.0 * ctx.scenario.belief.clamp[0] - 1.0)
-        self.u_known = max(u0, 1.0 - abs(2.0 * ctx.scenario.belief.clamp[1] - 1.0))
+        u0 = 1.0 - abs(2.0 * ctx.belief.clamp[0] - 1.0)
+        self.u_known = max(u0, 1.0 - abs(2.0 * ctx.belief.clamp[1] - 1.0))
         span = int(np.ceil(self.params.explore_radius_m / geo.resolution_m))
         dr, dc = np.mgrid[-span : span + 1, -span : span + 1]
         keep = np.hypot(dr, dc) * geo.resolution_m <= self.params.explore_radius_m
         self.stencil = np.stack([dr[keep], dc[keep]], axis=1)
-        # What HQ last heard of each agent (position, velocity, time) and each agent's copy.
-        self.hq_pos, self.hq_vel = ctx.start.copy(), np.zeros((n, 2))
-        self.hq_t = 0.0
-        self.known = [(ctx.start.copy(), np.zeros((n, 2)), 0.0) for _ in range(n)]
-        self.heading = np.zeros((n, 2))
-        self.explore = np.zeros((n, 2))
-        self.next_explore = np.zeros(n)
-        self.last_v = np.zeros((n, 2))
-        self.escape_until = np.full(n, -np.inf)
-        self.escape_dir = np.zeros((n, 2))
-        self.anchor = ctx.start.copy()
-        self.anchor_t = np.zeros(n)
+        # The last position table received: positions, velocities, its time.
+        self.known: tuple[np.ndarray, np.ndarray, float] = (ctx.start.copy(), np.zeros((n, 2)), 0.0)
+        self.heading = np.zeros(2)
+        self.explore = np.zeros(2)
+        self.next_explore = 0.0
+        self.last_v = np.zeros(2)
+        self.escape_until = -np.inf
+        self.escape_dir = np.zeros(2)
+        self.anchor = ctx.start[index].copy()
+        self.anchor_t = 0.0
 
-    def act(self, view: TeamView) -> Commands:
-        n = view.n_agents
-        if view.hq_tick:
-            got = self.ctx.channel.deliver(n)  # each agent's position report to HQ
-            self.hq_pos[got] = view.pose[got]
-            self.hq_vel[got] = self.last_v[got]
-            self.hq_t = view.t
-        cmds = Commands()
-        for a in range(n):
-            if view.synced[a]:
-                self.known[a] = (self.hq_pos.copy(), self.hq_vel.copy(), self.hq_t)
-            v = self._velocity(a, view)
-            self.last_v[a] = v
-            cmds.velocities[a] = v
-        return cmds
+    def status(self, view: AgentView) -> Sequence[Message]:
+        if not view.hq_due:
+            return ()
+        return (PositionReport(self.index, HQ, view.pose.copy(), self.last_v.copy()),)
+
+    def decide(self, view: AgentView, inbox: Sequence[Message]) -> Command | None:
+        for msg in inbox:
+            if isinstance(msg, PositionTable):
+                self.known = (msg.positions.copy(), msg.velocities.copy(), msg.t)
+        v = self._velocity(view)
+        self.last_v = v
+        return Command(velocity=v)
 
     # ------------------------------------------------------------------ forces
-    def _velocity(self, a: int, view: TeamView) -> np.ndarray:
+    def _velocity(self, view: AgentView) -> np.ndarray:
         p, ctx = self.params, self.ctx
-        pose = view.pose[a]
-        belief = view.belief(a)
+        pose = view.pose
+        belief = view.belief
         chasing, f_target = self._target_force(pose, belief)
         force = (
             f_target
-            + p.w_explore * self._explore_pull(a, pose, belief)
-            + self._formation_force(a, pose, view.t)
+            + p.w_explore * self._explore_pull(pose, belief)
+            + self._formation_force(pose, view.t)
             + self._obstacle_force(pose)
-            + p.w_inertia * self.heading[a]
+            + p.w_inertia * self.heading
         )
-        force = force + self._escape(a, view.t, pose, chasing, float(np.hypot(*force)))
+        force = force + self._escape(view.t, pose, chasing, float(np.hypot(*force)))
         mag = float(np.hypot(*force))
         if mag < 1e-9:
             return np.zeros(2)
@@ -151,7 +209,7 @@ class SwarmMethod(Method):
         v = self._keep_free(pose, v)
         speed = float(np.hypot(*v))
         if speed > 1e-9:
-            self.heading[a] = v / speed
+            self.heading = v / speed
         return v
 
     def _target_force(self, pose: np.ndarray, belief: BeliefView) -> tuple[bool, np.ndarray]:
@@ -178,12 +236,12 @@ class SwarmMethod(Method):
                 force += w * min(1.0, dist - p.standoff_m) * d / dist
         return bool(own), force
 
-    def _explore_pull(self, a: int, pose: np.ndarray, belief: BeliefView) -> np.ndarray:
+    def _explore_pull(self, pose: np.ndarray, belief: BeliefView) -> np.ndarray:
         """The exploration force, re-evaluated every ``explore_period_s`` (it changes slowly)."""
-        if belief.t >= self.next_explore[a] - 1e-9:
-            self.explore[a] = self._explore_force(pose, belief)
-            self.next_explore[a] = belief.t + self.params.explore_period_s
-        return self.explore[a]
+        if belief.t >= self.next_explore - 1e-9:
+            self.explore = self._explore_force(pose, belief)
+            self.next_explore = belief.t + self.params.explore_period_s
+        return self.explore
 
     def _explore_force(self, pose: np.ndarray, belief: BeliefView) -> np.ndarray:
         """Mean direction to the uncertain belief cells within the exploration radius."""
@@ -205,11 +263,12 @@ class SwarmMethod(Method):
         pull = ((u * inv * inv)[:, None] * d).sum(axis=0)
         return pull / max(total, self.params.explore_share * float(inv.sum()))
 
-    def _formation_force(self, a: int, pose: np.ndarray, t: float) -> np.ndarray:
-        """Push from agents nearer than the preferred spacing, a weak pull from those further."""
+    def _formation_force(self, pose: np.ndarray, t: float) -> np.ndarray:
+        """Push from agents nearer than the preferred spacing, a weak pull from those further
+        (their positions from the last table received)."""
         p = self.params
-        pos, vel, t_rx = self.known[a]
-        others = np.delete(pos + vel * min(t - t_rx, p.extrapolate_s), a, axis=0)
+        pos, vel, t_rx = self.known
+        others = np.delete(pos + vel * min(t - t_rx, p.extrapolate_s), self.index, axis=0)
         if len(others) == 0:
             return np.zeros(2)
         d = pose - others
@@ -228,24 +287,25 @@ class SwarmMethod(Method):
             return np.zeros(2)
         return p.w_obstacle * (1.0 - d / p.obstacle_margin_m) * self.grad[:, r, c]
 
-    def _escape(self, a: int, t: float, pose: np.ndarray, chasing: bool, mag: float) -> np.ndarray:
+    def _escape(self, t: float, pose: np.ndarray, chasing: bool, mag: float) -> np.ndarray:
         """A random heading while nothing pulls or the agent has been stuck."""
         p = self.params
-        if t - self.anchor_t[a] >= p.stuck_s:
-            stuck = np.hypot(*(pose - self.anchor[a])) < p.stuck_m and not chasing
-            self.anchor[a], self.anchor_t[a] = pose.copy(), t
+        if t - self.anchor_t >= p.stuck_s:
+            stuck = np.hypot(*(pose - self.anchor)) < p.stuck_m and not chasing
+            self.anchor, self.anchor_t = pose.copy(), t
             if stuck:
-                self._new_escape(a, t)
-        if t >= self.escape_until[a] and mag < p.still_force:
-            self._new_escape(a, t)
-        if t < self.escape_until[a]:
-            return p.w_escape * self.escape_dir[a]
+                self._new_escape(t)
+        if t >= self.escape_until and mag < p.still_force:
+            self._new_escape(t)
+        if t < self.escape_until:
+            return p.w_escape * self.escape_dir
         return np.zeros(2)
 
-    def _new_escape(self, a: int, t: float) -> None:
+    def _new_escape(self, t: float) -> None:
+        # The method's stream is shared by the team: agents draw in index order each step.
         ang = self.ctx.rng.uniform(0.0, 2.0 * np.pi)
-        self.escape_dir[a] = (np.cos(ang), np.sin(ang))
-        self.escape_until[a] = t + self.params.escape_s
+        self.escape_dir = np.array([np.cos(ang), np.sin(ang)])
+        self.escape_until = t + self.params.escape_s
 
     # ------------------------------------------------------------------ safety
     def _keep_free(self, pose: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -276,6 +336,20 @@ class SwarmMethod(Method):
         h, w = self.dist_m.shape
         rc = self.ctx.map.to_cell(pose)
         return int(np.clip(rc[0], 0, h - 1)), int(np.clip(rc[1], 0, w - 1))
+
+
+@register
+class SwarmMethod(Method[SwarmParams]):
+    """Every agent follows the sum of target, exploration, formation and obstacle forces."""
+
+    name = "swarm"
+    Params = SwarmParams
+
+    def agent(self) -> AgentPolicy:
+        return SwarmAgent(self.params)
+
+    def hq(self) -> HQPolicy:
+        return SwarmHQ()
 
 
 def _distance_field(ctx: MissionContext) -> tuple[np.ndarray, np.ndarray]:
