@@ -26,16 +26,19 @@ def cases(methods: list[str], p_cf: float):
             for agents, targets in ((2, 2), (4, 5)):
                 for seed in (0, 1):
                     key = f"{method}/{env}/{agents}x{targets}/s{seed}/pcf{p_cf}"
-                    yield key, Scenario.build(
-                        {
-                            "map": {"env": env},
-                            "agents": {"count": agents},
-                            "targets": {"count": targets},
-                            "cap_s": 120.0,
-                            "seed": seed,
-                            "comm": {"loss_prob": p_cf},
-                            "method": {"name": method},
-                        }
+                    yield (
+                        key,
+                        Scenario.build(
+                            {
+                                "map": {"env": env},
+                                "agents": {"count": agents},
+                                "targets": {"count": targets},
+                                "cap_s": 120.0,
+                                "seed": seed,
+                                "comm": {"loss_prob": p_cf},
+                                "method": {"name": method},
+                            }
+                        ),
                     )
 
 

@@ -47,7 +47,7 @@ def reachable(root: Any, limit: int = 400_000) -> list[Any]:
                     stack.append(cell.cell_contents)
                 except ValueError:  # an empty cell
                     pass
-            stack.extend((obj.__defaults__ or ()))
+            stack.extend(obj.__defaults__ or ())
         else:
             if dataclasses.is_dataclass(obj):
                 stack.extend(getattr(obj, f.name) for f in dataclasses.fields(obj))

@@ -10,8 +10,8 @@ Quick start::
 __version__ = "0.1.0"
 
 from searchtrack.errors import ConfigError, MapError, SearchtrackError, UnknownNameError
-from searchtrack.sim.engine import Mission, MissionResult, run_mission
 from searchtrack.scenario import Scenario
+from searchtrack.sim.engine import Mission, MissionResult, run_mission
 
 __all__ = [
     "ConfigError",

@@ -11,7 +11,7 @@ import math
 import re
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, TypedDict
 
 import typer
 
@@ -187,8 +187,8 @@ def run(
     ] = False,
 ) -> None:
     """Run one mission and print its metrics."""
-    from searchtrack.sim.engine import run_mission
     from searchtrack.scenario import Scenario, deep_merge
+    from searchtrack.sim.engine import run_mission
 
     changes: dict[str, Any] = {}
     if env is not None and map_file is not None:
@@ -322,12 +322,25 @@ def _print_metrics(metrics: dict[str, Any]) -> None:
     Console().print(table)
 
 
+class _EnvRow(TypedDict):
+    """One built-in environment as listed by ``searchtrack maps``."""
+
+    name: str
+    width_m: float
+    height_m: float
+    cells: str
+    resolution_m: float
+    obstacle_share: float
+    in_experiments: bool
+    description: str
+
+
 @app.command()
 def maps(as_json: Annotated[bool, typer.Option("--json", help="Print as JSON.")] = False) -> None:
     """List the built-in environments with their size and obstacle share."""
     from searchtrack.world.builtin import BUILTIN_ENVS, load_env
 
-    rows = []
+    rows: list[_EnvRow] = []
     for name, info in BUILTIN_ENVS.items():
         m = load_env(name)
         w, h = m.size_m

@@ -33,7 +33,7 @@ def test_comparative_preset_is_the_papers_grid():
 
 @pytest.mark.parametrize(
     ("name", "count"),
-    [("ablation", 5 * 405), ("robustness", 3 * 14 * 10), ("lstm-vs-kf", 300), ("smoke", 12)],
+    [("ablation", 5 * 405), ("robustness", 3 * 18 * 10), ("lstm-vs-kf", 300), ("smoke", 12)],
 )
 def test_preset_sizes(name, count):
     assert len(expand(load_sweep(name))) == count

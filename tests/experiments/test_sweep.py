@@ -20,8 +20,8 @@ from searchtrack.experiments.sweep import (
     run_sweep,
     select,
 )
-from searchtrack.sim.engine import WALL_CHECK_STEPS
 from searchtrack.scenario import Scenario
+from searchtrack.sim.engine import WALL_CHECK_STEPS
 from tests.experiments.helpers import FIXTURES
 from tests.helpers import cli
 

@@ -71,7 +71,16 @@ def test_is_deterministic_for_a_seed(name):
 
 
 # ---------------------------------------------------------------------- honesty suite
-FORBIDDEN = (TargetMotion, Mission, Radio, ChannelModel, Reporters, Report, ScenarioType, TargetSpec)
+FORBIDDEN = (
+    TargetMotion,
+    Mission,
+    Radio,
+    ChannelModel,
+    Reporters,
+    Report,
+    ScenarioType,
+    TargetSpec,
+)
 
 
 def _method_side(m: Mission) -> tuple:
@@ -224,7 +233,7 @@ class _HoardingAgent(NearestFrontierAgent):
 
     def reset(self, ctx, index):
         super().reset(ctx, index)
-        self.engine = [o for o in gc.get_objects() if isinstance(o, Mission)]
+        self.engine = [o for o in gc.get_objects() if type(o) is Mission]
 
 
 def _cheat(agent_cls):

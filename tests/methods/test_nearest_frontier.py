@@ -27,8 +27,7 @@ def test_first_goal_is_a_frontier_near_the_agent():
     )
     mission = Mission(sc)
     mission.run()
-    meth = mission.method
-    goal = meth.goal[0]
+    goal = mission.agents[0].goal
     assert goal >= 0
     start = mission.ctx.start[0]
     # The goal lies at the edge of what the agent has seen from its start (about its range).

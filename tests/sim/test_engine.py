@@ -250,7 +250,7 @@ def test_outside_commands_drive_the_named_agents_only():
     # The others ran the method and moved; agent 0 did not follow the method's plan.
     assert not np.allclose(r.agent_xy[:, 0], plain.agent_xy[:, 0])
     assert np.linalg.norm(r.agent_xy[-1, 1:] - start[1:], axis=1).max() > 1.0
-    with pytest.raises(ValueError, match="agents 0..2"):
+    with pytest.raises(ValueError, match=r"agents 0\.\.2"):
         Mission(sc).step({5: east})
 
 
@@ -258,7 +258,7 @@ def test_a_broken_down_agent_stops_falls_silent_and_senses_nothing():
     sc = small(seed=3, cap_s=60.0, faults={"breakdown": [{"agent": 1, "at_s": 10.0}]})
     m = Mission(sc)
     r = m.run()
-    k = int(round(10.0 / sc.dt_s))
+    k = round(10.0 / sc.dt_s)
     still = r.agent_xy[k:, 1]
     assert np.all(still == still[0])
     assert not np.all(r.agent_xy[:k, 1] == r.agent_xy[0, 1])  # it moved before

@@ -42,8 +42,8 @@ from searchtrack.belief.reports import Hypotheses, ReportBelief
 from searchtrack.belief.search_grid import SearchGrid, detection_increments
 from searchtrack.belief.tracks import TrackBank
 from searchtrack.comms.messages import HQ, BeliefUpdate, Message, TeamBelief
-from searchtrack.sensing.sensor import Readings, TeamParams
 from searchtrack.scenario import Scenario
+from searchtrack.sensing.sensor import Readings, TeamParams
 from searchtrack.world.visibility import BeliefGeometry
 
 #: Tracks more uncertain than this are forgotten: tr Σ_pos of a (20 m)² blob per axis [m²].
@@ -335,9 +335,7 @@ class TeamPerception:
         n_tracks = int(self.tracks.alive[self.hq, : self.tracks.n_slots].sum())
         n_hyp = len(self.reports.mean)
         n_clr = len(self.cleared[self.hq])
-        return [
-            TeamBelief(HQ, a, int(changed[a]), n_tracks, n_hyp, n_clr) for a in range(self.n)
-        ]
+        return [TeamBelief(HQ, a, int(changed[a]), n_tracks, n_hyp, n_clr) for a in range(self.n)]
 
     def _receive_observations(self, t: float, ok: np.ndarray) -> None:
         """Agents' messages of the last HQ period reach HQ (or not); HQ applies what arrives.

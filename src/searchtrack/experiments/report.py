@@ -651,7 +651,7 @@ def _predictors_report(results: Results) -> Report:
                 )
             rows.append(([test_set, metric.upper()], cells))
             if metric == "ade":
-                best = min((p for p in preds if math.isfinite(means[p])), key=means.get)
+                best = min((p for p in preds if math.isfinite(means[p])), key=means.__getitem__)
                 lines.append(f"{test_set}: lowest ADE {means[best]:.3f} m by {best}.")
     table = Table(
         "predictors",

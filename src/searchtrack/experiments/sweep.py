@@ -28,7 +28,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from searchtrack.errors import ConfigError
 from searchtrack.experiments.executors import check_backend
@@ -44,6 +44,9 @@ from searchtrack.experiments.spec import (
     sweep_toml,
 )
 from searchtrack.scenario import Scenario, deep_merge
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 TARGET_TASK_S = 1.0
 """Chunks of short runs are grouped to take at least about this long [s]."""
@@ -139,7 +142,8 @@ def write_drift_tracks(path: Path) -> Path:
         t = np.arange(len(xy)) * DT_S
         arrays[f"track_{i:02d}"] = np.column_stack([t, xy]).astype(float)
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    # allow_pickle spelled out (numpy's default) so mypy knows no ** key binds it.
+    np.savez(buf, allow_pickle=True, **arrays)
     data = buf.getvalue()
     if not (path.is_file() and path.read_bytes() == data):
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -626,8 +630,8 @@ def _after_death(chunk, death, deaths: dict[str, int], queue: deque, by_key) -> 
 
 
 def _describe(run: Run) -> str:
-    keys = ("env", "agents", "targets", "position_set", "rep", "method", "factor", "level")
-    keys += ("case", "arm", "test_set", "predictor")
+    keys: tuple[str, ...] = ("env", "agents", "targets", "position_set", "rep", "method")
+    keys += ("factor", "level", "case", "arm", "test_set", "predictor")
     return " ".join(f"{k}={run.labels[k]}" for k in keys if k in run.labels)
 
 
@@ -637,7 +641,7 @@ class _Progress:
     def __init__(self, total: int, done: int, name: str, enabled: bool) -> None:
         self.total, self.done, self.name, self.enabled = total, done, name, enabled
         self.failed = 0
-        self.rich = None
+        self.rich: Progress | None = None
         self.t0 = time.perf_counter()
         self.start_done = done
         self.last_print = 0.0

@@ -103,8 +103,8 @@ def run_one(run: dict[str, Any]) -> dict[str, Any]:
 def _mission(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str, Any]:
     import tomllib
 
-    from searchtrack.sim.engine import Mission
     from searchtrack.scenario import Scenario
+    from searchtrack.sim.engine import Mission
 
     scenario = Scenario.build(tomllib.loads(payload["scenario"]), "run")
     return dict(Mission(scenario).run(record=False, wall_limit_s=wall_limit_s).metrics)
@@ -116,8 +116,8 @@ def _lstm_vs_kf(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str
 
     from searchtrack.experiments import lstm_vs_kf as lk
     from searchtrack.methods.ours import OursParams
-    from searchtrack.sim.engine import Mission
     from searchtrack.scenario import Scenario
+    from searchtrack.sim.engine import Mission
     from searchtrack.targets.motion import ReplayMotion
     from searchtrack.world.builtin import load_env
     from searchtrack.world.planner import planner_for

@@ -70,15 +70,14 @@ from searchtrack.methods.base import (
     Track,
     register,
 )
+from searchtrack.methods.common import close_in
 from searchtrack.planning.evaluation import (
     BeliefArrays,
     ExploreEvaluator,
     GoalPaths,
-    approach_velocity,
     frontier_goals,
     is_frontier,
     lead_point,
-    path_toward,
     pick_track,
 )
 from searchtrack.world.planner import CellGraph, cell_graph_for
@@ -280,17 +279,9 @@ class CentralKFAgent(AgentPolicy):
             self.next_decision = view.t
         self.target = target.label
         self.goal = -1
-        pose = view.pose
         ahead = lead_point(ctx.planner, target, ctx.dt_s)  # one-step Kalman prediction
-        v = approach_velocity(ctx.planner, pose, ahead, p.standoff_m, ctx.team.speed_mps, ctx.dt_s)
-        if v is not None:
-            return Command(velocity=v)
-        if view.path_done or view.t >= self.next_decision:
-            self.next_decision = view.t + ctx.replan_period_s
-            path = path_toward(ctx.planner, pose, ahead)
-            if len(path):
-                return Command(path=path)
-        return None
+        cmd, self.next_decision = close_in(ctx, view, ahead, p.standoff_m, self.next_decision)
+        return cmd
 
     # ------------------------------------------------------------------ search
     def _search(self, view: AgentView, g_rx: int | None) -> Command | None:

@@ -40,13 +40,12 @@ from searchtrack.methods.base import (
     Track,
     register,
 )
+from searchtrack.methods.common import close_in
 from searchtrack.planning.evaluation import (
     ExploreEvaluator,
-    approach_velocity,
     frontier_goals,
     is_frontier,
     lead_point,
-    path_toward,
     pick_track,
 )
 from searchtrack.world.planner import cell_graph_for
@@ -94,9 +93,7 @@ class IndependentAgent(AgentPolicy):
         # The current target while it is usable, else the own track closest to clearing.
         # (TrackLike declares settable label/x; the frozen Track only reads as one.)
         target = (
-            pick_track(  # type: ignore[type-var]
-                belief.tracks(), belief.cleared, self.target, self.params.lost_trace_m2
-            )
+            pick_track(belief.tracks(), belief.cleared, self.target, self.params.lost_trace_m2)
             if belief.track_count() > 0
             else None
         )
@@ -115,18 +112,9 @@ class IndependentAgent(AgentPolicy):
             self.next_decision = view.t
         self.target = target.label
         self.goal = -1
-        pose = view.pose
-        # Constant-velocity prediction (ignore: as for pick_track above).
-        ahead = lead_point(ctx.planner, target, p.lead_s)  # type: ignore[arg-type]
-        v = approach_velocity(ctx.planner, pose, ahead, p.standoff_m, ctx.team.speed_mps, ctx.dt_s)
-        if v is not None:
-            return Command(velocity=v)
-        if view.path_done or view.t >= self.next_decision:
-            self.next_decision = view.t + ctx.replan_period_s
-            path = path_toward(ctx.planner, pose, ahead)
-            if len(path):
-                return Command(path=path)
-        return None
+        ahead = lead_point(ctx.planner, target, p.lead_s)  # constant-velocity prediction
+        cmd, self.next_decision = close_in(ctx, view, ahead, p.standoff_m, self.next_decision)
+        return cmd
 
     # ------------------------------------------------------------------ search
     def _search(self, view: AgentView, belief: BeliefView) -> Command | None:

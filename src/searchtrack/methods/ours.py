@@ -77,9 +77,9 @@ from searchtrack.methods.messages import (
     TrackAssignment,
     TrackBidRequest,
 )
-from searchtrack.planning.evaluation import is_frontier, pick_track
+from searchtrack.planning.evaluation import ExploreEvaluator, is_frontier, pick_track
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
-from searchtrack.planning.information import exploit_gains, explore_gains, path_samples
+from searchtrack.planning.information import exploit_gains, path_samples
 from searchtrack.world.planner import cell_graph_for
 
 #: Steps of the predictor's input history.
@@ -118,8 +118,8 @@ class OursParams(MethodParams):
 
 class _Shared:
     """What every part of one mission's ``ours`` team derives from the context alone: the
-    road map, the predictor, each agent's footprint cut (from its published range) and the
-    track-mode velocity samples. Built once per mission; read-only."""
+    road map, the predictor and the track-mode velocity samples. Built once per mission;
+    read-only."""
 
     def __init__(self, ctx: MissionContext, params: OursParams) -> None:
         from searchtrack.prediction import load_predictor
@@ -127,8 +127,6 @@ class _Shared:
         geo = ctx.geometry
         self.graph = cell_graph_for(ctx.planner, geo)
         self.predictor = load_predictor(params.predictor)
-        self.cut = geo.range_cuts(ctx.team.range_m)
-        self.cut.flags.writeable = False
         ang = np.arange(params.headings) * (2 * np.pi / params.headings)
         dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
         self.velocities = np.concatenate(
@@ -149,17 +147,17 @@ class _OursPart:
         sh = self._shared(ctx)
         self.graph = sh.graph
         self.predictor = sh.predictor
-        self.cut = sh.cut
+        self.evaluator = ExploreEvaluator(
+            ctx.geometry, self.graph, ctx.team, ctx.belief.clamp,
+            self.params.lookahead_s, self.params.sample_spacing_m,
+        )  # fmt: skip
         self.velocities = sh.velocities
         self.steps = sh.steps
-        geo = ctx.geometry
         self.u = ctx.belief.unknown_threshold
         self.clamp = ctx.belief.clamp
         self.q = ctx.tracking.process_noise
         self.clear_trace = ctx.tracking.clear_trace_m2
         self.loc_var = ctx.team.localization_sigma_m**2
-        self.stamp = np.zeros(geo.n_cells, dtype=np.int64)
-        self.epoch = 0
         self.grid = ctx.map.occupied
         self.occlusion = ctx.occlusion and bool(ctx.map.occupied.any())
 
@@ -210,26 +208,7 @@ class _OursPart:
 
     def _explore(self, a: int, belief: BeliefView, cells: Any, times: Any, ptr: Any) -> np.ndarray:
         """J_explore of sampled paths for agent ``a`` (its range and α) on ``belief``."""
-        arr = belief.arrays()
-        gains, self.epoch = explore_gains(
-            self.ctx.geometry.fp_ptr,
-            self.ctx.geometry.fp_cells,
-            self.cut[a],
-            np.asarray(cells, dtype=np.int64),
-            np.asarray(times, dtype=float),
-            np.asarray(ptr, dtype=np.int64),
-            arr.p_last,
-            arr.t_last,
-            arr.rate_per_s,
-            arr.freeze_t,
-            float(self.ctx.team.miss_prob[a]),
-            float(self.ctx.team.false_positive_prob),
-            self.clamp[0],
-            self.clamp[1],
-            self.stamp,
-            self.epoch,
-        )
-        return gains
+        return self.evaluator.gains(a, belief.arrays(), cells, times, ptr)
 
     def _exploit(
         self,

@@ -119,7 +119,9 @@ def eval_predictors_cmd(
     for name in predictor or []:
         if name not in PREDICTORS:
             _fail(f"unknown predictor {name!r}; known: {', '.join(PREDICTORS)}")
-    plan = {s: tuple(predictor) if predictor else DEFAULT_PLAN.get(s, ("cv",)) for s in sets}
+    plan: dict[str, tuple[str, ...]] = {
+        s: tuple(predictor) if predictor else DEFAULT_PLAN.get(s, ("cv",)) for s in sets
+    }
     try:
         results = evaluate_predictors(plan, max_windows or None, seed)
     except SearchtrackError as exc:

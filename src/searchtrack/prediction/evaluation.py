@@ -11,7 +11,7 @@ synthetic-test together), the LSTM and constant velocity well under a second.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from searchtrack.prediction.datasets import DRIFT_TEST_SETS, PEDESTRIAN_TEST_SETS
 from searchtrack.prediction.gaussian_process import KERNELS
@@ -30,7 +30,7 @@ DEFAULT_PLAN: dict[str, tuple[str, ...]] = {
 
 
 def evaluate_predictors(
-    plan: dict[str, Sequence[str]] | None = None,
+    plan: Mapping[str, Sequence[str]] | None = None,
     max_windows: int | None = DEFAULT_MAX_WINDOWS,
     seed: int = 0,
 ) -> dict[str, dict[str, dict[str, float]]]:
@@ -58,9 +58,11 @@ def results_table(results: dict[str, dict[str, dict[str, float]]], test_set: str
 
     scores = results[test_set]
     names = list(scores)
-    best = {
-        key: min(names, key=lambda n, key=key: scores[n][key]) for key in ("ade_mean", "fde_mean")
-    }
+
+    def lowest(key: str) -> str:
+        return min(names, key=lambda n: scores[n][key])
+
+    best = {key: lowest(key) for key in ("ade_mean", "fde_mean")}
     # Enough decimals for two significant digits of the smallest mean (drift errors are mm).
     smallest = min(scores[n][k] for n in names for k in ("ade_mean", "fde_mean"))
     decimals = max(3, 1 - math.floor(math.log10(smallest))) if smallest > 0 else 3

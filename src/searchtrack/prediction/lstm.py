@@ -28,9 +28,11 @@ checked against each other in the tests.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -64,13 +66,13 @@ class LSTMArchitecture:
         return d
 
     @classmethod
-    def from_dict(cls, data: dict[str, object]) -> LSTMArchitecture:
-        """Inverse of :meth:`to_dict`."""
-        sizes = data.get("mlp_sizes", cls.mlp_sizes)
+    def from_dict(cls, data: Mapping[str, Any]) -> LSTMArchitecture:
+        """Inverse of :meth:`to_dict` (``data`` as read back from JSON)."""
+        m1, m2 = data.get("mlp_sizes", cls.mlp_sizes)
         return cls(
-            hidden_size=int(data.get("hidden_size", cls.hidden_size)),  # type: ignore[arg-type]
-            mlp_sizes=tuple(int(s) for s in sizes),  # type: ignore[union-attr,arg-type]
-            dropout=float(data.get("dropout", cls.dropout)),  # type: ignore[arg-type]
+            hidden_size=int(data.get("hidden_size", cls.hidden_size)),
+            mlp_sizes=(int(m1), int(m2)),
+            dropout=float(data.get("dropout", cls.dropout)),
             # Files written before these options existed hold the plain SPEC network.
             velocity_inputs=bool(data.get("velocity_inputs", False)),
             cv_residual=bool(data.get("cv_residual", False)),

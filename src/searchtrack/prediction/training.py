@@ -274,7 +274,8 @@ def train_predictor(
         weights_path = Path(config.output).with_suffix(".npz")
         metadata_path = weights_path.with_suffix(".json")
         weights_path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(weights_path, **weights)
+        # allow_pickle spelled out (numpy's default) so mypy knows no ** key binds it.
+        np.savez(weights_path, allow_pickle=True, **weights)
         metadata_path.write_text(json.dumps(metadata, indent=1) + "\n")
     return TrainResult(
         predictor=predictor,

@@ -120,7 +120,7 @@ class RandomWaypointMotion(TargetMotion):
         for i in np.flatnonzero(self.active):
             follower = self.followers[i]
             if follower.done:
-                follower = self.followers[i] = self._new_leg(i)
+                follower = self.followers[i] = self._new_leg(int(i))
             self.positions[i] = follower.advance(step_m)
 
 

@@ -161,6 +161,10 @@ def segment_clear(grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, b: np
     )
 
 
+#: How many teams' range cuts a geometry keeps (:meth:`BeliefGeometry.range_cuts`).
+CUT_CACHE_SIZE = 4
+
+
 class BeliefGeometry:
     """The belief grid laid over a map, with visibility footprints.
 
@@ -328,14 +332,27 @@ class BeliefGeometry:
 
     def range_cuts(self, ranges_m: np.ndarray) -> np.ndarray:
         """cut[a, c]: how many of cell c's footprint entries (sorted by distance) lie within
-        ``ranges_m[a]``; the view of a sensor of that range from cell c is their first entries."""
-        owner = np.repeat(np.arange(self.n_cells), np.diff(self.fp_ptr))
-        return np.stack(
-            [
-                np.bincount(owner[self.fp_dist <= np.float32(r)], minlength=self.n_cells)
-                for r in np.atleast_1d(ranges_m)
-            ]
-        ).astype(np.int64)
+        ``ranges_m[a]``; the view of a sensor of that range from cell c is their first entries.
+
+        Read-only; the last few teams' cuts are kept, since the sensor and every part of a
+        method (each agent, HQ) ask for the same team's."""
+        ranges = np.atleast_1d(np.asarray(ranges_m, dtype=float))
+        key = ranges.tobytes()
+        cache: dict[bytes, np.ndarray] = self.__dict__.setdefault("_cut_cache", {})
+        cut = cache.get(key)
+        if cut is None:
+            owner = np.repeat(np.arange(self.n_cells), np.diff(self.fp_ptr))
+            cut = np.stack(
+                [
+                    np.bincount(owner[self.fp_dist <= np.float32(r)], minlength=self.n_cells)
+                    for r in ranges
+                ]
+            ).astype(np.int64)
+            cut.flags.writeable = False
+            while len(cache) >= CUT_CACHE_SIZE:
+                cache.pop(next(iter(cache)))
+            cache[key] = cut
+        return cut
 
     def footprint(self, cell: int, range_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Belief cells visible from belief cell ``cell`` within ``range_m``, with distances."""
