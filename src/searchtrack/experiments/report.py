@@ -802,19 +802,33 @@ def _robustness_figure(df: pd.DataFrame, factors: list[dict[str, Any]], plt):
             for a, t in teams:
                 team = sub[(sub["agents"] == a) & (sub["targets"] == t)]
                 part = team[team["factor"] == name]
-                g = part.groupby(pd.to_numeric(part["level"]))["mission_time_s"].agg(
-                    ["mean", "std"]
-                )
                 base = team[team["factor"] == "nominal"]["mission_time_s"].astype(float)
                 nv = nominal_value.get(name)
-                if len(base) and isinstance(nv, int | float) and not isinstance(nv, bool):
-                    g.loc[float(nv)] = [base.mean(), base.std()]
-                g = g.sort_index()
+                numeric = pd.to_numeric(part["level"], errors="coerce")
                 label = f"{a} agents, {t} targets" + (
                     f" ({method}, {env})" if len(groups) > 1 else ""
                 )
+                if numeric.notna().all():
+                    g = part.groupby(numeric)["mission_time_s"].agg(["mean", "std"])
+                    if len(base) and isinstance(nv, int | float) and not isinstance(nv, bool):
+                        g.loc[float(nv)] = [base.mean(), base.std()]
+                    g = g.sort_index()
+                    x: Any = g.index
+                else:
+                    # Levels that are names (a channel model, say): nominal first, then each.
+                    g = part.groupby(part["level"].astype(str), sort=False)["mission_time_s"].agg(
+                        ["mean", "std"]
+                    )
+                    if len(base):
+                        nominal_row = pd.DataFrame(
+                            {"mean": [base.mean()], "std": [base.std()]},
+                            index=[f"{nv} (nominal)" if nv is not None else "nominal"],
+                        )
+                        g = pd.concat([nominal_row, g])
+                    x = np.arange(len(g))
+                    ax.set_xticks(x, [str(i) for i in g.index])
                 ax.errorbar(
-                    g.index, g["mean"], yerr=g["std"].fillna(0), marker="o", capsize=3, label=label
+                    x, g["mean"], yerr=g["std"].fillna(0), marker="o", capsize=3, label=label
                 )
             ax.set_xlabel(name)
             ax.set_ylabel("mission time [s]")
