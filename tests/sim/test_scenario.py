@@ -325,3 +325,38 @@ def test_unreadable_and_malformed_toml_files(tmp_path):
     with pytest.raises(ConfigError) as exc:
         Scenario.from_toml(bad)
     assert str(bad) in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_radio_and_fault_keys_are_validated_and_round_trip():
+    import tomllib
+
+    from searchtrack.errors import ConfigError
+
+    sc = Scenario.build(
+        {
+            "agents": {"count": 3},
+            "comm": {"model": "range", "close_m": 4.0, "far_m": 12.0},
+            "faults": {
+                "breakdown": [{"agent": 2, "at_s": 60}],
+                "publisher_loss": {"agent": 1, "prob": 0.5},  # one table: a list of one
+                "broken_agents": 1,
+                "lossy_agents": 2,
+                "lossy_prob": 0.25,
+            },
+        }
+    )
+    assert sc.faults.breakdowns() == [(60.0, 0), (60.0, 2)]
+    assert sc.faults.publisher_losses(3).tolist() == [0.25, 0.5, 0.0]
+    assert Scenario.build(tomllib.loads(sc.to_toml())) == sc
+    for bad, what in (
+        ({"comm": {"model": "mesh"}}, "unknown channel model 'mesh'"),
+        ({"comm": {"close_m": 9.0, "far_m": 3.0}}, "far_m"),
+        ({"faults": {"breakdown": [{"agent": 3, "at_s": 1}]}}, "agent 3 does not exist"),
+        ({"faults": {"broken_agents": 3}}, "at least one"),
+        ({"faults": {"lossy_agents": 4}}, "exceeds"),
+        ({"faults": {"publisher_loss": {"agent": 0, "prob": 2}}}, "prob"),
+        ({"targets": {"motion": "teleport"}}, "unknown motion model 'teleport'"),
+        ({"sensor": {"model": "lidar"}}, "unknown sensor model 'lidar'"),
+    ):
+        with pytest.raises(ConfigError, match=what):
+            Scenario.build({"agents": {"count": 3}, **bad})

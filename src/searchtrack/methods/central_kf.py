@@ -11,8 +11,8 @@ one-step Kalman prediction instead of a learned long-horizon predictor, and no t
 - :class:`AgentStatus`, agent → HQ, on every step where HQ ticks (``view.hq_due``), sent before
   the tick: the agent's estimated pose, its current search goal cell (−1: none) and whether it
   is tracking (it holds a usable own track, chosen as in *Track* below).
-- :class:`GoalAssignment`, HQ → agent, at the tick: the goal cell HQ assigns it; the agent reads
-  it from its inbox in the same step.
+- :class:`~searchtrack.methods.messages.GoalAssignment`, HQ → agent, at the tick: the goal
+  cell HQ assigns it; the agent reads it from its inbox in the same step.
 
 Agents know other agents only through the team belief HQ shares into their own (the belief
 layer's messages); HQ knows the agents only through their status messages (and that belief).
@@ -71,6 +71,7 @@ from searchtrack.methods.base import (
     register,
 )
 from searchtrack.methods.common import close_in
+from searchtrack.methods.messages import GoalAssignment
 from searchtrack.planning.evaluation import (
     BeliefArrays,
     ExploreEvaluator,
@@ -111,14 +112,6 @@ class AgentStatus(Message):
     pose: np.ndarray
     goal: int
     tracking: bool
-
-
-@dataclass(frozen=True)
-class GoalAssignment(Message):
-    """HQ → agent, at an HQ tick: search toward belief cell ``cell``."""
-
-    kind: ClassVar[str] = "goal-assignment"
-    cell: int
 
 
 def _evaluator(ctx: MissionContext, p: CentralKFParams, graph: CellGraph) -> ExploreEvaluator:
