@@ -80,6 +80,15 @@ from searchtrack.methods.messages import (
 from searchtrack.planning.evaluation import ExploreEvaluator, is_frontier, pick_track
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
 from searchtrack.planning.information import exploit_gains, path_samples
+from searchtrack.planning.trajectories import (
+    cap_step_speed,
+    constrained_objective,
+    heading_velocity,
+    positions_along,
+    pursuit_positions,
+    spread_distance,
+    velocity_rollouts,
+)
 from searchtrack.world.planner import cell_graph_for
 
 #: Steps of the predictor's input history.
@@ -392,11 +401,7 @@ class OursAgent(_OursPart, AgentPolicy):
         fut = fut[:h]
         # Targets are known to move no faster than s_o: cap each predicted step at that speed
         # (with 25 % slack), so a noisy history cannot send the agent after a phantom.
-        steps = np.diff(np.vstack([past[-1:], fut]), axis=0)
-        norm = np.hypot(steps[:, 0], steps[:, 1])
-        cap = 1.25 * self.ctx.target_speed_mps * dt
-        steps *= np.minimum(1.0, cap / np.maximum(norm, 1e-12))[:, None]
-        return past[-1] + np.cumsum(steps, axis=0)
+        return cap_step_speed(past[-1], fut, 1.25 * self.ctx.target_speed_mps * dt)
 
     def _track_candidates(
         self, pose: np.ndarray, fut: np.ndarray
@@ -411,7 +416,7 @@ class OursAgent(_OursPart, AgentPolicy):
         ctx, p = self.ctx, self.params
         h = p.horizon_steps
         steps = self.steps
-        traj = pose[None, None, :] + self.velocities[:, None, :] * steps[None, :, None]
+        traj = velocity_rollouts(pose, self.velocities, steps)
         free = ctx.planner.is_free(traj.reshape(-1, 2)).reshape(traj.shape[:2]).all(axis=1)
         cands = [traj[i] for i in np.flatnonzero(free)]
         cmds: list[tuple[str, np.ndarray]] = [
@@ -431,13 +436,7 @@ class OursAgent(_OursPart, AgentPolicy):
             gap = float(np.hypot(*(goal - pose)))
             path = self._road_path(pose, goal, 3.0 * gap + 10.0) if gap > 0.5 else np.empty((0, 2))
             if len(path) >= 2:
-                seg = np.hypot(*np.diff(path, axis=0).T)
-                s = np.concatenate([[0.0], np.cumsum(seg)])
-                want = np.minimum(steps * ctx.team.speed_mps, s[-1])
-                follow = np.stack(
-                    [np.interp(want, s, path[:, 0]), np.interp(want, s, path[:, 1])], 1
-                )
-                cands.append(follow)
+                cands.append(positions_along(path, steps * ctx.team.speed_mps))
                 cmds.append(("p", path))
         return np.array(cands), cmds
 
@@ -445,25 +444,14 @@ class OursAgent(_OursPart, AgentPolicy):
         """Positions (H, 2) of an agent heading each step for the target's predicted position
         at full speed, stopping ``standoff_m`` short of it."""
         step = self.ctx.team.speed_mps * self.ctx.dt_s
-        out = np.empty_like(fut)
-        pos = pose.astype(float).copy()
-        for i, goal in enumerate(fut):
-            d = goal - pos
-            gap = float(np.hypot(d[0], d[1]))
-            move = min(step, max(gap - self.params.standoff_m, 0.0))
-            if gap > 1e-9:
-                pos = pos + d * (move / gap)
-            out[i] = pos
-        return out
+        return pursuit_positions(pose, fut, step, self.params.standoff_m)
 
     def _pursuit_velocity(self, pose: np.ndarray, fut: np.ndarray, i: int) -> np.ndarray:
         """Velocity toward the predicted ``fut[i]``, slowing to stop ``standoff_m`` short."""
-        d = fut[i] - pose
-        gap = float(np.hypot(d[0], d[1]))
-        if gap <= self.params.standoff_m + 1e-9:
-            return np.zeros(2)
-        speed = min(self.ctx.team.speed_mps, (gap - self.params.standoff_m) / self.ctx.dt_s)
-        return d / gap * speed
+        ctx = self.ctx
+        return heading_velocity(
+            pose, fut[i], self.params.standoff_m, ctx.team.speed_mps, ctx.dt_s, tol_m=1e-9
+        )
 
     def _road_path(self, start: np.ndarray, goal: np.ndarray, limit_m: float) -> np.ndarray:
         """Road-map path from ``start`` to the cell of ``goal`` (empty if out of reach)."""
@@ -696,36 +684,17 @@ class OursAgent(_OursPart, AgentPolicy):
         """D(τ): smallest distance over the horizon to the other agents' planned positions
         (agents tracking the same target are left out: they are meant to close in on it)."""
         mask = (np.arange(len(self.plans)) != self.index) & (self.plan_labels != label)
-        others = self.plans[mask]
-        if len(others) == 0:
-            return np.full(len(cand), np.inf)
-        d = np.hypot(*(cand[:, :, None, :] - others[None, None]).transpose(3, 0, 1, 2))
-        return d.min(axis=(1, 2))
+        return spread_distance(cand, self.plans[mask])
 
     def _spread_goals(self, goal_xy: np.ndarray) -> np.ndarray:
         """Distance from each goal to the nearest other agent's planned position."""
-        others = np.delete(self.plans, self.index, axis=0)
-        if len(others) == 0:
-            return np.full(len(goal_xy), np.inf)
-        return np.hypot(*(goal_xy[:, None] - others[None]).transpose(2, 0, 1)).min(axis=1)
+        return spread_distance(goal_xy, np.delete(self.plans, self.index, axis=0))
 
     def _objective(
         self, w: float, j_explore: np.ndarray, j_exploit: np.ndarray, spread: np.ndarray
     ) -> np.ndarray:
-        """w Ĵ_explore + (1 − w) Ĵ_exploit with Ĵ = J / max J (0 when all are 0), −inf for
-        candidates that break the spread constraint at the strictest level some candidate meets."""
-
-        def norm(j: np.ndarray) -> np.ndarray:
-            top = float(j.max()) if j.size else 0.0
-            return j / top if top > 0 else np.zeros_like(j)
-
-        value = w * norm(j_explore) + (1 - w) * norm(j_exploit)
-        d = self.params.d_thre_m
-        for level in (d, d / 2, 0.0):
-            ok = spread >= level
-            if ok.any():
-                return np.where(ok, value, -np.inf)
-        return value
+        """The constrained objective (:func:`constrained_objective`) with this method's D_thre."""
+        return constrained_objective(w, j_explore, j_exploit, spread, self.params.d_thre_m)
 
     def _choose(
         self, w: float, j_explore: np.ndarray, j_exploit: np.ndarray, spread: np.ndarray

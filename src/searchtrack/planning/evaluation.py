@@ -27,6 +27,7 @@ import numpy as np
 from searchtrack.belief.search_grid import BeliefArrays, detection_increments, logit, relaxed
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
 from searchtrack.planning.information import explore_gains, path_samples
+from searchtrack.planning.trajectories import heading_velocity
 from searchtrack.sensing.sensor import TeamParams
 from searchtrack.world.planner import CellGraph, GridPlanner
 from searchtrack.world.visibility import BeliefGeometry
@@ -254,13 +255,12 @@ def approach_velocity(
 ) -> np.ndarray | None:
     """Velocity (2,) [m/s] heading straight for ``point``, slowing to stop ``standoff_m`` short
     of it (zero once there); None when the straight segment leaves free space."""
-    d = np.asarray(point, dtype=float) - pose
-    gap = float(np.hypot(d[0], d[1]))
-    if gap <= standoff_m:
+    point = np.asarray(point, dtype=float)
+    if float(np.hypot(*(point - pose))) <= standoff_m:
         return np.zeros(2)
-    if not planner.segment_free(pose[None], np.asarray(point, dtype=float)[None])[0]:
+    if not planner.segment_free(pose[None], point[None])[0]:
         return None
-    return d / gap * min(speed_mps, (gap - standoff_m) / dt_s)
+    return heading_velocity(pose, point, standoff_m, speed_mps, dt_s)
 
 
 def path_toward(planner: GridPlanner, pose: np.ndarray, point: np.ndarray) -> np.ndarray:
