@@ -38,6 +38,7 @@ from pydantic import (
 )
 
 from searchtrack.errors import ConfigError
+from searchtrack.registry import Registry
 
 
 def _no_bool(value: Any) -> Any:
@@ -63,6 +64,15 @@ def _as_range(value: Any) -> Any:
     if isinstance(value, list | tuple):
         raise ValueError("a range is a number or a list of two numbers [low, high]")
     return value
+
+
+def _registered(registry: Registry[Any], name: str) -> str:
+    """``name`` if ``registry`` knows it (the error, if not, lists what it knows)."""
+    try:
+        registry.get(name)
+    except ConfigError as exc:
+        raise ValueError(str(exc)) from None
+    return name
 
 
 class _Spec(BaseModel):
@@ -153,11 +163,9 @@ class TargetSpec(_Spec):
     @field_validator("motion")
     @classmethod
     def _motion(cls, v: str) -> str:
-        from searchtrack.targets.motion import motion_names
+        from searchtrack.targets.motion import MOTIONS
 
-        if v not in motion_names():
-            raise ValueError(f"unknown motion model '{v}' (known: {', '.join(motion_names())})")
-        return v
+        return _registered(MOTIONS, v)
 
     @model_validator(mode="after")
     def _replay(self) -> TargetSpec:
@@ -176,11 +184,9 @@ class SensorSpec(_Spec):
     @field_validator("model")
     @classmethod
     def _model(cls, v: str) -> str:
-        from searchtrack.sensing.sensor import sensor_names
+        from searchtrack.sensing.sensor import SENSORS
 
-        if v not in sensor_names():
-            raise ValueError(f"unknown sensor model '{v}' (known: {', '.join(sensor_names())})")
-        return v
+        return _registered(SENSORS, v)
 
 
 class ReporterSpec(_Spec):
@@ -225,11 +231,9 @@ class CommSpec(_Spec):
     @field_validator("model")
     @classmethod
     def _model(cls, v: str) -> str:
-        from searchtrack.comms.channel import channel_names
+        from searchtrack.comms.channel import CHANNELS
 
-        if v not in channel_names():
-            raise ValueError(f"unknown channel model '{v}' (known: {', '.join(channel_names())})")
-        return v
+        return _registered(CHANNELS, v)
 
     @model_validator(mode="after")
     def _distances(self) -> CommSpec:

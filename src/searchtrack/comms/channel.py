@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from searchtrack.comms.messages import HQ, Message
-from searchtrack.errors import ConfigError
+from searchtrack.registry import Registry
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.visibility import segments_clear
 
@@ -104,36 +104,26 @@ class RangeChannel(ChannelModel):
 #: A channel-model factory: (comm spec, map, comm stream) -> model.
 ChannelFactory = Callable[[Any, OccupancyMap, np.random.Generator], ChannelModel]
 
-_CHANNELS: dict[str, ChannelFactory] = {
-    "iid": lambda spec, m, rng: IIDChannel(spec.loss_prob, rng),
-    "range": lambda spec, m, rng: RangeChannel(
-        m, spec.close_m, spec.far_m, spec.far_rate_hz, IIDChannel(spec.loss_prob, rng)
-    ),
-}
-
-
-def register_channel(name: str) -> Callable[[ChannelFactory], ChannelFactory]:
-    """Decorator adding a channel-model factory under ``name`` (``comm.model``)."""
-
-    def add(factory: ChannelFactory) -> ChannelFactory:
-        _CHANNELS[name] = factory
-        return factory
-
-    return add
-
-
-def channel_names() -> list[str]:
-    """Registered channel models."""
-    return sorted(_CHANNELS)
+CHANNELS: Registry[ChannelFactory] = Registry(
+    "channel model",
+    {
+        "iid": lambda spec, m, rng: IIDChannel(spec.loss_prob, rng),
+        "range": lambda spec, m, rng: RangeChannel(
+            m, spec.close_m, spec.far_m, spec.far_rate_hz, IIDChannel(spec.loss_prob, rng)
+        ),
+    },
+)
+#: Decorator adding a channel-model factory under a name (``comm.model``).
+register_channel = CHANNELS.register
+#: Registered channel models.
+channel_names = CHANNELS.names
 
 
 def make_channel(
     name: str, spec: Any, grid_map: OccupancyMap, rng: np.random.Generator
 ) -> ChannelModel:
-    """Build channel model ``name``."""
-    if name not in _CHANNELS:
-        raise ConfigError(f"unknown channel model '{name}' (known: {', '.join(channel_names())})")
-    return _CHANNELS[name](spec, grid_map, rng)
+    """Build channel model ``name`` (an unknown name is a :class:`ConfigError`)."""
+    return CHANNELS.get(name)(spec, grid_map, rng)
 
 
 class Radio:

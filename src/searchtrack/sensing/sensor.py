@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from searchtrack.errors import ConfigError
+from searchtrack.registry import Registry
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.visibility import BeliefGeometry, segments_clear
 
@@ -181,29 +181,16 @@ class Sensor:
 #: :meth:`Sensor.sense` and :meth:`Sensor.view`.
 SensorFactory = Callable[[OccupancyMap, BeliefGeometry, TeamParams, bool], Sensor]
 
-_SENSORS: dict[str, SensorFactory] = {"camera": Sensor}
-
-
-def register_sensor(name: str) -> Callable[[SensorFactory], SensorFactory]:
-    """Decorator adding a sensor-model factory under ``name`` (``sensor.model`` in a scenario).
-    ``camera`` is the model above (noise growing linearly with distance, SPEC 5)."""
-
-    def add(factory: SensorFactory) -> SensorFactory:
-        _SENSORS[name] = factory
-        return factory
-
-    return add
-
-
-def sensor_names() -> list[str]:
-    """Registered sensor models."""
-    return sorted(_SENSORS)
+#: ``camera`` is the model above (noise growing linearly with distance, SPEC 5).
+SENSORS: Registry[SensorFactory] = Registry("sensor model", {"camera": Sensor})
+#: Decorator adding a sensor-model factory under a name (``sensor.model``).
+register_sensor = SENSORS.register
+#: Registered sensor models.
+sensor_names = SENSORS.names
 
 
 def make_sensor(
     name: str, grid_map: OccupancyMap, geometry: BeliefGeometry, params: TeamParams, occlusion: bool
 ) -> Sensor:
-    """Build sensor model ``name``."""
-    if name not in _SENSORS:
-        raise ConfigError(f"unknown sensor model '{name}' (known: {', '.join(sensor_names())})")
-    return _SENSORS[name](grid_map, geometry, params, occlusion)
+    """Build sensor model ``name`` (an unknown name is a :class:`ConfigError`)."""
+    return SENSORS.get(name)(grid_map, geometry, params, occlusion)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from searchtrack.errors import ConfigError
+from searchtrack.registry import Registry
 from searchtrack.world.planner import GridPlanner
 
 
@@ -210,30 +211,17 @@ def load_trajectories(path: str | Path) -> list[np.ndarray]:
 #: A motion-model factory: (planner, target spec, dt_s) -> a fresh :class:`TargetMotion`.
 MotionFactory = Callable[[GridPlanner, Any, float], TargetMotion]
 
-_MOTIONS: dict[str, MotionFactory] = {}
-
-
-def register_motion(name: str) -> Callable[[MotionFactory], MotionFactory]:
-    """Decorator adding a motion-model factory under ``name`` (``targets.motion`` in a
-    scenario). The factory gets the planner, the scenario's ``targets`` section and dt [s]."""
-
-    def add(factory: MotionFactory) -> MotionFactory:
-        _MOTIONS[name] = factory
-        return factory
-
-    return add
-
-
-def motion_names() -> list[str]:
-    """Registered target motion models."""
-    return sorted(_MOTIONS)
+MOTIONS: Registry[MotionFactory] = Registry("motion model")
+#: Decorator adding a motion-model factory under a name (``targets.motion``); the factory gets
+#: the planner, the scenario's ``targets`` section and dt [s].
+register_motion = MOTIONS.register
+#: Registered target motion models.
+motion_names = MOTIONS.names
 
 
 def make_motion(name: str, planner: GridPlanner, spec: Any, dt_s: float) -> TargetMotion:
     """Build motion model ``name`` (an unknown name is a :class:`ConfigError`)."""
-    if name not in _MOTIONS:
-        raise ConfigError(f"unknown motion model '{name}' (known: {', '.join(motion_names())})")
-    return _MOTIONS[name](planner, spec, dt_s)
+    return MOTIONS.get(name)(planner, spec, dt_s)
 
 
 @register_motion("random_waypoint")
