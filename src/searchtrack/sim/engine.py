@@ -40,35 +40,24 @@ from searchtrack.methods.base import (
 )
 from searchtrack.scenario import Scenario
 from searchtrack.sensing.reporters import Report, Reporters
-from searchtrack.sensing.sensor import Readings, TeamParams, make_sensor
+from searchtrack.sensing.sensor import Readings, make_sensor
 from searchtrack.sim.kinematics import Kinematics
 from searchtrack.sim.metrics import mission_metrics
 from searchtrack.sim.rng import stream
+from searchtrack.sim.world import draw_starts, draw_team, scenario_map
 from searchtrack.targets.motion import TargetMotion, make_motion
-from searchtrack.world.builtin import load_env
 from searchtrack.world.grid import OccupancyMap
-from searchtrack.world.loaders import load_map
 from searchtrack.world.planner import GridPlanner, planner_for
 from searchtrack.world.visibility import BeliefGeometry, geometry_for
 
 #: Simulated-time guard for missions without a cap [s].
 UNCAPPED_LIMIT_S = 36_000.0
-#: Minimum distance between spawn positions [m].
-SPAWN_SEPARATION_M = 1.0
 #: How often (in steps) :meth:`Mission.run` compares its wall time with ``wall_limit_s``.
 WALL_CHECK_STEPS = 50
 
 
 class WallTimeExceeded(RuntimeError):
     """A mission ran past its wall-clock limit (a machine-time failure, not bad input)."""
-
-
-def scenario_map(scenario: Scenario) -> OccupancyMap:
-    """The map a scenario names (built-in environment or file)."""
-    spec = scenario.map
-    if spec.file is not None:
-        return load_map(spec.file, spec.resolution_m)
-    return load_env(str(spec.env))
 
 
 @dataclass
@@ -171,35 +160,14 @@ class Mission:
         self.planner: GridPlanner = planner_for(self.map, sc.agents.radius_m)
         seed = sc.seed
         n, m = sc.agents.count, sc.targets.count
-        capacity = self.planner.capacity(SPAWN_SEPARATION_M)
-        if n + m > capacity:
-            raise ConfigError(
-                f"{self.map.name}: {n} agents and {m} targets do not fit in the free space "
-                f"(room for about {capacity} points {SPAWN_SEPARATION_M} m apart)"
-            )
-
-        team_rng = stream(seed, "team")
-        a = sc.agents
-        self.team = TeamParams(
-            range_m=team_rng.uniform(*a.range_m, size=n),
-            miss_prob=team_rng.uniform(*a.miss_prob, size=n),
-            noise_at_1m_m=team_rng.uniform(*a.noise_at_1m_m, size=n),
-            false_positive_prob=sc.sensor.false_positive_prob,
-            localization_sigma_m=a.localization_sigma_m,
-            speed_mps=a.speed_mps,
-        )
-        rp = sc.reporters
-        reporter_sigma = team_rng.uniform(*rp.noise_m, size=rp.count)
-        unreliable = np.zeros(rp.count, dtype=bool)
-        unreliable[: rp.unreliable] = True
-        team_rng.shuffle(unreliable)
-
+        a, rp = sc.agents, sc.reporters
+        drawn_team = draw_team(sc)
+        self.team = drawn_team.params
+        reporter_sigma = drawn_team.reporter_sigma_m
         self.geometry = geometry_for(
             self.map, sc.belief.resolution_m, float(a.range_m[1]), sc.sensor.occlusion
         )
-        pos_rng = stream(sc.effective_positions_seed, "positions")
-        agent_xy = self.planner.sample_free(pos_rng, n, SPAWN_SEPARATION_M)
-        drawn = self.planner.sample_free(pos_rng, m, SPAWN_SEPARATION_M, avoid=agent_xy)
+        agent_xy, drawn = draw_starts(sc, self.planner)
         # Controlled experiments may place the agents and targets themselves.
         if self._agent_start is not None:
             agent_xy = self._placed(self._agent_start, n, "agent")
@@ -234,7 +202,7 @@ class Mission:
         free_pts = self.planner.node_xy[self.planner.main_nodes]
         self.reporters = Reporters(
             reporter_sigma,
-            unreliable,
+            drawn_team.unreliable,
             rp.mean_period_s,
             rp.unreliable_prob,
             rp.loss_prob,
