@@ -255,3 +255,17 @@ def test_the_suite_catches_an_agent_reading_a_teammate_belief():
 def test_the_suite_catches_a_method_holding_the_engine():
     with pytest.raises(AssertionError, match="reaches a Mission"):
         _check_no_truth(Mission(_hidden_count("nearest-frontier"), _cheat(_HoardingAgent)))
+
+
+def test_the_shared_world_is_read_only_to_methods():
+    m = Mission(_scenario("nearest-frontier", map={"env": "city2"}, cap_s=5.0))
+    ctx = m.ctx
+    for obj in (ctx, ctx.map, ctx.planner, ctx.geometry, ctx.team):
+        fields = vars(obj) if hasattr(obj, "__dict__") else {}
+        arrays = {k: v for k, v in fields.items() if isinstance(v, np.ndarray)}
+        assert arrays or obj is ctx, type(obj).__name__
+        for name, arr in arrays.items():
+            assert not arr.flags.writeable, f"{type(obj).__name__}.{name} is writable"
+    with pytest.raises(ValueError):
+        ctx.map.occupied[0, 0] = False  # no walking through walls
+    m.run()  # and the engine runs on the read-only world

@@ -44,7 +44,7 @@ from searchtrack.sensing.sensor import Readings, make_sensor
 from searchtrack.sim.kinematics import Kinematics
 from searchtrack.sim.metrics import mission_metrics
 from searchtrack.sim.rng import stream
-from searchtrack.sim.world import draw_starts, draw_team, scenario_map
+from searchtrack.sim.world import draw_starts, draw_team, scenario_map, seal
 from searchtrack.targets.motion import TargetMotion, make_motion
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.planner import GridPlanner, planner_for
@@ -215,11 +215,12 @@ class Mission:
             sc.belief.time_varying if self.method.time_varying is None else self.method.time_varying
         )
         n_known = m if sc.targets.known_count else None
+        published = MissionContext.published(self.team)  # read-only: views reach the beliefs
         self.perception = TeamPerception(
             sc,
             self.geometry,
-            self.team,
-            reporter_sigma,
+            published,
+            reporter_sigma.copy(),  # the engine's reporters keep their own
             sharing=self.method.sharing,
             time_varying=time_varying,
             n_targets=n_known,
@@ -233,7 +234,7 @@ class Mission:
             planner=self.planner,
             geometry=self.geometry,
             cell_node=cell_node,
-            team=MissionContext.published(self.team),
+            team=published,
             start=start,
             n_targets=n_known,
             dt_s=sc.dt_s,
@@ -252,6 +253,7 @@ class Mission:
         self.hq: HQPolicy | None = self.method.hq()
         if self.hq is not None:
             self.hq.reset(self.ctx)
+        seal(self.map, self.planner, self.geometry)  # including what the method just cached
         self.inbox: list[list[Message]] = [[] for _ in range(n)]
         self.hq_inbox: list[Message] = []
 

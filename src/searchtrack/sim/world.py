@@ -80,3 +80,25 @@ def draw_starts(scenario: Scenario, planner: GridPlanner) -> tuple[np.ndarray, n
     agent_xy = planner.sample_free(rng, n, SPAWN_SEPARATION_M)
     target_xy = planner.sample_free(rng, m, SPAWN_SEPARATION_M, avoid=agent_xy)
     return agent_xy, target_xy
+
+
+def seal(*objs: object) -> None:
+    """Make the arrays of the static world read-only: the map, the planner, the belief geometry
+    and what they cache (road map, footprints, coverage tours). Methods are handed these very
+    objects (building copies would double every map's set-up), so this keeps a method from
+    changing what the engine's sensors and kinematics use (walls, footprints)."""
+    seen: set[int] = set()
+    stack: list[object] = list(objs)
+    while stack:
+        obj = stack.pop()
+        if id(obj) in seen:
+            continue
+        seen.add(id(obj))
+        if isinstance(obj, np.ndarray):
+            obj.flags.writeable = False
+        elif isinstance(obj, dict):
+            stack.extend(obj.values())
+        elif isinstance(obj, list | tuple):
+            stack.extend(obj)
+        elif type(obj).__module__.startswith(("searchtrack.world", "searchtrack.planning")):
+            stack.extend(vars(obj).values())
