@@ -35,3 +35,29 @@ def bad_input(argv: list, capsys) -> str:
 def without_wall(metrics: dict) -> dict:
     """Metrics that must agree between identical runs (the wall-clock ones dropped)."""
     return {k: v for k, v in metrics.items() if k not in WALL_KEYS}
+
+
+def record_messages(mission) -> None:
+    """Make ``mission``'s policies keep what they were handed: HQ's every tick as
+    ``mission.hq.ticks`` (time, inbox, messages sent), each agent's every decision as
+    ``policy.log`` (time, inbox, command). Their behaviour is unchanged."""
+    hq = mission.hq
+    if hq is not None:
+        hq.ticks = []
+        tick = hq.tick
+
+        def recording_tick(view, inbox, ask):
+            out = tick(view, inbox, ask)
+            hq.ticks.append((view.t, list(inbox), out))
+            return out
+
+        hq.tick = recording_tick
+    for pol in mission.agents:
+        pol.log = []
+
+        def recording_decide(view, inbox, pol=pol, decide=pol.decide):
+            cmd = decide(view, inbox)
+            pol.log.append((view.t, list(inbox), cmd))
+            return cmd
+
+        pol.decide = recording_decide

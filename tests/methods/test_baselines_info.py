@@ -13,12 +13,13 @@ from searchtrack import Scenario
 from searchtrack.errors import ConfigError
 from searchtrack.methods import make_method, method_names
 from searchtrack.methods.independent import IndependentMethod
+from searchtrack.methods.messages import GoalAssignment
 from searchtrack.methods.random_frontier import RandomFrontierMethod
 from searchtrack.planning.evaluation import BeliefArrays, ExploreEvaluator
 from searchtrack.planning.frontiers import frontier_mask
 from searchtrack.sim.engine import Mission
 from searchtrack.world.visibility import segments_clear
-from tests.helpers import without_wall
+from tests.helpers import record_messages, without_wall
 
 NAMES = ["random", "independent", "central-kf"]
 #: A seed on which every baseline completes the small open mission.
@@ -240,45 +241,11 @@ def test_independent_tracker_follows_the_constant_velocity_prediction():
 # ---------------------------------------------------------------------------- central-kf
 
 
-def central_kf_spy():
-    """A ``central-kf`` whose HQ keeps (time, inbox, messages sent) of every tick and whose
-    agents keep (time, goal cells received, goal after deciding, tracking) of every decision."""
-    from searchtrack.methods.central_kf import (
-        CentralKFAgent,
-        CentralKFHQ,
-        CentralKFMethod,
-        GoalAssignment,
-    )
-
-    class SpyHQ(CentralKFHQ):
-        def reset(self, ctx):
-            super().reset(ctx)
-            self.ticks = []
-
-        def tick(self, view, inbox, ask):
-            out = super().tick(view, inbox, ask)
-            self.ticks.append((view.t, list(inbox), out))
-            return out
-
-    class SpyAgent(CentralKFAgent):
-        def reset(self, ctx, index):
-            super().reset(ctx, index)
-            self.log = []
-
-        def decide(self, view, inbox):
-            cmd = super().decide(view, inbox)
-            got = [m.cell for m in inbox if isinstance(m, GoalAssignment)]
-            self.log.append((view.t, got, self.goal, self.target is not None))
-            return cmd
-
-    class SpyMethod(CentralKFMethod):
-        def agent(self):
-            return SpyAgent(self.params)
-
-        def hq(self):
-            return SpyHQ(self.params)
-
-    return SpyMethod()
+def central_kf_mission(**changes) -> Mission:
+    """A ``central-kf`` mission whose HQ and agents record what they were handed."""
+    mission = Mission(scenario(name="central-kf", agents=3, seed=4, **changes))
+    record_messages(mission)
+    return mission
 
 
 def test_central_kf_belief_never_relaxes():
@@ -364,7 +331,7 @@ def test_central_kf_first_assignment_maximises_explore_minus_travel():
 def test_central_kf_status_and_assignments_travel_as_messages():
     """Without losses: at every HQ tick HQ reads one status from each agent (its pose, its goal
     before deciding, whether it tracks) and each assignment reaches its agent, which takes it."""
-    mission = Mission(scenario(name="central-kf", agents=3, cap_s=60.0, seed=4), central_kf_spy())
+    mission = central_kf_mission(cap_s=60.0)
     hq, agents = mission.hq, mission.agents
     taken = 0
     while not mission.done:
@@ -381,23 +348,22 @@ def test_central_kf_status_and_assignments_travel_as_messages():
             a = m.sender
             np.testing.assert_array_equal(m.pose, views[a].pose)
             assert m.goal == goals[a]
-            assert m.tracking == agents[a].log[-1][3]  # what it did with that view
+            assert m.tracking == (agents[a].target is not None)  # what it did with that view
             assert not m.tracking or a not in {g.receiver for g in out}
         sent = {m.receiver: m.cell for m in out}
         if out:
             assert hq.assign_log[-1] == (t, sent)
         for a, pol in enumerate(agents):
-            _, got, goal, tracking = pol.log[-1]
+            got = [m.cell for m in pol.log[-1][1] if isinstance(m, GoalAssignment)]
             assert got == ([sent[a]] if a in sent else [])
-            if got and not tracking:
-                assert goal == got[0]
+            if got and pol.target is None:  # the state it decided into
+                assert pol.goal == got[0]
                 taken += 1
     assert len(hq.ticks) > 10 and taken > 20
 
 
 def test_central_kf_runs_blind_when_every_message_is_lost():
-    sc = scenario(name="central-kf", agents=3, cap_s=60.0, seed=4, comm={"loss_prob": 1.0})
-    mission = Mission(sc, central_kf_spy())
+    mission = central_kf_mission(cap_s=60.0, comm={"loss_prob": 1.0})
     r = mission.run(record=False)
     steps = r.metrics["steps"]
     assert mission.done and steps > 150  # it ran (here: until its own tracks cleared all)
@@ -408,7 +374,7 @@ def test_central_kf_runs_blind_when_every_message_is_lost():
     assert not hq.hq_tracking.any()
     for pol in mission.agents:
         assert len(pol.log) == steps
-        assert all(got == [] for _, got, _, _ in pol.log)  # no assignment reached an agent
+        assert all(inbox == [] for _, inbox, _ in pol.log)  # no assignment reached an agent
     assert r.comm["by_kind"]["kf-status"][:2] == (3 * len(hq.ticks), 0)
     assert r.metrics["mean_distance_m"] > 10.0  # the agents searched on their own
 

@@ -24,6 +24,7 @@ from searchtrack.scenario import TargetSpec
 from searchtrack.sensing.reporters import Report, Reporters
 from searchtrack.sim.engine import Mission, MissionResult
 from searchtrack.targets.motion import TargetMotion
+from tests.helpers import record_messages
 from tests.honesty import reachable
 
 EASY = {"map": {"env": "open"}, "agents": {"count": 2}, "targets": {"count": 2}, "cap_s": 300.0}
@@ -129,38 +130,19 @@ def _check_no_truth(m: Mission) -> None:
     assert m.ctx.n_targets is None
 
 
-def _record_inboxes(m: Mission) -> list[int]:
-    sizes: list[int] = []
-    for pol in m.agents:
-        decide = pol.decide
-
-        def spy(view, inbox, _decide=decide):
-            sizes.append(len(inbox))
-            return _decide(view, inbox)
-
-        pol.decide = spy  # type: ignore[method-assign]
-    if m.hq is not None:
-        tick = m.hq.tick
-
-        def hq_spy(view, inbox, ask, _tick=tick):
-            sizes.append(len(inbox))
-            return _tick(view, inbox, ask)
-
-        m.hq.tick = hq_spy  # type: ignore[method-assign]
-    return sizes
-
-
 @pytest.mark.parametrize("name", METHODS)
 def test_hq_cut_off_completely_at_p_cf_one(name):
     m = Mission(_scenario(name, agents={"count": 3}, cap_s=150.0, comm={"loss_prob": 1.0}))
-    sizes = _record_inboxes(m)
+    record_messages(m)
     start = m.agent_xy.copy()
     synced = 0
     while not m.done:
         synced += sum(v.synced for v in m.views)
         m.step()
     r = m.result()
-    assert sizes and max(sizes) == 0, f"{name}: a message got through at p_cf = 1"
+    inboxes = [inbox for pol in m.agents for _, inbox, _ in pol.log]
+    inboxes += [inbox for _, inbox, _ in (m.hq.ticks if m.hq is not None else [])]
+    assert inboxes and not any(inboxes), f"{name}: a message got through at p_cf = 1"
     assert synced == 0
     assert m.radio.delivered.sum() == 0
     # The team runs on its fallbacks: it moves and still clears targets on its own.

@@ -10,9 +10,6 @@ from searchtrack.methods.exhaustive import ExhaustiveMethod
 from searchtrack.methods.swarm import (
     PositionReport,
     PositionTable,
-    SwarmAgent,
-    SwarmHQ,
-    SwarmMethod,
 )
 from searchtrack.planning.coverage import (
     coverage_path,
@@ -25,6 +22,7 @@ from searchtrack.sim.engine import Mission
 from searchtrack.world.builtin import load_env
 from searchtrack.world.planner import planner_for
 from searchtrack.world.visibility import geometry_for
+from tests.helpers import record_messages
 
 
 def _starts(planner, n, seed):
@@ -189,41 +187,6 @@ def test_swarm_does_not_get_stuck_on_a_city_map():
     assert reach.min() >= 1.0
 
 
-class _SpySwarmHQ(SwarmHQ):
-    """``swarm``'s HQ, keeping (time, inbox, messages sent) of every tick."""
-
-    def reset(self, ctx):
-        super().reset(ctx)
-        self.ticks = []
-
-    def tick(self, view, inbox, ask):
-        out = super().tick(view, inbox, ask)
-        self.ticks.append((view.t, list(inbox), out))
-        return out
-
-
-class _SpySwarmAgent(SwarmAgent):
-    """A ``swarm`` agent, keeping (time, tables received, command) of every decision."""
-
-    def reset(self, ctx, index):
-        super().reset(ctx, index)
-        self.log = []
-
-    def decide(self, view, inbox):
-        cmd = super().decide(view, inbox)
-        tables = [m for m in inbox if isinstance(m, PositionTable)]
-        self.log.append((view.t, tables, cmd))
-        return cmd
-
-
-class _SpySwarm(SwarmMethod):
-    def agent(self):
-        return _SpySwarmAgent(self.params)
-
-    def hq(self):
-        return _SpySwarmHQ()
-
-
 def _swarm_scenario(**extra):
     spec = {
         "map": {"env": "open"},
@@ -240,7 +203,8 @@ def _swarm_scenario(**extra):
 def test_swarm_relays_positions_through_hq():
     """At every HQ tick each agent reports its pose and last commanded velocity, and HQ sends
     the table of them back to everyone the same step; no table between ticks."""
-    mission = Mission(_swarm_scenario(), _SpySwarm())
+    mission = Mission(_swarm_scenario())
+    record_messages(mission)
     hq, agents, n = mission.hq, mission.agents, 3
     ticks = 0
     while not mission.done:
@@ -262,7 +226,7 @@ def test_swarm_relays_positions_through_hq():
         assert [m.receiver for m in out] == list(range(n))
         for pol in agents:
             (table,) = pol.log[-1][1]
-            assert table.t == t
+            assert isinstance(table, PositionTable) and table.t == t
             for m in inbox:
                 np.testing.assert_array_equal(table.positions[m.sender], m.pose)
                 np.testing.assert_array_equal(table.velocities[m.sender], m.velocity)
@@ -271,7 +235,8 @@ def test_swarm_relays_positions_through_hq():
 
 
 def test_swarm_runs_blind_when_every_message_is_lost():
-    mission = Mission(_swarm_scenario(comm={"loss_prob": 1.0}), _SpySwarm())
+    mission = Mission(_swarm_scenario(comm={"loss_prob": 1.0}))
+    record_messages(mission)
     r = mission.run()
     assert r.metrics["steps"] == 150  # ran to the cap
     hq = mission.hq

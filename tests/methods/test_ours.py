@@ -12,6 +12,7 @@ from searchtrack.methods import make_method, method_names
 from searchtrack.methods.messages import GoalAssignment, PlanTable, TrackAssignment
 from searchtrack.methods.ours import OursMethod, OursParams
 from searchtrack.sim.engine import Mission
+from tests.helpers import record_messages
 
 NAMES = ["ours", "ours-no-tr", "ours-no-tv", "ours-lstm-only", "ours-no-lstm"]
 #: What each ablation changes: parameter overrides and the class's ``time_varying``.
@@ -284,15 +285,11 @@ def test_hq_search_goals_are_distinct_and_spread():
     sc = open_scenario(agents={"count": 4}, targets={"count": 3}, cap_s=40.0, seed=2)
     mission = Mission(sc)
     log: list[dict[int, int]] = []
-    tick = mission.hq.tick
-
-    def recording(view, inbox, ask):
-        out = tick(view, inbox, ask)
-        log.append(dict(mission.hq.hq_search_assign))
-        return out
-
-    mission.hq.tick = recording
-    mission.run()
+    while not mission.done:
+        due = mission.views[0].hq_due
+        mission.step()
+        if due:  # HQ's assignments of the tick it just made
+            log.append(dict(mission.hq.hq_search_assign))
     geo = mission.geometry
     assert len(log) >= 30
     multi = 0
@@ -329,17 +326,13 @@ def test_same_seed_same_trajectories():
 def test_agents_and_hq_talk_only_through_messages():
     sc = open_scenario(agents={"count": 3}, targets={"count": 3}, cap_s=60.0, seed=2)
     mission = Mission(sc)
+    record_messages(mission)
+    r = mission.run()
     got: dict[str, int] = {}
     for pol in mission.agents:
-        decide = pol.decide
-
-        def spy(view, inbox, _decide=decide):
+        for _, inbox, _ in pol.log:
             for msg in inbox:
                 got[type(msg).__name__] = got.get(type(msg).__name__, 0) + 1
-            return _decide(view, inbox)
-
-        pol.decide = spy
-    r = mission.run()
     kinds = r.comm["by_kind"]
     # Status up every HQ tick from every agent; a plan table down to every agent (HQ decides
     # on every tick but the one that ends the mission).

@@ -57,8 +57,10 @@ from searchtrack.world.planner import GridPlanner
 from searchtrack.world.visibility import BeliefGeometry
 
 
-def _frozen(a: np.ndarray) -> np.ndarray:
-    out = np.array(a, copy=True)
+def read_only(a: np.ndarray, copy: bool = True) -> np.ndarray:
+    """A read-only copy of ``a`` (or, with ``copy=False``, a read-only view of it): what views
+    and the context hand to methods."""
+    out = np.array(a, copy=True) if copy else a.view()
     out.flags.writeable = False
     return out
 
@@ -110,9 +112,9 @@ class MissionContext:
     def published(team: TeamParams) -> TeamParams:
         """Read-only copies of the team's parameters, as handed to methods."""
         return TeamParams(
-            range_m=_frozen(team.range_m),
-            miss_prob=_frozen(team.miss_prob),
-            noise_at_1m_m=_frozen(team.noise_at_1m_m),
+            range_m=read_only(team.range_m),
+            miss_prob=read_only(team.miss_prob),
+            noise_at_1m_m=read_only(team.noise_at_1m_m),
             false_positive_prob=team.false_positive_prob,
             localization_sigma_m=team.localization_sigma_m,
             speed_mps=team.speed_mps,
@@ -176,9 +178,7 @@ class BeliefView:
 
     def last_seen(self) -> np.ndarray:
         """Time each cell was last updated (n_cells,) [s] (read-only)."""
-        v = self._p.grid.t_last[self.row].view()
-        v.flags.writeable = False
-        return v
+        return read_only(self._p.grid.t_last[self.row], copy=False)
 
     def tracks(self) -> list[Track]:
         """This owner's own live tracks (for HQ: the fused tracks)."""
@@ -232,9 +232,7 @@ class BeliefView:
         no sensor)."""
         if self.is_hq:
             return np.zeros(self._p.geo.n_cells, dtype=bool)
-        v = self._p.in_view[self.row].view()
-        v.flags.writeable = False
-        return v
+        return read_only(self._p.in_view[self.row], copy=False)
 
 
 @dataclass(frozen=True)

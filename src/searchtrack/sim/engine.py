@@ -37,6 +37,7 @@ from searchtrack.methods.base import (
     Method,
     MissionContext,
     make_method,
+    read_only,
 )
 from searchtrack.scenario import Scenario
 from searchtrack.sensing.reporters import Report, Reporters
@@ -225,17 +226,13 @@ class Mission:
             time_varying=time_varying,
             n_targets=n_known,
         )
-        cell_node = self.planner.node_at(self.geometry.cell_xy)
-        cell_node.flags.writeable = False
-        start = agent_xy.copy()
-        start.flags.writeable = False
         self.ctx = MissionContext(
             map=self.map,
             planner=self.planner,
             geometry=self.geometry,
-            cell_node=cell_node,
+            cell_node=read_only(self.planner.node_at(self.geometry.cell_xy), copy=False),
             team=published,
-            start=start,
+            start=read_only(agent_xy),
             n_targets=n_known,
             dt_s=sc.dt_s,
             hq_period_s=sc.hq_period_s,
@@ -270,6 +267,8 @@ class Mission:
         self._agent_hist = [self.kin.xy.copy()]
         self._target_hist = [self.targets.positions.copy()]
         self._wall_s = 0.0
+        self._record = True  # keep per-step trajectories (run(record=False) turns it off)
+        self._external: dict[int, Command] = {}  # agents driven from outside this step
         self._sense()
         return self.views
 
@@ -411,8 +410,6 @@ class Mission:
             tp[~self.targets.active] = np.nan
             self._target_hist.append(tp)
 
-    _record = True
-
     def _sense(self) -> None:
         """Readings at the current time, the belief layer's step, reports and HQ fusion."""
         t, step = self.t, self.step_index
@@ -448,9 +445,7 @@ class Mission:
         ):
             by_agent[a].append(Detection(a, k, z.copy(), v))
         done = self.kin.path_done()
-        pose = [readings.pose[a].copy() for a in range(n)]  # no view of the others' poses
-        for row in pose:
-            row.flags.writeable = False
+        pose = [read_only(readings.pose[a]) for a in range(n)]  # copies: no view of the others'
         p = self.perception
         self._views = [
             AgentView(

@@ -192,6 +192,7 @@ class BeliefGeometry:
         occlusion: bool = True,
     ) -> None:
         self.map = grid_map
+        self._cut_cache: dict[bytes, np.ndarray] = {}  # range cuts of the last few teams
         self.resolution_m = float(resolution_m)
         self.max_range_m = float(max_range_m)
         self.occlusion = occlusion
@@ -338,7 +339,7 @@ class BeliefGeometry:
         method (each agent, HQ) ask for the same team's."""
         ranges = np.atleast_1d(np.asarray(ranges_m, dtype=float))
         key = ranges.tobytes()
-        cache: dict[bytes, np.ndarray] = self.__dict__.setdefault("_cut_cache", {})
+        cache = self._cut_cache
         cut = cache.get(key)
         if cut is None:
             owner = np.repeat(np.arange(self.n_cells), np.diff(self.fp_ptr))
