@@ -23,8 +23,14 @@ def cases(methods: list[str], p_cf: float):
         for env in ("open", "city2"):
             if method == "swarm" and env != "open":
                 continue
-            for agents, targets in ((2, 2), (4, 5)):
-                for seed in (0, 1):
+            for agents, targets, seeds, cap_s in (
+                (2, 2, (0, 1), 120.0),
+                (4, 5, (0, 1), 120.0),
+                (8, 10, (0,), 300.0),
+            ):
+                if agents == 8 and env != "city2":
+                    continue
+                for seed in seeds:
                     key = f"{method}/{env}/{agents}x{targets}/s{seed}/pcf{p_cf}"
                     yield (
                         key,
@@ -33,7 +39,7 @@ def cases(methods: list[str], p_cf: float):
                                 "map": {"env": env},
                                 "agents": {"count": agents},
                                 "targets": {"count": targets},
-                                "cap_s": 120.0,
+                                "cap_s": cap_s,
                                 "seed": seed,
                                 "comm": {"loss_prob": p_cf},
                                 "method": {"name": method},

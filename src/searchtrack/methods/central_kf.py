@@ -286,7 +286,7 @@ class CentralKFAgent(AgentPolicy):
             cmd = None
             if g_rx != self.goal or view.path_done:
                 dist, pred = self.graph.distances(
-                    np.array([int(geo.nearest_index(pose))]), np.inf, True
+                    np.array([int(geo.nearest_index(pose))]), np.inf, True, np.array([g_rx])
                 )
                 if np.isfinite(dist[g_rx]):
                     self.goal, self.goal_is_oldest, self.goal_t = g_rx, False, view.t

@@ -332,7 +332,9 @@ class OursAgent(_OursPart, AgentPolicy):
             if hit.size:
                 return path(int(hit[0]))
         start = int(self.ctx.geometry.nearest_index(view.pose))
-        _, pred = self.graph.distances(np.array([start]), np.inf, predecessors=True)
+        _, pred = self.graph.distances(
+            np.array([start]), np.inf, predecessors=True, targets=np.array([cell])
+        )
         return self.graph.path(view.pose, pred.astype(np.int64), cell)
 
     # ------------------------------------------------------------------ decisions
@@ -457,7 +459,9 @@ class OursAgent(_OursPart, AgentPolicy):
         """Road-map path from ``start`` to the cell of ``goal`` (empty if out of reach)."""
         geo = self.ctx.geometry
         src, dst = int(geo.nearest_index(start)), int(geo.nearest_index(goal))
-        dist, pred = self.graph.distances(np.array([src]), limit_m, predecessors=True)
+        dist, pred = self.graph.distances(
+            np.array([src]), limit_m, predecessors=True, targets=np.array([dst])
+        )
         if not np.isfinite(dist[dst]):
             return np.empty((0, 2))
         return self.graph.path(start, pred, dst)
@@ -629,10 +633,14 @@ class OursAgent(_OursPart, AgentPolicy):
         pose = view.pose
         start = int(geo.nearest_index(pose))
         limit = p.lookahead_s * ctx.team.speed_mps * 1.25
-        dist, pred = self.graph.distances(np.array([start]), limit, predecessors=True)
+        dist, pred = self.graph.distances(
+            np.array([start]), limit, predecessors=True, targets=goals
+        )
         reach = np.isfinite(dist[goals])
         if not reach.any() or (must_reach is not None and (must_reach & ~reach).any()):
-            dist, pred = self.graph.distances(np.array([start]), np.inf, predecessors=True)
+            dist, pred = self.graph.distances(
+                np.array([start]), np.inf, predecessors=True, targets=goals
+            )
             reach = np.isfinite(dist[goals])
             if not reach.any():
                 return None, None, None

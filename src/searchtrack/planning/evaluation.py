@@ -197,10 +197,10 @@ class ExploreEvaluator:
         """
         goals = np.asarray(goals, dtype=np.int64)
         start = np.array([int(self.geometry.nearest_index(pose))])
-        dist, pred = self.graph.distances(start, limit_m, predecessors=True)
+        dist, pred = self.graph.distances(start, limit_m, predecessors=True, targets=goals)
         reach = np.isfinite(dist[goals])
         if not reach.any() and np.isfinite(limit_m):
-            dist, pred = self.graph.distances(start, np.inf, predecessors=True)
+            dist, pred = self.graph.distances(start, np.inf, predecessors=True, targets=goals)
             reach = np.isfinite(dist[goals])
         if not reach.any():
             return None

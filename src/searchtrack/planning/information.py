@@ -57,8 +57,8 @@ def _cell_gain(p: float, alpha: float, beta: float, lo: float, hi: float) -> flo
 
 @njit(cache=True, inline="always")
 def _relaxed(p: float, tl: float, t: float, rate: float, freeze_t: float) -> float:
-    if rate == 0.0:
-        return p
+    if rate == 0.0 or p == 0.5:
+        return p  # 0.5 is where relaxation leads: it stays there
     if p < 0.5:
         dt = min(t, freeze_t) - tl
         if dt <= 0.0:
@@ -92,6 +92,11 @@ def expected_gain(
 
 # ---------------------------------------------------------------------------- J_explore
 
+#: Size of the per-call table of gains by belief value (a power of two), and the scale that
+#: spreads values in [0, 1] over its slots.
+_MEMO = 256
+_MEMO_SCALE = 4093.0
+
 
 @njit(cache=True)
 def explore_gains(
@@ -117,9 +122,15 @@ def explore_gains(
     A sample sees the first ``cut[cell]`` footprint entries of its cell (those within the
     agent's range). ``stamp`` (n_cells, int64) marks cells already counted for a candidate; it
     is reused across calls by passing the returned epoch back in, so nothing is cleared.
+
+    A belief holds few distinct values (unseen cells sit at 0.5, often-seen ones at the clamp),
+    so the gain of each value is kept in a small direct-mapped table for the call: the same
+    value gives the same gain, so the sums are exactly those computed cell by cell.
     """
     k_count = cand_ptr.size - 1
     out = np.zeros(k_count)
+    memo_p = np.full(_MEMO, -1.0)
+    memo_g = np.zeros(_MEMO)
     for k in range(k_count):
         tag = epoch + k + 1
         g = 0.0
@@ -133,7 +144,11 @@ def explore_gains(
                     continue
                 stamp[c] = tag
                 p = _relaxed(p_last[c], t_last[c], t, rate, freeze_t)
-                g += _cell_gain(p, alpha, beta, lo, hi)
+                slot = int(p * _MEMO_SCALE) & (_MEMO - 1)
+                if memo_p[slot] != p:
+                    memo_p[slot] = p
+                    memo_g[slot] = _cell_gain(p, alpha, beta, lo, hi)
+                g += memo_g[slot]
         out[k] = g
     return out, epoch + k_count
 

@@ -3,18 +3,21 @@
 The free cells of the inflated grid form an 8-connected graph whose edge weights are metric
 lengths (one cell side, or sqrt(2) sides for a diagonal). A diagonal step is allowed only when
 both orthogonal neighbours it passes between are free, so no path cuts an obstacle's corner.
-Searches run on that graph with :func:`scipy.sparse.csgraph.dijkstra` (compiled, with an optional
+Searches run on that graph with :mod:`searchtrack.world.dijkstra` (compiled, with an optional
 distance limit that keeps local searches cheap).
 """
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 import scipy.sparse as sp
 from scipy import ndimage
-from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.sparse.csgraph import connected_components
 
 from searchtrack.errors import ConfigError
+from searchtrack.world.dijkstra import ShortestPaths
 from searchtrack.world.grid import OccupancyMap
 
 _NEIGHBOUR_STEPS = ((0, 1), (1, 0), (1, 1), (1, -1))
@@ -127,25 +130,27 @@ class GridPlanner:
         return int(area / max(min_separation_m, self.map.resolution_m) ** 2)
 
     # ------------------------------------------------------------------ searches
+    @cached_property
+    def searches(self) -> ShortestPaths:
+        """Shortest-path searches on :attr:`graph`."""
+        return ShortestPaths(self.graph)
+
     def distances(
-        self, sources: np.ndarray, limit_m: float = np.inf, predecessors: bool = False
+        self,
+        sources: np.ndarray,
+        limit_m: float = np.inf,
+        predecessors: bool = False,
+        targets: np.ndarray | None = None,
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Geodesic distance [m] from the nearest of ``sources`` (node ids) to every node.
 
         With ``predecessors``, also the predecessor of each node on its shortest path (-9999
         where unreached), for :meth:`path_from_predecessors`. Unreached nodes have ``inf``.
+        With ``targets``, the search stops once they are settled and only their entries (and
+        their paths) are final. Results equal :func:`scipy.sparse.csgraph.dijkstra`'s
+        (``min_only=True``) bit for bit (:mod:`searchtrack.world.dijkstra`).
         """
-        sources = np.atleast_1d(np.asarray(sources, dtype=np.int64))
-        if predecessors:
-            dist, pred, _ = dijkstra(
-                self.graph,
-                indices=sources,
-                limit=limit_m,
-                min_only=True,
-                return_predecessors=True,
-            )
-            return dist, pred
-        return dijkstra(self.graph, indices=sources, limit=limit_m, min_only=True)
+        return _distances(self, sources, limit_m, predecessors, targets)
 
     def path_from_predecessors(self, pred: np.ndarray, goal: int) -> np.ndarray:
         """Node ids from the search source to ``goal`` (empty if unreached)."""
@@ -166,7 +171,9 @@ class GridPlanner:
         start, goal = int(self.node_at(start_xy)), int(self.node_at(goal_xy))
         if start == goal:
             return np.array([start_xy, self.node_xy[goal]], dtype=float)
-        dist, pred = self.distances(np.array([start]), limit_m, predecessors=True)
+        dist, pred = self.distances(
+            np.array([start]), limit_m, predecessors=True, targets=np.array([goal])
+        )
         if not np.isfinite(dist[goal]):
             return np.empty((0, 2))
         return self.waypoints(start_xy, self.path_from_predecessors(pred, goal))
@@ -189,6 +196,18 @@ def planner_for(grid_map: OccupancyMap, radius_m: float = 0.2) -> GridPlanner:
     if key not in cache:
         cache[key] = GridPlanner(grid_map, radius_m)
     return cache[key]
+
+
+def _distances(
+    owner: GridPlanner | CellGraph,
+    sources: np.ndarray,
+    limit_m: float,
+    predecessors: bool,
+    targets: np.ndarray | None,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """The searches of a planner's graph (its :class:`ShortestPaths`)."""
+    dist, pred = owner.searches.run(sources, limit_m, predecessors, targets)
+    return (dist, pred) if predecessors else dist
 
 
 def path_length(path: np.ndarray) -> float:
@@ -231,17 +250,21 @@ class CellGraph:
         )
         self.n_nodes = n
 
+    @cached_property
+    def searches(self) -> ShortestPaths:
+        """Shortest-path searches on :attr:`graph`."""
+        return ShortestPaths(self.graph)
+
     def distances(
-        self, sources: np.ndarray, limit_m: float = np.inf, predecessors: bool = False
+        self,
+        sources: np.ndarray,
+        limit_m: float = np.inf,
+        predecessors: bool = False,
+        targets: np.ndarray | None = None,
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-        """Geodesic distance [m] from the nearest of ``sources`` (cell ids) to every cell."""
-        sources = np.atleast_1d(np.asarray(sources, dtype=np.int64))
-        if predecessors:
-            dist, pred, _ = dijkstra(
-                self.graph, indices=sources, limit=limit_m, min_only=True, return_predecessors=True
-            )
-            return dist, pred
-        return dijkstra(self.graph, indices=sources, limit=limit_m, min_only=True)
+        """Road-map distance [m] from the nearest of ``sources`` (cell ids) to every cell; as
+        :meth:`GridPlanner.distances`."""
+        return _distances(self, sources, limit_m, predecessors, targets)
 
     def path(self, start_xy: np.ndarray, pred: np.ndarray, goal: int) -> np.ndarray:
         """Polyline (K, 2) from ``start_xy`` through the cells on the way to ``goal``."""
