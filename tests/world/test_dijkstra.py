@@ -1,0 +1,89 @@
+"""The compiled shortest-path search returns scipy's distances and predecessors bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse.csgraph import dijkstra
+
+from searchtrack.world.builtin import load_env
+from searchtrack.world.dijkstra import NO_PRED, ShortestPaths
+from searchtrack.world.grid import OccupancyMap
+from searchtrack.world.planner import GridPlanner
+
+
+def _walled_map() -> OccupancyMap:
+    """40 x 40 cells with blocks and a diagonal wall: many equal-length detours (ties)."""
+    occ = np.zeros((40, 40), dtype=bool)
+    occ[5:15, 10:12] = True
+    occ[20:22, 3:30] = True
+    occ[25:35, 25:35] = True
+    for i in range(8):
+        occ[28 + i, 5 + i] = True
+    return OccupancyMap(occ, resolution_m=0.5, name="walled")
+
+
+@pytest.fixture(scope="module", params=["walled", "city2"])
+def graph(request):
+    grid_map = _walled_map() if request.param == "walled" else load_env("city2")
+    return GridPlanner(grid_map, 0.2).graph
+
+
+def _chain(pred: np.ndarray, node: int) -> list[int]:
+    out = [node]
+    while pred[out[-1]] >= 0:
+        out.append(int(pred[out[-1]]))
+    return out
+
+
+def test_equals_scipy_for_sources_and_limits(graph):
+    search = ShortestPaths(graph)
+    rng = np.random.default_rng(3)
+    n = graph.shape[0]
+    for i in range(24):
+        sources = rng.integers(n, size=1 + i % 3)
+        limit = (np.inf, 6.0, 2.5)[i % 3]
+        want_d, want_p, _ = dijkstra(
+            graph, indices=sources, limit=limit, min_only=True, return_predecessors=True
+        )
+        got_d, got_p = search.run(sources, limit, predecessors=True)
+        np.testing.assert_array_equal(got_d, want_d)
+        np.testing.assert_array_equal(got_p, want_p)
+        np.testing.assert_array_equal(search.run(sources, limit)[0], want_d)
+
+
+def test_early_stop_keeps_the_targets_exact(graph):
+    search = ShortestPaths(graph)
+    rng = np.random.default_rng(4)
+    n = graph.shape[0]
+    for _ in range(12):
+        source = rng.integers(n, size=1)
+        targets = rng.integers(n, size=3)
+        want_d, want_p, _ = dijkstra(graph, indices=source, min_only=True, return_predecessors=True)
+        got_d, got_p = search.run(source, np.inf, predecessors=True, targets=targets)
+        np.testing.assert_array_equal(got_d[targets], want_d[targets])
+        for k in targets:
+            if np.isfinite(want_d[k]):
+                assert _chain(got_p, int(k)) == _chain(want_p, int(k))
+        # It stopped early: fewer nodes settled than the full search reaches.
+        assert np.isfinite(got_d).sum() <= np.isfinite(want_d).sum()
+
+
+def test_stop_at_a_near_target_visits_little():
+    graph = GridPlanner(_walled_map(), 0.2).graph
+    search = ShortestPaths(graph)
+    dist, _ = search.run([0], targets=[1])
+    assert np.isfinite(dist).sum() < graph.shape[0] // 10
+    assert dist[1] == dijkstra(graph, indices=[0], min_only=True)[1]
+
+
+def test_unreached_and_bad_input():
+    graph = GridPlanner(_walled_map(), 0.2).graph
+    search = ShortestPaths(graph)
+    dist, pred = search.run([0], 0.0, predecessors=True)
+    assert dist[0] == 0 and np.isinf(dist[1:]).all()
+    assert (pred == NO_PRED).all()
+    with pytest.raises(ValueError, match="source node out of range"):
+        search.run([graph.shape[0]])
+    with pytest.raises(ValueError, match="limit"):
+        search.run([0], -1.0)
