@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from searchtrack.belief.kernels import adopt_rows
+
 _LOGIT_CAP = 30.0  # bounds a single increment, so α = 0 or β = 0 stay finite
 
 
@@ -170,9 +172,7 @@ class SearchGrid:
         seen more recently than HQ has (e.g. when its own reports were lost on the way).
         """
         dst = np.atleast_1d(np.asarray(dst, dtype=np.int64))
-        newer = self.t_last[src][None, :] > self.t_last[dst]
-        self.p_last[dst] = np.where(newer, self.p_last[src][None, :], self.p_last[dst])
-        self.t_last[dst] = np.where(newer, self.t_last[src][None, :], self.t_last[dst])
+        adopt_rows(self.p_last, self.t_last, int(src), dst)
         self.freeze_t[dst] = np.minimum(self.freeze_t[dst], self.freeze_t[src])
 
     def set_row(self, row: int, p: np.ndarray, t_last: np.ndarray) -> None:

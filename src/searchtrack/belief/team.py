@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from searchtrack.belief.fusion import average_weights, covariance_intersection, reliability_weights
+from searchtrack.belief.kernels import evidence_cells, newer_than, take_evidence
 from searchtrack.belief.reports import Hypotheses, ReportBelief
 from searchtrack.belief.search_grid import SearchGrid, detection_increments
 from searchtrack.belief.tracks import TrackBank
@@ -319,7 +320,7 @@ class TeamPerception:
 
     def _uplink(self) -> list[Message]:
         """Each agent's belief update of the last HQ period (one message per agent)."""
-        cells = np.count_nonzero((self._ev_miss > 0) | (self._ev_hit > 0), axis=1)
+        cells = evidence_cells(self._ev_miss, self._ev_hit)
         dets = np.bincount(
             np.array([d[0] for d in self._ev_detections], dtype=np.int64), minlength=self.n
         )
@@ -331,7 +332,7 @@ class TeamPerception:
 
     def _downlink(self, t: float) -> list[Message]:
         """HQ's team belief for each agent: the cells changed since that agent last heard."""
-        changed = (self.grid.t_last[self.hq][None, :] > self.last_sync[:, None]).sum(axis=1)
+        changed = newer_than(self.grid.t_last[self.hq], self.last_sync)
         n_tracks = int(self.tracks.alive[self.hq, : self.tracks.n_slots].sum())
         n_hyp = len(self.reports.mean)
         n_clr = len(self.cleared[self.hq])
@@ -345,16 +346,12 @@ class TeamPerception:
         their sum, each agent's tempered by its reliability w̃_a.
         """
         agents = np.flatnonzero(ok)
+        cells, inc, seen = take_evidence(
+            self._ev_miss, self._ev_hit, ok, self.miss_inc, self.hit_inc, self.weight
+        )  # and clears the buffers
         if agents.size and self.fusion == "evidence":
-            miss, hit = self._ev_miss[agents], self._ev_hit[agents]
-            ai, cells = np.nonzero((miss > 0) | (hit > 0))
-            a = agents[ai]
-            inc = (
-                miss[ai, cells] * self.miss_inc[a] + hit[ai, cells] * self.hit_inc[a]
-            ) * self.weight[a]
             self.grid.observe(np.full(cells.size, self.hq), cells, inc, t)
         if agents.size:
-            seen = np.asarray((self._ev_miss[agents] > 0).any(axis=0))
             self.reports.refute_seen(seen, t, self.geo.index_at(self.reports.mean))
         self.hq_seen_by = {}
         for sender, k, z, v in self._ev_detections:
@@ -373,8 +370,6 @@ class TeamPerception:
                     self.hq_seen_by.setdefault(self.tracks.labels[s], set()).add(who)
             if self.fusion == "average":
                 self._received_avg[who] = (self.grid.values(who, t), self.grid.t_last[who].copy())
-        self._ev_miss[:] = 0
-        self._ev_hit[:] = 0
         self._ev_detections.clear()
 
     def add_reports(self, t: float, reports: Sequence[tuple[int, np.ndarray]]) -> None:

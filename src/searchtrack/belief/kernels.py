@@ -1,0 +1,94 @@
+"""Compiled loops over the team's belief arrays (n agents x n_cells).
+
+An HQ tick touches every agent's evidence buffer and every agent's grid row. On a 400 m map with
+64 agents those are tens of megabytes; array code passes over them several times and builds
+temporaries of the same size, these loops pass once. Each does exactly the arithmetic of the
+array expression it replaces (no transcendental functions, no reordered sums), so results are
+bit for bit the same.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def evidence_cells(ev_miss: np.ndarray, ev_hit: np.ndarray) -> np.ndarray:
+    """Per row, how many cells hold evidence (a miss or a hit count above zero)."""
+    n, m = ev_miss.shape
+    out = np.zeros(n, dtype=np.int64)
+    for a in range(n):
+        k = 0
+        for c in range(m):
+            if ev_miss[a, c] > 0 or ev_hit[a, c] > 0:
+                k += 1
+        out[a] = k
+    return out
+
+
+@njit(cache=True)
+def take_evidence(
+    ev_miss: np.ndarray,
+    ev_hit: np.ndarray,
+    delivered: np.ndarray,
+    miss_inc: np.ndarray,
+    hit_inc: np.ndarray,
+    weight: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The evidence of the rows in ``delivered`` as HQ applies it, and clear every buffer.
+
+    Returns (cells, increments, seen): the cells with evidence, row by row in increasing row
+    and cell order, with their log-odds increments ``(misses·miss_inc + hits·hit_inc)·weight``
+    of that row, and the mask of cells some delivered row saw without a detection.
+    """
+    n, m = ev_miss.shape
+    total = 0
+    for a in range(n):
+        if delivered[a]:
+            for c in range(m):
+                if ev_miss[a, c] > 0 or ev_hit[a, c] > 0:
+                    total += 1
+    cells = np.empty(total, dtype=np.int64)
+    inc = np.empty(total)
+    seen = np.zeros(m, dtype=np.bool_)
+    k = 0
+    for a in range(n):
+        if delivered[a]:
+            mi, hi, w = miss_inc[a], hit_inc[a], weight[a]
+            for c in range(m):
+                miss, hit = ev_miss[a, c], ev_hit[a, c]
+                if miss > 0 or hit > 0:
+                    cells[k] = c
+                    inc[k] = (float(miss) * mi + float(hit) * hi) * w
+                    k += 1
+                if miss > 0:
+                    seen[c] = True
+        ev_miss[a, :] = 0
+        ev_hit[a, :] = 0
+    return cells, inc, seen
+
+
+@njit(cache=True)
+def adopt_rows(p_last: np.ndarray, t_last: np.ndarray, src: int, dst: np.ndarray) -> None:
+    """In place: rows ``dst`` take row ``src``'s value wherever ``src``'s is newer."""
+    m = p_last.shape[1]
+    for r in dst:
+        for c in range(m):
+            if t_last[src, c] > t_last[r, c]:
+                p_last[r, c] = p_last[src, c]
+                t_last[r, c] = t_last[src, c]
+
+
+@njit(cache=True)
+def newer_than(t_row: np.ndarray, since: np.ndarray) -> np.ndarray:
+    """For each time in ``since``, how many cells of ``t_row`` were updated after it."""
+    out = np.zeros(since.size, dtype=np.int64)
+    for i in range(since.size):
+        s = since[i]
+        k = 0
+        for c in range(t_row.size):
+            if t_row[c] > s:
+                k += 1
+        out[i] = k
+    return out
