@@ -185,12 +185,14 @@ class Radio:
             if flaky.any():
                 draw = self.fault_rng.random(int(flaky.sum()))
                 ok[flaky] &= draw >= self.publisher_loss[src[flaky]]
-        row = np.where(agent, src, self.n)
-        size = np.fromiter((m.size_bytes() for m in messages), dtype=np.int64, count=k)
-        np.add.at(self.sent, row, 1)
-        np.add.at(self.delivered, row, ok.astype(np.int64))
-        np.add.at(self.bytes, row, size)
-        for m, good, b in zip(messages, ok.tolist(), size.tolist(), strict=True):
+        n = self.n
+        sent, delivered, nbytes = self.sent, self.delivered, self.bytes
+        for m, good in zip(messages, ok.tolist(), strict=True):
+            b = m.size_bytes()
+            row = m.sender if m.sender >= 0 else n
+            sent[row] += 1
+            delivered[row] += good
+            nbytes[row] += b
             rec = self.by_kind.setdefault(m.kind, [0, 0, 0])
             rec[0] += 1
             rec[1] += int(good)

@@ -15,6 +15,7 @@ by item); a search-belief message counts its changed cells, 12 bytes each (index
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -56,6 +57,12 @@ def payload_bytes(value: Any) -> int:
     raise TypeError(f"no size model for {type(value).__name__}")
 
 
+@functools.cache
+def _payload_fields(kind: type) -> tuple[str, ...]:
+    """Names of a message type's payload fields (all but the addresses)."""
+    return tuple(f.name for f in dataclasses.fields(kind) if f.name not in ("sender", "receiver"))
+
+
 @dataclass(frozen=True)
 class Message:
     """One message: who sent it, to whom (an agent index or :data:`HQ`), and a payload (the
@@ -68,9 +75,7 @@ class Message:
     def size_bytes(self) -> int:
         """Header plus payload, by the size model."""
         return HEADER_BYTES + sum(
-            payload_bytes(getattr(self, f.name))
-            for f in dataclasses.fields(self)
-            if f.name not in ("sender", "receiver")
+            payload_bytes(getattr(self, name)) for name in _payload_fields(type(self))
         )
 
 
