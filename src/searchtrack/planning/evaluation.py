@@ -197,10 +197,15 @@ class ExploreEvaluator:
         """
         goals = np.asarray(goals, dtype=np.int64)
         start = np.array([int(self.geometry.nearest_index(pose))])
-        dist, pred = self.graph.distances(start, limit_m, predecessors=True, targets=goals)
+        # Unlimited searches from the same cell recur (HQ plans from the poses it last heard,
+        # again after each assignment): those are kept and reused.
+        unlimited = not np.isfinite(limit_m)
+        dist, pred = self.graph.distances(
+            start, limit_m, predecessors=True, targets=goals, reuse=unlimited
+        )
         reach = np.isfinite(dist[goals])
-        if not reach.any() and np.isfinite(limit_m):
-            dist, pred = self.graph.distances(start, np.inf, predecessors=True, targets=goals)
+        if not reach.any() and not unlimited:
+            dist, pred = self.graph.distances(start, np.inf, predecessors=True, reuse=True)
             reach = np.isfinite(dist[goals])
         if not reach.any():
             return None

@@ -17,6 +17,8 @@ predecessor chains are final then, the rest of the arrays are not.
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
 from numba import njit
 
@@ -117,8 +119,17 @@ def _search(
     return dist, pred
 
 
+#: Memory the kept complete searches of one graph may take (:meth:`ShortestPaths.run` with
+#: ``reuse``) [bytes].
+REUSE_BYTES = 32 << 20
+
+
 class ShortestPaths:
     """Searches on one graph.
+
+    The graph never changes, so a complete search from given sources is the same whoever asks
+    and whenever: with ``reuse``, the last few complete searches (up to :data:`REUSE_BYTES`) are
+    kept and handed out again, read-only.
 
     Args:
         graph: a ``scipy.sparse`` CSR matrix of positive edge weights (row = from).
@@ -129,6 +140,8 @@ class ShortestPaths:
         self.indices = np.asarray(graph.indices)
         self.weights = np.asarray(graph.data, dtype=float)
         self.n = self.indptr.size - 1
+        self._kept: OrderedDict[tuple[bytes, float], tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._keep = max(4, REUSE_BYTES // (12 * max(self.n, 1)))
 
     def run(
         self,
@@ -136,24 +149,33 @@ class ShortestPaths:
         limit_m: float = np.inf,
         predecessors: bool = False,
         targets: np.ndarray | None = None,
+        reuse: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Distances from the nearest of ``sources`` (``inf`` where unreached within
         ``limit_m``) and predecessors (int32, :data:`NO_PRED` at sources and unreached nodes;
         empty unless asked for). With ``targets``, only their entries (and their predecessor
-        chains) are final: the search stops once all are settled."""
+        chains) are final: the search stops once all are settled. With ``reuse``, the search
+        runs to completion and is kept (see the class); the arrays returned are read-only."""
         src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
         tgt = np.zeros(0, dtype=np.int64) if targets is None else np.asarray(targets, np.int64)
         for name, ids in (("source", src), ("target", tgt)):
             if ids.size and (ids.min() < 0 or ids.max() >= self.n):
                 raise ValueError(f"{name} node out of range 0..{self.n - 1}")
-        if not float(limit_m) >= 0:
+        limit = float(limit_m)
+        if not limit >= 0:
             raise ValueError("limit must be >= 0")
-        return _search(
-            self.indptr,
-            self.indices,
-            self.weights,
-            src,
-            tgt.ravel(),
-            float(limit_m),
-            bool(predecessors),
-        )
+        if not reuse:
+            return _search(
+                self.indptr, self.indices, self.weights, src, tgt.ravel(), limit, predecessors
+            )
+        key = (src.tobytes(), limit)
+        hit = self._kept.get(key)
+        if hit is None:
+            dist, pred = _search(self.indptr, self.indices, self.weights, src, tgt[:0], limit, True)
+            dist.flags.writeable = pred.flags.writeable = False
+            hit = self._kept[key] = (dist, pred)
+            while len(self._kept) > self._keep:
+                self._kept.popitem(last=False)
+        else:
+            self._kept.move_to_end(key)
+        return hit if predecessors else (hit[0], hit[1][:0])

@@ -17,6 +17,7 @@ from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
 
 from searchtrack.errors import ConfigError
+from searchtrack.world.cache import cached_arrays
 from searchtrack.world.dijkstra import ShortestPaths
 from searchtrack.world.grid import OccupancyMap
 
@@ -38,15 +39,36 @@ class GridPlanner:
         self.map = grid_map
         self.radius_m = float(radius_m)
         self.blocked = grid_map.inflated(radius_m)
-        free = ~self.blocked
+        # The graph depends only on the map and the radius: kept in the disk cache.
+        arrays = cached_arrays(
+            "planner",
+            grid_map,
+            {"radius_m": self.radius_m},
+            lambda: self._build_arrays(grid_map, self.blocked),
+        )
+        self.node_of = arrays["node_of"]
+        self.node_cells = arrays["node_cells"]
+        self.node_xy = arrays["node_xy"]
+        self.n_nodes = int(self.node_cells.shape[0])
+        self.graph = sp.csr_matrix((self.n_nodes, self.n_nodes), dtype=np.float64)
+        # Set directly: the constructor would copy the (memory-mapped, read-only) arrays.
+        self.graph.data = arrays["graph_data"]
+        self.graph.indices = arrays["graph_indices"]
+        self.graph.indptr = arrays["graph_indptr"]
+        self._nearest_free = arrays["nearest_free"]
+        self.in_main = arrays["in_main"]
+        self.main_nodes = arrays["main_nodes"]
+
+    @staticmethod
+    def _build_arrays(grid_map: OccupancyMap, blocked: np.ndarray) -> dict[str, np.ndarray]:
+        """The graph of the free cells of ``blocked``, as arrays (see :meth:`__init__`)."""
+        free = ~blocked
         h, w = free.shape
-        self.node_of = np.full(free.shape, -1, dtype=np.int64)
+        node_of = np.full(free.shape, -1, dtype=np.int64)
         rows, cols = np.nonzero(free)
-        self.node_of[rows, cols] = np.arange(rows.size)
-        self.node_cells = np.stack([rows, cols], axis=1)
-        self.node_xy = grid_map.to_world(self.node_cells)
-        self.n_nodes = int(rows.size)
-        if self.n_nodes == 0:
+        node_of[rows, cols] = np.arange(rows.size)
+        n_nodes = int(rows.size)
+        if n_nodes == 0:
             raise ConfigError(f"{grid_map.name}: no free space left after inflating obstacles")
 
         src, dst, weight = [], [], []
@@ -58,23 +80,33 @@ class GridPlanner:
             ok = free[r2, c2]
             if dr and dc:
                 ok &= free[r1, c2] & free[r2, c1]
-            a, b = self.node_of[r1[ok], c1[ok]], self.node_of[r2[ok], c2[ok]]
+            a, b = node_of[r1[ok], c1[ok]], node_of[r2[ok], c2[ok]]
             src += [a, b]
             dst += [b, a]
             weight += [np.full(2 * a.size, np.hypot(dr, dc) * res)]
-        self.graph = sp.csr_matrix(
+        graph = sp.csr_matrix(
             (np.concatenate(weight), (np.concatenate(src), np.concatenate(dst))),
-            shape=(self.n_nodes, self.n_nodes),
+            shape=(n_nodes, n_nodes),
         )
         # For every blocked cell, the nearest free cell: snaps points that fall in an inflated
         # obstacle (localisation noise, a target replay) back onto the graph.
-        _, nearest = ndimage.distance_transform_edt(self.blocked, return_indices=True)
-        self._nearest_free = self.node_of[nearest[0], nearest[1]]
+        _, nearest = ndimage.distance_transform_edt(blocked, return_indices=True)
         # The largest component of the graph itself (diagonals that would cut a corner are
         # not edges, so 8-connected labelling of the grid would join what the graph does not).
-        _, comp = connected_components(self.graph, directed=False)
-        self.in_main = comp == np.argmax(np.bincount(comp))
-        self.main_nodes = np.flatnonzero(self.in_main)
+        _, comp = connected_components(graph, directed=False)
+        in_main = comp == np.argmax(np.bincount(comp))
+        node_cells = np.stack([rows, cols], axis=1)
+        return {
+            "node_of": node_of,
+            "node_cells": node_cells,
+            "node_xy": grid_map.to_world(node_cells),
+            "graph_data": graph.data,
+            "graph_indices": graph.indices,
+            "graph_indptr": graph.indptr,
+            "nearest_free": node_of[nearest[0], nearest[1]],
+            "in_main": in_main,
+            "main_nodes": np.flatnonzero(in_main),
+        }
 
     # ------------------------------------------------------------------ nodes and points
     def node_at(self, xy: np.ndarray) -> np.ndarray:
@@ -141,16 +173,19 @@ class GridPlanner:
         limit_m: float = np.inf,
         predecessors: bool = False,
         targets: np.ndarray | None = None,
+        reuse: bool = False,
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Geodesic distance [m] from the nearest of ``sources`` (node ids) to every node.
 
         With ``predecessors``, also the predecessor of each node on its shortest path (-9999
         where unreached), for :meth:`path_from_predecessors`. Unreached nodes have ``inf``.
         With ``targets``, the search stops once they are settled and only their entries (and
-        their paths) are final. Results equal :func:`scipy.sparse.csgraph.dijkstra`'s
-        (``min_only=True``) bit for bit (:mod:`searchtrack.world.dijkstra`).
+        their paths) are final. With ``reuse``, complete searches are kept and handed out again
+        (read-only arrays), for callers that ask from the same places often. Results equal
+        :func:`scipy.sparse.csgraph.dijkstra`'s (``min_only=True``) bit for bit
+        (:mod:`searchtrack.world.dijkstra`).
         """
-        return _distances(self, sources, limit_m, predecessors, targets)
+        return _distances(self, sources, limit_m, predecessors, targets, reuse)
 
     def path_from_predecessors(self, pred: np.ndarray, goal: int) -> np.ndarray:
         """Node ids from the search source to ``goal`` (empty if unreached)."""
@@ -204,9 +239,10 @@ def _distances(
     limit_m: float,
     predecessors: bool,
     targets: np.ndarray | None,
+    reuse: bool,
 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """The searches of a planner's graph (its :class:`ShortestPaths`)."""
-    dist, pred = owner.searches.run(sources, limit_m, predecessors, targets)
+    dist, pred = owner.searches.run(sources, limit_m, predecessors, targets, reuse)
     return (dist, pred) if predecessors else dist
 
 
@@ -261,10 +297,11 @@ class CellGraph:
         limit_m: float = np.inf,
         predecessors: bool = False,
         targets: np.ndarray | None = None,
+        reuse: bool = False,
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Road-map distance [m] from the nearest of ``sources`` (cell ids) to every cell; as
         :meth:`GridPlanner.distances`."""
-        return _distances(self, sources, limit_m, predecessors, targets)
+        return _distances(self, sources, limit_m, predecessors, targets, reuse)
 
     def path(self, start_xy: np.ndarray, pred: np.ndarray, goal: int) -> np.ndarray:
         """Polyline (K, 2) from ``start_xy`` through the cells on the way to ``goal``."""
