@@ -213,9 +213,10 @@ class CentralKFHQ(HQPolicy):
             out[a] = int(gp.goals[i])
             free[gp.index[i]] = False
             cells, _ = gp.samples(i)
-            self.evaluator.assume_seen(a, belief, cells, t)
+            changed = np.zeros(belief.p_last.size, dtype=bool)
+            changed[self.evaluator.assume_seen(a, belief, cells, t)] = True
             for b, other in paths.items():
-                gain[b] = self.evaluator.gains(b, belief, other.cells, other.times, other.ptr)
+                gain[b] = self.evaluator.regains(b, belief, other, gain[b], changed)
         return out
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from searchtrack.belief.search_grid import BeliefArrays, detection_increments, logit, relaxed
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
-from searchtrack.planning.information import explore_gains, path_samples
+from searchtrack.planning.information import candidates_touching, explore_gains, path_samples
 from searchtrack.planning.trajectories import heading_velocity
 from searchtrack.sensing.sensor import TeamParams
 from searchtrack.world.planner import CellGraph, GridPlanner
@@ -226,15 +226,46 @@ class ExploreEvaluator:
             idx, goals[idx], explore, travel, cells, times, ptr, np.asarray(pose), pred, self.graph
         )
 
-    def assume_seen(self, agent: int, belief: BeliefArrays, cells: np.ndarray, t: float) -> None:
+    def regains(
+        self,
+        agent: int,
+        belief: BeliefArrays,
+        paths: GoalPaths,
+        old: np.ndarray,
+        changed: np.ndarray,
+    ) -> np.ndarray:
+        """J_explore of ``paths`` after the cells marked in ``changed`` (n_cells, bool) changed,
+        given their values ``old`` from before: only candidates that see a changed cell are
+        evaluated again (each candidate's J_explore depends on the cells it sees alone)."""
+        redo = candidates_touching(
+            self.geometry.fp_ptr, self.geometry.fp_cells, self.cut[agent],
+            paths.cells, paths.ptr, changed,
+        )  # fmt: skip
+        if not redo.any():
+            return old.copy()
+        ptr = paths.ptr
+        k = np.flatnonzero(redo)
+        lo, hi = ptr[k], ptr[k + 1]
+        lengths = hi - lo
+        take = np.repeat(lo - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
+        take += np.arange(int(lengths.sum()))
+        sub_ptr = np.concatenate([[0], np.cumsum(lengths)])
+        out = old.copy()
+        out[k] = self.gains(agent, belief, paths.cells[take], paths.times[take], sub_ptr)
+        return out
+
+    def assume_seen(
+        self, agent: int, belief: BeliefArrays, cells: np.ndarray, t: float
+    ) -> np.ndarray:
         """In place: the expected belief after ``agent`` has looked from ``cells`` at time ``t``.
 
         Every cell in those footprints takes one no-detection update (the likely outcome when
         searching), so that what is left to gain there is what a second look would add. Only
-        meaningful on copies (:meth:`BeliefArrays.of` with ``copy=True``).
+        meaningful on copies (:meth:`BeliefArrays.of` with ``copy=True``). Returns the cells it
+        changed.
         """
         if len(cells) == 0:
-            return
+            return np.zeros(0, dtype=np.int64)
         fp_ptr, cut = self.geometry.fp_ptr, self.cut[agent]
         cells = np.unique(np.asarray(cells, dtype=np.int64))
         seen = np.unique(
@@ -248,6 +279,7 @@ class ExploreEvaluator:
         post = 1.0 / (1.0 + np.exp(-(logit(p) + self._miss_inc[agent])))
         belief.p_last[seen] = np.clip(post, lo, hi)
         belief.t_last[seen] = t
+        return seen
 
 
 def approach_velocity(

@@ -153,6 +153,32 @@ def explore_gains(
     return out, epoch + k_count
 
 
+@njit(cache=True)
+def candidates_touching(
+    fp_ptr: np.ndarray,
+    fp_cells: np.ndarray,
+    cut: np.ndarray,
+    samp_cell: np.ndarray,
+    cand_ptr: np.ndarray,
+    changed: np.ndarray,
+) -> np.ndarray:
+    """Which candidates (samples grouped by ``cand_ptr``) see a cell marked in ``changed``
+    (n_cells, bool): only their J_explore can differ after those cells change."""
+    k_count = cand_ptr.size - 1
+    out = np.zeros(k_count, dtype=np.bool_)
+    for k in range(k_count):
+        for s in range(cand_ptr[k], cand_ptr[k + 1]):
+            c0 = samp_cell[s]
+            base = fp_ptr[c0]
+            for j in range(base, base + cut[c0]):
+                if changed[fp_cells[j]]:
+                    out[k] = True
+                    break
+            if out[k]:
+                break
+    return out
+
+
 # ---------------------------------------------------------------------------- J_exploit
 
 
