@@ -1,10 +1,12 @@
 """Frontier cells and clusters (SPEC 8) on small hand-made belief grids."""
 
 import numpy as np
+import pytest
 
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
+from searchtrack.world.builtin import load_env
 from searchtrack.world.grid import OccupancyMap
-from searchtrack.world.visibility import BeliefGeometry
+from searchtrack.world.visibility import BeliefGeometry, geometry_for
 
 
 def geometry(cols=6, rows=4):
@@ -50,3 +52,28 @@ def test_clusters_split_by_connectivity_and_goal_is_a_member_near_the_centroid()
     mask2[(col == 4) & (row == 1)] = True
     assert len(frontier_clusters(mask2, geo)) == 1
     assert frontier_clusters(np.zeros(geo.n_cells, dtype=bool), geo) == []
+
+
+def _clusters_by_loop(mask, geo, max_extent_m):
+    """Reference: each cluster's centroid as numpy's row mean, goal by argmin, one by one."""
+    out = []
+    for c in frontier_clusters(mask, geo, max_extent_m):
+        xy = geo.cell_xy[c.cells]
+        centre = xy.mean(axis=0)
+        out.append((c.cells, int(c.cells[np.argmin(((xy - centre) ** 2).sum(axis=1))]), centre))
+    return out
+
+
+@pytest.mark.parametrize("max_extent_m", [None, 8.0, 3.0])
+def test_cluster_centroids_and_goals_equal_numpy_means_bit_for_bit(max_extent_m):
+    geo = geometry_for(load_env("city2"), 1.0, 8.0, True)
+    rng = np.random.default_rng(5)
+    for share in (0.002, 0.05, 0.4):
+        mask = rng.random(geo.n_cells) < share
+        got = frontier_clusters(mask, geo, max_extent_m)
+        want = _clusters_by_loop(mask, geo, max_extent_m)
+        assert len(got) == len(want) > 0
+        for c, (cells, goal, centre) in zip(got, want, strict=True):
+            np.testing.assert_array_equal(c.cells, cells)
+            np.testing.assert_array_equal(c.centroid, centre)
+            assert c.goal == goal

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from searchtrack.world.visibility import BeliefGeometry
@@ -67,11 +68,35 @@ def frontier_clusters(
     order = np.argsort(lab, kind="stable")
     lab_sorted, idx_sorted = lab[order], idx[order]
     bounds = np.searchsorted(lab_sorted, np.arange(1, n + 2))
-    out = []
+    centroid, goal = _centroids(geometry.cell_xy, idx_sorted, bounds)
+    cells = np.split(idx_sorted, bounds[1:-1])
+    return [FrontierCluster(cells[k], int(goal[k]), centroid[k]) for k in range(n)]
+
+
+@njit(cache=True)
+def _centroids(
+    cell_xy: np.ndarray, members: np.ndarray, bounds: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per cluster (members[bounds[k]:bounds[k+1]]): the centroid, member coordinates added in
+    order and divided by their number, and the member nearest it (the first on ties)."""
+    n = bounds.size - 1
+    centroid = np.empty((n, 2))
+    goal = np.empty(n, dtype=np.int64)
     for k in range(n):
-        cells = idx_sorted[bounds[k] : bounds[k + 1]]
-        xy = geometry.cell_xy[cells]
-        c = xy.mean(axis=0)
-        goal = int(cells[np.argmin(((xy - c) ** 2).sum(axis=1))])
-        out.append(FrontierCluster(cells, goal, c))
-    return out
+        lo, hi = bounds[k], bounds[k + 1]
+        sx = 0.0
+        sy = 0.0
+        for i in range(lo, hi):
+            sx += cell_xy[members[i], 0]
+            sy += cell_xy[members[i], 1]
+        cx, cy = sx / (hi - lo), sy / (hi - lo)
+        centroid[k, 0], centroid[k, 1] = cx, cy
+        best, best_d = members[lo], np.inf
+        for i in range(lo, hi):
+            c = members[i]
+            dx, dy = cell_xy[c, 0] - cx, cell_xy[c, 1] - cy
+            d = dx * dx + dy * dy
+            if d < best_d:
+                best, best_d = c, d
+        goal[k] = best
+    return centroid, goal
