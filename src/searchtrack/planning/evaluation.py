@@ -68,8 +68,12 @@ def is_frontier(
     geometry's (n_cells, 8) neighbour table (−1: none)."""
     cells = np.asarray(cells, dtype=np.int64)
     nb = neighbours[cells]
-    need = np.unique(np.concatenate([cells, nb[nb >= 0]]))
-    p = np.full(neighbours.shape[0] + 1, np.nan)  # index −1 (no neighbour) reads NaN
+    n = neighbours.shape[0]
+    mark = np.zeros(n + 1, dtype=bool)  # slot n (index −1: no neighbour) is dropped below
+    mark[cells] = True
+    mark[nb] = True
+    need = np.flatnonzero(mark[:n])
+    p = np.full(n + 1, np.nan)  # index −1 (no neighbour) reads NaN
     p[need] = belief.search_at(need, np.full(need.size, belief.t))
     known = p[cells] < 0.5 - unknown_threshold
     unknown = np.abs(p[nb] - 0.5) <= unknown_threshold
