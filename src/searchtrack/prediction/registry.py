@@ -7,7 +7,6 @@ from collections.abc import Callable
 from searchtrack.errors import UnknownNameError
 from searchtrack.prediction.base import Predictor
 from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
-from searchtrack.prediction.gaussian_process import KERNELS, GaussianProcessPredictor
 from searchtrack.prediction.lstm import LSTMPredictor, shipped_weights_path
 
 SHIPPED_LSTM_WEIGHTS = {"lstm": "lstm_pedestrian", "lstm-drift": "lstm_drift"}
@@ -18,15 +17,26 @@ def _lstm(name: str) -> Callable[[], Predictor]:
     return lambda: LSTMPredictor.from_file(shipped_weights_path(SHIPPED_LSTM_WEIGHTS[name]), name)
 
 
+GP_KERNELS = ("matern", "rbf", "rq", "exp", "linear")
+"""Base kernels of the ``gp-*`` predictors: the keys of
+:data:`searchtrack.prediction.gaussian_process.KERNELS`, named here so that reading the registry
+does not import scikit-learn."""
+
+
 def _gp(kernel: str) -> Callable[[], Predictor]:
-    return lambda: GaussianProcessPredictor(kernel)
+    def make() -> Predictor:
+        from searchtrack.prediction.gaussian_process import GaussianProcessPredictor
+
+        return GaussianProcessPredictor(kernel)
+
+    return make
 
 
 PREDICTORS: dict[str, Callable[[], Predictor]] = {
     "cv": ConstantVelocityPredictor,
     "lstm": _lstm("lstm"),
     "lstm-drift": _lstm("lstm-drift"),
-    **{f"gp-{k}": _gp(k) for k in KERNELS},
+    **{f"gp-{k}": _gp(k) for k in GP_KERNELS},
 }
 """Name → factory of every registered predictor."""
 

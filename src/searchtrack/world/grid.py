@@ -138,10 +138,15 @@ class OccupancyMap:
         return self._cache[key]
 
     def fingerprint(self) -> str:
-        """A short hash of the grid and frame, to key caches of map-derived data."""
-        import hashlib
+        """A short hash of everything that defines the grid (obstacle cells, shape, resolution,
+        origin; not the name or source), to key caches of map-derived data. Cached: the grid is
+        read-only."""
+        key = ("fingerprint",)
+        if key not in self._cache:
+            import hashlib
 
-        h = hashlib.sha1()
-        h.update(np.packbits(self.occupied).tobytes())
-        h.update(np.asarray([*self.shape, self.resolution_m, *self.origin_m]).tobytes())
-        return h.hexdigest()[:16]
+            h = hashlib.sha1()
+            h.update(np.packbits(self.occupied).tobytes())
+            h.update(np.asarray([*self.shape, self.resolution_m, *self.origin_m]).tobytes())
+            self._cache[key] = h.hexdigest()[:16]
+        return self._cache[key]

@@ -10,6 +10,11 @@ occupancy grid once per map: which belief cells hold free space, a representativ
 each (the free map cell nearest the belief cell's centre), and for each belief cell the set of
 belief cells visible from its representative point within the largest sensor range. Sensing then
 costs one slice and one distance test per agent and step.
+
+The tests are compiled (numba). For footprints, which test every pair of cells within range
+(~2·10⁷ segments on a 1024² map), runs of samples whose cells span a box free of obstacles (a
+summed-area-table lookup) need no sampling between their ends; the outcome equals plain sampling
+exactly. The geometry is kept in the disk cache (:mod:`searchtrack.world.cache`).
 """
 
 from __future__ import annotations
@@ -20,54 +25,148 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
+from searchtrack.world.cache import cached_arrays
 from searchtrack.world.grid import OccupancyMap
 
-_CHUNK = 1 << 16
 
-
-def _crosses_blocked(
-    grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, d: np.ndarray, frac: np.ndarray
-) -> np.ndarray:
-    """For segments a + f·d sampled at fractions ``frac`` (S, m), whether any blocks.
-
-    Samples are less than a cell apart, so consecutive samples are in the same or adjacent
-    cells; where both row and column change, the segment also passes through one of the two
-    cells beside the corner, found from which cell boundary it crosses first. Every cell the
-    segment crosses is therefore tested (ties at an exact corner count as the row-first cell).
-    """
-    res = grid_map.resolution_m
-    x0, y0 = grid_map.origin_m
+@njit(cache=True, inline="always")
+def _blocked(grid: np.ndarray, row: int, col: int) -> bool:
     h, w = grid.shape
-    fx = a[:, 0, None] - x0 + frac * d[:, 0, None]
-    fy = a[:, 1, None] - y0 + frac * d[:, 1, None]
-    col = np.floor(fx / res).astype(np.int64)
-    row = np.floor(fy / res).astype(np.int64)
+    return row < 0 or row >= h or col < 0 or col >= w or grid[row, col]
 
-    def blocked_at(r: np.ndarray, c: np.ndarray) -> np.ndarray:
-        inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-        out = ~inside
-        out[inside] = grid[r[inside], c[inside]]
-        return out
 
-    hit: np.ndarray = np.asarray(blocked_at(row, col).any(axis=1))
-    r0, r1, c0, c1 = row[:, :-1], row[:, 1:], col[:, :-1], col[:, 1:]
-    diag = (r0 != r1) & (c0 != c1)
-    if diag.any():
-        si, ki = np.nonzero(diag)
-        xb = np.maximum(c0[si, ki], c1[si, ki]) * res
-        yb = np.maximum(r0[si, ki], r1[si, ki]) * res
-        ax, ay = a[si, 0] - x0, a[si, 1] - y0
-        dx, dy = d[si, 0], d[si, 1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tx = (xb - ax) / dx
-            ty = (yb - ay) / dy
-        x_first = tx < ty
-        mid_r = np.where(x_first, r0[si, ki], r1[si, ki])
-        mid_c = np.where(x_first, c1[si, ki], c0[si, ki])
-        mid_hit = blocked_at(mid_r, mid_c)
-        if mid_hit.any():
-            hit[np.unique(si[mid_hit])] = True
-    return hit
+#: Samples spanned by one summed-area box test in :func:`_clear_sampled`.
+_BOX_SAMPLES = 8
+
+
+@njit(cache=True, inline="always")
+def _sample_cell(
+    rx: float, ry: float, dx: float, dy: float, res: float, k: int, n: int
+) -> tuple[int, int]:
+    """(row, col) of sample k of n on the segment from (rx, ry) (map frame) along (dx, dy)."""
+    f = k / (n - 1)
+    return math.floor((ry + f * dy) / res), math.floor((rx + f * dx) / res)
+
+
+@njit(cache=True, inline="always")
+def _box_free(occ_sum: np.ndarray, row_a: int, col_a: int, row_b: int, col_b: int) -> bool:
+    """Whether the box of cells spanned by cells a and b lies in the grid and holds no blocked
+    cell; ``occ_sum`` is the (H+1, W+1) summed-area table of the blocked cells."""
+    r_lo, r_hi = min(row_a, row_b), max(row_a, row_b)
+    c_lo, c_hi = min(col_a, col_b), max(col_a, col_b)
+    if r_lo < 0 or c_lo < 0 or r_hi + 1 >= occ_sum.shape[0] or c_hi + 1 >= occ_sum.shape[1]:
+        return False
+    blocked = (
+        occ_sum[r_hi + 1, c_hi + 1]
+        - occ_sum[r_lo, c_hi + 1]
+        - occ_sum[r_hi + 1, c_lo]
+        + occ_sum[r_lo, c_lo]
+    )
+    return blocked == 0
+
+
+@njit(cache=True, error_model="numpy")
+def _run_clear(
+    grid: np.ndarray,
+    rx: float,
+    ry: float,
+    dx: float,
+    dy: float,
+    res: float,
+    n: int,
+    k0: int,
+    k1: int,
+    row: int,
+    col: int,
+) -> bool:
+    """Whether samples k0+1..k1 (sample k0 lies in cell (row, col)) and the corner cells
+    between consecutive samples are free."""
+    for k in range(k0 + 1, k1 + 1):
+        r, c = _sample_cell(rx, ry, dx, dy, res, k, n)
+        if _blocked(grid, r, c):
+            return False
+        if r != row and c != col:
+            # The cell beside the corner that the segment enters first, from which of the
+            # two boundaries it crosses first (ties: the row-first cell).
+            tx = (max(c, col) * res - rx) / dx
+            ty = (max(r, row) * res - ry) / dy
+            if tx < ty:
+                if _blocked(grid, row, c):
+                    return False
+            elif _blocked(grid, r, col):
+                return False
+        row, col = r, c
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _clear_sampled(
+    grid: np.ndarray,
+    occ_sum: np.ndarray | None,
+    ox: float,
+    oy: float,
+    res: float,
+    ax: float,
+    ay: float,
+    bx: float,
+    by: float,
+) -> bool:
+    """:func:`sampled_clear`, optionally sped up by ``occ_sum``, the summed-area table of
+    ``grid``: a run of samples whose cells span a box free of obstacles needs no sampling
+    between its ends. Rounding is monotone, so samples k0..k1 and the corner cells tested
+    between them all lie in the box spanned by the cells of samples k0 and k1."""
+    if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by)):
+        return False
+    dx = bx - ax
+    dy = by - ay
+    n = max(math.ceil(math.hypot(dx, dy) / (0.25 * res)), 1) + 1
+    rx = ax - ox
+    ry = ay - oy
+    row, col = _sample_cell(rx, ry, dx, dy, res, 0, n)
+    if _blocked(grid, row, col):
+        return False
+    if occ_sum is None:
+        return _run_clear(grid, rx, ry, dx, dy, res, n, 0, n - 1, row, col)
+    end_row, end_col = _sample_cell(rx, ry, dx, dy, res, n - 1, n)
+    if _box_free(occ_sum, row, col, end_row, end_col):
+        return True
+    k0 = 0
+    while k0 < n - 1:
+        k1 = min(k0 + _BOX_SAMPLES, n - 1)
+        row1, col1 = _sample_cell(rx, ry, dx, dy, res, k1, n)
+        if not _box_free(occ_sum, row, col, row1, col1):
+            if not _run_clear(grid, rx, ry, dx, dy, res, n, k0, k1, row, col):
+                return False
+        k0, row, col = k1, row1, col1
+    return True
+
+
+@njit(cache=True)
+def sampled_clear(
+    grid: np.ndarray, ox: float, oy: float, res: float, ax: float, ay: float, bx: float, by: float
+) -> bool:
+    """Whether segment a→b [m] crosses only free cells of ``grid`` (True where blocked).
+
+    The segment of length L is sampled at n = max(⌈L / (res/4)⌉, 1) + 1 evenly spaced points,
+    ends included: sample k lies in column ⌊((ax − ox) + (k / (n − 1))·(bx − ax)) / res⌋, in
+    this floating-point order, and likewise for rows. Consecutive samples therefore lie in the
+    same or adjacent cells. Where both row
+    and column change between two samples, the segment passes through one of the two cells
+    beside the corner; the one it enters first (from which cell boundary it crosses first,
+    ties to the row-first cell) is tested too. Cells outside the grid and non-finite points
+    count as blocked. ``ox, oy`` is the map origin and ``res`` its cell side [m].
+    """
+    return _clear_sampled(grid, None, ox, oy, res, ax, ay, bx, by)
+
+
+@njit(cache=True)
+def _segments_clear(
+    grid: np.ndarray, ox: float, oy: float, res: float, a: np.ndarray, b: np.ndarray
+) -> np.ndarray:
+    out = np.empty(a.shape[0], dtype=np.bool_)
+    for i in range(a.shape[0]):
+        out[i] = sampled_clear(grid, ox, oy, res, a[i, 0], a[i, 1], b[i, 0], b[i, 1])
+    return out
 
 
 def segments_clear(
@@ -75,31 +174,16 @@ def segments_clear(
 ) -> np.ndarray:
     """Whether each segment a[i]→b[i] (N, 2) [m] crosses only free cells of ``grid``.
 
-    Every cell the segment passes through is tested; points outside the map count as blocked.
+    Every cell the segment passes through is tested (:func:`sampled_clear`); points outside
+    the map count as blocked. A single segment takes the exact traversal of
+    :func:`segment_clear` instead.
     """
     a = np.asarray(a, dtype=float).reshape(-1, 2)
     b = np.asarray(b, dtype=float).reshape(-1, 2)
     if len(a) == 1:
         return np.array([segment_clear(grid_map, grid, a[0], b[0])])
-    out = np.ones(len(a), dtype=bool)
-    if len(a) == 0:
-        return out
-    step = 0.25 * grid_map.resolution_m
-    d = b - a
-    n_samples = np.maximum(np.ceil(np.hypot(*d.T) / step).astype(np.int64), 1) + 1
-    # Group segments so that each chunk is one rectangular (segments x samples) array.
-    order = np.argsort(n_samples, kind="stable")
-    start = 0
-    while start < len(order):
-        m = n_samples[order[start]]
-        stop = start + max(1, min(len(order) - start, _CHUNK // int(m)))
-        idx = order[start:stop]
-        m = int(n_samples[idx].max())
-        # Shorter segments in the chunk repeat their end point.
-        frac = np.minimum(np.arange(m)[None, :] / (n_samples[idx, None] - 1), 1.0)
-        out[idx] = ~_crosses_blocked(grid_map, grid, a[idx], d[idx], frac)
-        start = stop
-    return out
+    ox, oy = grid_map.origin_m
+    return _segments_clear(grid, float(ox), float(oy), float(grid_map.resolution_m), a, b)
 
 
 @njit(cache=True)
@@ -168,6 +252,9 @@ CUT_CACHE_SIZE = 4
 class BeliefGeometry:
     """The belief grid laid over a map, with visibility footprints.
 
+    Everything here depends only on the map and the arguments, so it is kept in the disk cache
+    (:mod:`searchtrack.world.cache`); all arrays are read-only.
+
     Args:
         grid_map: the map (its raw obstacles block sight).
         resolution_m: belief cell side [m].
@@ -196,14 +283,38 @@ class BeliefGeometry:
         self.resolution_m = float(resolution_m)
         self.max_range_m = float(max_range_m)
         self.occlusion = occlusion
-        res_map = grid_map.resolution_m
         w_m, h_m = grid_map.size_m
-        rows, cols = (
-            int(np.ceil(h_m / resolution_m - 1e-9)),
-            int(np.ceil(w_m / resolution_m - 1e-9)),
+        self.shape = (
+            int(np.ceil(h_m / self.resolution_m - 1e-9)),
+            int(np.ceil(w_m / self.resolution_m - 1e-9)),
         )
-        self.shape = (rows, cols)
+        params = {
+            "resolution_m": self.resolution_m,
+            "max_range_m": self.max_range_m,
+            "occlusion": bool(occlusion),
+        }
+        arrays = cached_arrays("belief", grid_map, params, self._build_arrays)
+        self.cell_flat = arrays["cell_flat"]
+        self.n_cells = int(self.cell_flat.size)
+        self.cell_xy = arrays["cell_xy"]
+        self.cell_rc = arrays["cell_rc"]
+        self.cell_index = arrays["cell_index"]
+        self._nearest_cell = arrays["nearest_cell"]
+        self._nearest_flat = self._nearest_cell.ravel()
+        self._index_flat = self.cell_index.ravel()
+        # Share of each belief cell that is free (for plots and for weighting, if wanted).
+        self.free_share = arrays["free_share"]
+        # 8-neighbours in the belief grid, -1 where absent (for frontier tests).
+        self.neighbours = arrays["neighbours"]
+        self.fp_ptr = arrays["fp_ptr"]
+        self.fp_cells = arrays["fp_cells"]
+        self.fp_dist = arrays["fp_dist"]
 
+    def _build_arrays(self) -> dict[str, np.ndarray]:
+        """Compute every cached array from the map (needs only ``map``, ``shape`` and the
+        arguments set)."""
+        grid_map = self.map
+        rows, cols = self.shape
         # Map cells -> belief cells; pick per belief cell the free map cell nearest its centre.
         free_r, free_c = np.nonzero(~grid_map.occupied)
         free_xy = grid_map.to_world(np.stack([free_r, free_c], axis=1))
@@ -215,23 +326,28 @@ class BeliefGeometry:
         first = np.ones(order.size, dtype=bool)
         first[1:] = bflat[order][1:] != bflat[order][:-1]
         chosen = order[first]
-        self.cell_flat = bflat[chosen]
-        self.n_cells = int(chosen.size)
-        self.cell_xy = free_xy[chosen]
-        self.cell_rc = np.stack(np.divmod(self.cell_flat, cols), axis=1)
-        self.cell_index = np.full(self.shape, -1, dtype=np.int64)
-        self.cell_index.ravel()[self.cell_flat] = np.arange(self.n_cells)
-        _, near = ndimage.distance_transform_edt(self.cell_index < 0, return_indices=True)
-        self._nearest_cell = self.cell_index[near[0], near[1]]
-        self._nearest_flat = self._nearest_cell.ravel()
-        self._index_flat = self.cell_index.ravel()
-        # Share of each belief cell that is free (for plots and for weighting, if wanted).
+        cell_flat = bflat[chosen]
+        n_cells = int(chosen.size)
+        cell_xy = free_xy[chosen]
+        cell_rc = np.stack(np.divmod(cell_flat, cols), axis=1)
+        cell_index = np.full(self.shape, -1, dtype=np.int64)
+        cell_index.ravel()[cell_flat] = np.arange(n_cells)
+        _, near = ndimage.distance_transform_edt(cell_index < 0, return_indices=True)
         counts = np.bincount(bflat, minlength=rows * cols)
-        per_cell = (resolution_m / res_map) ** 2
-        self.free_share = np.minimum(counts[self.cell_flat] / per_cell, 1.0)
-        # 8-neighbours in the belief grid, -1 where absent (for frontier tests).
-        self.neighbours = self._neighbours()
-        self._footprints()
+        per_cell = (self.resolution_m / grid_map.resolution_m) ** 2
+        fp_ptr, fp_cells, fp_dist = self._footprints(cell_xy, cell_rc, cell_index)
+        return {
+            "cell_flat": cell_flat,
+            "cell_xy": cell_xy,
+            "cell_rc": cell_rc,
+            "cell_index": cell_index,
+            "nearest_cell": cell_index[near[0], near[1]],
+            "free_share": np.minimum(counts[cell_flat] / per_cell, 1.0),
+            "neighbours": _neighbours(cell_rc, cell_index),
+            "fp_ptr": fp_ptr,
+            "fp_cells": fp_cells,
+            "fp_dist": fp_dist,
+        }
 
     # ------------------------------------------------------------------ geometry helpers
     def _cell_of(self, xy: np.ndarray) -> np.ndarray:
@@ -273,21 +389,6 @@ class BeliefGeometry:
         """Belief index of each point, falling back to the nearest cell with free space."""
         return self._nearest_flat[self._flat_of(xy)]
 
-    def _neighbours(self) -> np.ndarray:
-        rows, cols = self.shape
-        r, c = self.cell_rc[:, 0], self.cell_rc[:, 1]
-        out = np.full((self.n_cells, 8), -1, dtype=np.int64)
-        k = 0
-        for dr in (-1, 0, 1):
-            for dc in (-1, 0, 1):
-                if dr == 0 and dc == 0:
-                    continue
-                r2, c2 = r + dr, c + dc
-                ok = (r2 >= 0) & (r2 < rows) & (c2 >= 0) & (c2 < cols)
-                out[ok, k] = self.cell_index[r2[ok], c2[ok]]
-                k += 1
-        return out
-
     def grid_of(self, values: np.ndarray, fill: float = np.nan) -> np.ndarray:
         """Belief vector (n_cells,) laid out as the belief grid (rows, cols), ``fill`` elsewhere."""
         out = np.full(self.shape[0] * self.shape[1], fill, dtype=float)
@@ -295,41 +396,33 @@ class BeliefGeometry:
         return out.reshape(self.shape)
 
     # ------------------------------------------------------------------ footprints
-    def _footprints(self) -> None:
-        """Visible belief cells within ``max_range_m`` of each cell's representative point."""
+    def _footprints(
+        self, cell_xy: np.ndarray, cell_rc: np.ndarray, cell_index: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """CSR footprints: belief cells within ``max_range_m`` of each cell's representative
+        point and, with occlusion, in its line of sight (:func:`_footprint_kernel`)."""
         reach = self.max_range_m + self.resolution_m * np.sqrt(2.0)
         span = int(np.ceil(reach / self.resolution_m))
         dr, dc = np.mgrid[-span : span + 1, -span : span + 1]
         keep = np.hypot(dr, dc) * self.resolution_m <= reach + self.resolution_m
-        dr, dc = dr[keep], dc[keep]
-        src_parts, dst_parts = [], []
-        rows, cols = self.shape
-        for r_off, c_off in zip(dr, dc, strict=True):
-            r2 = self.cell_rc[:, 0] + r_off
-            c2 = self.cell_rc[:, 1] + c_off
-            ok = (r2 >= 0) & (r2 < rows) & (c2 >= 0) & (c2 < cols)
-            dst = np.full(self.n_cells, -1, dtype=np.int64)
-            dst[ok] = self.cell_index[r2[ok], c2[ok]]
-            has = dst >= 0
-            src_parts.append(np.nonzero(has)[0])
-            dst_parts.append(dst[has])
-        src = np.concatenate(src_parts)
-        dst = np.concatenate(dst_parts)
-        dist = np.hypot(*(self.cell_xy[dst] - self.cell_xy[src]).T)
-        near = dist <= self.max_range_m
-        src, dst, dist = src[near], dst[near], dist[near]
-        if self.occlusion and self.map.occupied.any():
-            # A cell is visible when the ray to it is clear up to the cell's own map cell; the
-            # representative point is free, so the end sample never blocks by itself.
-            clear = segments_clear(
-                self.map, self.map.occupied, self.cell_xy[src], self.cell_xy[dst]
-            )
-            src, dst, dist = src[clear], dst[clear], dist[clear]
-        order = np.lexsort((dist, src))
-        src, dst, dist = src[order], dst[order], dist[order]
-        self.fp_ptr = np.searchsorted(src, np.arange(self.n_cells + 1)).astype(np.int64)
-        self.fp_cells = dst
-        self.fp_dist = dist.astype(np.float32)
+        ox, oy = self.map.origin_m
+        occupied = self.map.occupied
+        occ_sum = np.zeros((occupied.shape[0] + 1, occupied.shape[1] + 1), dtype=np.int64)
+        occ_sum[1:, 1:] = occupied.cumsum(axis=0, dtype=np.int64).cumsum(axis=1)
+        return _footprint_kernel(
+            cell_xy,
+            cell_rc,
+            cell_index,
+            dr[keep].astype(np.int64),
+            dc[keep].astype(np.int64),
+            self.max_range_m,
+            bool(self.occlusion and self.map.occupied.any()),
+            occupied,
+            occ_sum,
+            float(ox),
+            float(oy),
+            float(self.map.resolution_m),
+        )
 
     def range_cuts(self, ranges_m: np.ndarray) -> np.ndarray:
         """cut[a, c]: how many of cell c's footprint entries (sorted by distance) lie within
@@ -342,13 +435,8 @@ class BeliefGeometry:
         cache = self._cut_cache
         cut = cache.get(key)
         if cut is None:
-            owner = np.repeat(np.arange(self.n_cells), np.diff(self.fp_ptr))
-            cut = np.stack(
-                [
-                    np.bincount(owner[self.fp_dist <= np.float32(r)], minlength=self.n_cells)
-                    for r in ranges
-                ]
-            ).astype(np.int64)
+            levels, which = np.unique(ranges.astype(np.float32), return_inverse=True)
+            cut = _range_cuts(self.fp_ptr, self.fp_dist, levels, which.ravel())
             cut.flags.writeable = False
             while len(cache) >= CUT_CACHE_SIZE:
                 cache.pop(next(iter(cache)))
@@ -361,6 +449,126 @@ class BeliefGeometry:
         d = self.fp_dist[lo:hi]
         n = int(np.searchsorted(d, range_m, side="right"))
         return self.fp_cells[lo : lo + n], d[:n]
+
+
+def _neighbours(cell_rc: np.ndarray, cell_index: np.ndarray) -> np.ndarray:
+    """(n_cells, 8) indices of each cell's 8-neighbours in the belief grid, -1 where absent."""
+    rows, cols = cell_index.shape
+    r, c = cell_rc[:, 0], cell_rc[:, 1]
+    out = np.full((len(cell_rc), 8), -1, dtype=np.int64)
+    k = 0
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr == 0 and dc == 0:
+                continue
+            r2, c2 = r + dr, c + dc
+            ok = (r2 >= 0) & (r2 < rows) & (c2 >= 0) & (c2 < cols)
+            out[ok, k] = cell_index[r2[ok], c2[ok]]
+            k += 1
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _footprint_kernel(
+    cell_xy: np.ndarray,
+    cell_rc: np.ndarray,
+    cell_index: np.ndarray,
+    off_r: np.ndarray,
+    off_c: np.ndarray,
+    max_range_m: float,
+    occlusion: bool,
+    occupied: np.ndarray,
+    occ_sum: np.ndarray,
+    ox: float,
+    oy: float,
+    res: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CSR footprints (ptr, cells, dist [m] as float32) of every belief cell.
+
+    Cell j is in cell i's footprint when it is at one of the offsets (off_r, off_c) from i, its
+    representative point lies within ``max_range_m`` of i's and, with ``occlusion``, the
+    segment between them is clear (:func:`sampled_clear` on ``occupied``, sped up by
+    ``occ_sum``, its summed-area table).
+    Entries are sorted by distance, ties kept in offset order (a stable sort).
+    """
+    n = cell_xy.shape[0]
+    n_off = off_r.size
+    rows, cols = cell_index.shape
+    near2 = (max_range_m * (1.0 - 1e-9)) ** 2
+    far2 = (max_range_m * (1.0 + 1e-9)) ** 2
+    seen = np.zeros((n, n_off), dtype=np.bool_)
+    counts = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        xi, yi = cell_xy[i, 0], cell_xy[i, 1]
+        found = 0
+        for k in range(n_off):
+            r2 = cell_rc[i, 0] + off_r[k]
+            c2 = cell_rc[i, 1] + off_c[k]
+            if r2 < 0 or r2 >= rows or c2 < 0 or c2 >= cols:
+                continue
+            j = cell_index[r2, c2]
+            if j < 0:
+                continue
+            xj, yj = cell_xy[j, 0], cell_xy[j, 1]
+            dx, dy = xj - xi, yj - yi
+            d2 = dx * dx + dy * dy
+            # The squared distance settles all but a thin band round the range; hypot, whose
+            # rounding decides there, is slower.
+            if d2 > far2 or (d2 >= near2 and not math.hypot(dx, dy) <= max_range_m):
+                continue
+            if occlusion and not _clear_sampled(occupied, occ_sum, ox, oy, res, xi, yi, xj, yj):
+                continue
+            seen[i, k] = True
+            found += 1
+        counts[i] = found
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    ptr[1:] = np.cumsum(counts)
+    cells = np.empty(ptr[n], dtype=np.int64)
+    dist = np.empty(ptr[n], dtype=np.float32)
+    js = np.empty(n_off, dtype=np.int64)
+    ds = np.empty(n_off, dtype=np.float64)
+    for i in range(n):
+        m = counts[i]
+        q = 0
+        for k in range(n_off):
+            if seen[i, k]:
+                j = cell_index[cell_rc[i, 0] + off_r[k], cell_rc[i, 1] + off_c[k]]
+                js[q] = j
+                ds[q] = math.hypot(cell_xy[j, 0] - cell_xy[i, 0], cell_xy[j, 1] - cell_xy[i, 1])
+                q += 1
+        order = np.argsort(ds[:m], kind="mergesort")
+        base = ptr[i]
+        for q in range(m):
+            cells[base + q] = js[order[q]]
+            dist[base + q] = np.float32(ds[order[q]])
+    return ptr, cells, dist
+
+
+@njit(cache=True)
+def _range_cuts(
+    ptr: np.ndarray, dist: np.ndarray, levels: np.ndarray, which: np.ndarray
+) -> np.ndarray:
+    """cut[a, c]: how many of ``dist[ptr[c]:ptr[c+1]]`` are at most ``levels[which[a]]``.
+
+    ``levels`` are ascending (NaN last). Each entry is counted once, at the first level that
+    reaches it, then counts are summed over levels: exact whatever the entries' order, in
+    O(entries · log levels)."""
+    n = ptr.size - 1
+    n_lev = levels.size
+    cut = np.zeros((which.size, n), dtype=np.int64)
+    count = np.zeros(n_lev, dtype=np.int64)
+    for c in range(n):
+        count[:] = 0
+        for e in range(ptr[c], ptr[c + 1]):
+            b = np.searchsorted(levels, dist[e])
+            if b < n_lev:
+                count[b] += 1
+        for b in range(1, n_lev):
+            count[b] += count[b - 1]
+        for a in range(which.size):
+            if not math.isnan(levels[which[a]]):  # d <= NaN never holds
+                cut[a, c] = count[which[a]]
+    return cut
 
 
 def geometry_for(
