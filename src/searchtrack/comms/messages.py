@@ -15,7 +15,6 @@ by item); a search-belief message counts its changed cells, 12 bytes each (index
 from __future__ import annotations
 
 import dataclasses
-import functools
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -57,10 +56,17 @@ def payload_bytes(value: Any) -> int:
     raise TypeError(f"no size model for {type(value).__name__}")
 
 
-@functools.cache
+_PAYLOAD_FIELDS: dict[type, tuple[str, ...]] = {}
+
+
 def _payload_fields(kind: type) -> tuple[str, ...]:
-    """Names of a message type's payload fields (all but the addresses)."""
-    return tuple(f.name for f in dataclasses.fields(kind) if f.name not in ("sender", "receiver"))
+    """Names of a message type's payload fields (all but the addresses), looked up once."""
+    names = _PAYLOAD_FIELDS.get(kind)
+    if names is None:
+        names = _PAYLOAD_FIELDS[kind] = tuple(
+            f.name for f in dataclasses.fields(kind) if f.name not in ("sender", "receiver")
+        )
+    return names
 
 
 @dataclass(frozen=True)

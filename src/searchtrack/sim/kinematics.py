@@ -102,7 +102,7 @@ class Kinematics:
                     self.followers[who] = None
         final = self._separate(old, cand)
         for a, (seg, pos, done) in saved.items():
-            if not np.array_equal(final[a], cand[a]):
+            if final[a, 0] != cand[a, 0] or final[a, 1] != cand[a, 1]:
                 f = self.followers[a]
                 assert f is not None
                 f.seg, f.pos, f.done = seg, pos, done

@@ -22,10 +22,11 @@ from searchtrack.world.planner import GridPlanner
 class PathFollower:
     """Moves a point along a polyline by a given distance per step (scalar bookkeeping)."""
 
-    __slots__ = ("done", "path", "pos", "seg", "seg_len")
+    __slots__ = ("_pts", "done", "path", "pos", "seg", "seg_len")
 
     def __init__(self, path: np.ndarray) -> None:
         self.path = np.asarray(path, dtype=float)
+        self._pts: list[list[float]] = self.path.tolist()  # scalar access without numpy
         self.seg = 0
         self.pos = self.path[0].copy()
         self.seg_len = (
@@ -35,21 +36,25 @@ class PathFollower:
 
     def advance(self, distance: float) -> np.ndarray:
         """Move up to ``distance`` [m] along the path; returns the new position."""
-        path = self.path
-        while distance > 1e-12 and not self.done:
-            end = path[self.seg + 1]
-            dx, dy = end[0] - self.pos[0], end[1] - self.pos[1]
+        if self.done or not distance > 1e-12:
+            return self.pos
+        pts, seg, last = self._pts, self.seg, len(self._pts) - 1
+        x, y = self.pos.tolist()
+        while distance > 1e-12 and seg < last:
+            ex, ey = pts[seg + 1]
+            dx, dy = ex - x, ey - y
             left = (dx * dx + dy * dy) ** 0.5
             if left <= distance:
-                self.pos[0], self.pos[1] = end[0], end[1]
+                x, y = ex, ey
                 distance -= left
-                self.seg += 1
-                self.done = self.seg >= len(path) - 1
+                seg += 1
             else:
                 f = distance / left
-                self.pos[0] += f * dx
-                self.pos[1] += f * dy
+                x += f * dx
+                y += f * dy
                 distance = 0.0
+        self.seg, self.done = seg, seg >= last
+        self.pos[0], self.pos[1] = x, y
         return self.pos
 
     def remaining(self) -> np.ndarray:
