@@ -69,3 +69,35 @@ def test_path_toward_goes_round_obstacles_within_its_detour_limit(city):
             checked += 1
         assert approach_velocity(city, a, b, 1.0, 0.5, 0.2) is None
     assert checked > 10
+
+
+def test_regains_equal_a_full_re_evaluation_after_assume_seen():
+    """Only candidates that see a changed cell are evaluated again; the others' J_explore
+    cannot change, so the result is the full re-evaluation's, bit for bit."""
+    from searchtrack.belief.search_grid import BeliefArrays
+    from searchtrack.planning.evaluation import ExploreEvaluator
+    from searchtrack.sensing.sensor import TeamParams
+    from searchtrack.world.planner import cell_graph_for
+    from searchtrack.world.visibility import geometry_for
+
+    grid_map = load_env("city2")
+    geo = geometry_for(grid_map, 1.0, 8.0, True)
+    graph = cell_graph_for(planner_for(grid_map, 0.2), geo)
+    team = TeamParams(np.array([5.0, 8.0]), np.array([0.1, 0.2]), np.ones(2), 0.05, 0.0, 1.0)
+    ev = ExploreEvaluator(geo, graph, team, (0.1, 0.9))
+    rng = np.random.default_rng(7)
+    p = np.where(rng.random(geo.n_cells) < 0.4, 0.1 + 0.3 * rng.random(geo.n_cells), 0.5)
+    belief = BeliefArrays(p, 10.0 * rng.random(geo.n_cells), 1.0 / 90.0, np.inf)
+    goals = rng.choice(geo.n_cells, 40, replace=False)
+    pose = geo.cell_xy[goals[0]]
+    paths = [ev.paths(a, belief, pose, goals, 12.0) for a in (0, 1)]
+    assert all(gp is not None for gp in paths)
+    cells, _ = paths[0].samples(int(np.argmax(paths[0].explore)))
+    changed = np.zeros(geo.n_cells, dtype=bool)
+    changed[ev.assume_seen(0, belief, cells, 12.0)] = True
+    assert 0 < changed.sum() < geo.n_cells
+    gp = paths[1]
+    full = ev.gains(1, belief, gp.cells, gp.times, gp.ptr)
+    part = ev.regains(1, belief, gp, gp.explore, changed)
+    np.testing.assert_array_equal(part, full)
+    assert not np.array_equal(full, gp.explore)  # something did change

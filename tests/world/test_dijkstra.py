@@ -87,3 +87,19 @@ def test_unreached_and_bad_input():
         search.run([graph.shape[0]])
     with pytest.raises(ValueError, match="limit"):
         search.run([0], -1.0)
+
+
+def test_reuse_hands_out_the_complete_search_read_only():
+    graph = GridPlanner(_walled_map(), 0.2).graph
+    search = ShortestPaths(graph)
+    want_d, want_p = search.run([7], predecessors=True)
+    got_d, got_p = search.run([7], predecessors=True, targets=[8], reuse=True)
+    np.testing.assert_array_equal(got_d, want_d)  # complete, though a target was named
+    np.testing.assert_array_equal(got_p, want_p)
+    again_d, _ = search.run([7], predecessors=True, reuse=True)
+    assert again_d is got_d  # kept, not searched again
+    with pytest.raises(ValueError):
+        got_d[0] = 1.0
+    for s in range(search._keep + 3):  # the oldest are let go
+        search.run([s], reuse=True)
+    assert len(search._kept) == search._keep
