@@ -100,6 +100,7 @@ def test_reuse_hands_out_the_complete_search_read_only():
     assert again_d is got_d  # kept, not searched again
     with pytest.raises(ValueError):
         got_d[0] = 1.0
-    for s in range(search._keep + 3):  # the oldest are let go
+    search._keep = 3  # the oldest are let go beyond the budget
+    for s in range(6):
         search.run([s], reuse=True)
-    assert len(search._kept) == search._keep
+    assert len(search._kept) == 3
