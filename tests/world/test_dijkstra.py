@@ -7,7 +7,7 @@ import pytest
 from scipy.sparse.csgraph import dijkstra
 
 from searchtrack.world.builtin import load_env
-from searchtrack.world.dijkstra import NO_PRED, ShortestPaths
+from searchtrack.world.dijkstra import NO_PRED, KeptSearches, ShortestPaths
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.planner import GridPlanner
 
@@ -89,18 +89,18 @@ def test_unreached_and_bad_input():
         search.run([0], -1.0)
 
 
-def test_reuse_hands_out_the_complete_search_read_only():
+def test_kept_searches_hand_out_the_complete_search_read_only():
     graph = GridPlanner(_walled_map(), 0.2).graph
     search = ShortestPaths(graph)
     want_d, want_p = search.run([7], predecessors=True)
-    got_d, got_p = search.run([7], predecessors=True, targets=[8], reuse=True)
-    np.testing.assert_array_equal(got_d, want_d)  # complete, though a target was named
+    kept = KeptSearches(search)
+    got_d, got_p = kept.run(7)
+    np.testing.assert_array_equal(got_d, want_d)
     np.testing.assert_array_equal(got_p, want_p)
-    again_d, _ = search.run([7], predecessors=True, reuse=True)
-    assert again_d is got_d  # kept, not searched again
+    assert kept.run(7)[0] is got_d  # kept, not searched again
     with pytest.raises(ValueError):
         got_d[0] = 1.0
-    search._keep = 3  # the oldest are let go beyond the budget
+    kept.keep = 3  # the oldest are let go beyond the budget
     for s in range(6):
-        search.run([s], reuse=True)
-    assert len(search._kept) == 3
+        kept.run(s)
+    assert len(kept._kept) == 3

@@ -187,7 +187,7 @@ class CentralKFHQ(HQPolicy):
         p = self.params
         paths: dict[int, GoalPaths] = {}
         for a in agents:
-            gp = self.evaluator.paths(a, belief, self.hq_pose[a], goals, t)
+            gp = self.evaluator.paths(a, belief, self.hq_pose[a], goals, t, reuse=True)
             if gp is not None:
                 paths[a] = gp
         gain = {a: gp.explore.copy() for a, gp in paths.items()}

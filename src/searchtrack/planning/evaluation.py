@@ -29,6 +29,7 @@ from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
 from searchtrack.planning.information import candidates_touching, explore_gains, path_samples
 from searchtrack.planning.trajectories import heading_velocity
 from searchtrack.sensing.sensor import TeamParams
+from searchtrack.world.dijkstra import KeptSearches
 from searchtrack.world.planner import CellGraph, GridPlanner
 from searchtrack.world.visibility import BeliefGeometry
 
@@ -155,6 +156,7 @@ class ExploreEvaluator:
         self._stamp = np.zeros(geometry.n_cells, dtype=np.int64)
         self._epoch = 0
         self._miss_inc, _ = detection_increments(team.miss_prob, team.false_positive_prob)
+        self._kept: KeptSearches | None = None  # this evaluator's own, made when first asked
 
     def gains(
         self,
@@ -193,23 +195,27 @@ class ExploreEvaluator:
         goals: np.ndarray,
         t: float,
         limit_m: float = np.inf,
+        reuse: bool = False,
     ) -> GoalPaths | None:
         """Shortest road-map paths from ``pose`` to ``goals`` and their J_explore.
 
         Goals farther than ``limit_m`` along the road map are left out; if that leaves none,
         the search is repeated without a limit. Returns None when no goal can be reached.
+        With ``reuse`` (and no limit), this evaluator keeps its last complete searches and
+        answers from them when asked from the same cell again (HQ planning from the poses it
+        last heard, again after each assignment).
         """
         goals = np.asarray(goals, dtype=np.int64)
         start = np.array([int(self.geometry.nearest_index(pose))])
-        # Unlimited searches from the same cell recur (HQ plans from the poses it last heard,
-        # again after each assignment): those are kept and reused.
-        unlimited = not np.isfinite(limit_m)
-        dist, pred = self.graph.distances(
-            start, limit_m, predecessors=True, targets=goals, reuse=unlimited
-        )
+        if reuse and not np.isfinite(limit_m):
+            if self._kept is None:
+                self._kept = KeptSearches(self.graph.searches)
+            dist, pred = self._kept.run(int(start[0]))
+        else:
+            dist, pred = self.graph.distances(start, limit_m, predecessors=True, targets=goals)
         reach = np.isfinite(dist[goals])
-        if not reach.any() and not unlimited:
-            dist, pred = self.graph.distances(start, np.inf, predecessors=True, reuse=True)
+        if not reach.any() and np.isfinite(limit_m):
+            dist, pred = self.graph.distances(start, np.inf, predecessors=True, targets=goals)
             reach = np.isfinite(dist[goals])
         if not reach.any():
             return None

@@ -119,17 +119,8 @@ def _search(
     return dist, pred
 
 
-#: Memory the kept complete searches of one graph may take (:meth:`ShortestPaths.run` with
-#: ``reuse``) [bytes].
-REUSE_BYTES = 32 << 20
-
-
 class ShortestPaths:
-    """Searches on one graph.
-
-    The graph never changes, so a complete search from given sources is the same whoever asks
-    and whenever: with ``reuse``, the last few complete searches (up to :data:`REUSE_BYTES`) are
-    kept and handed out again, read-only.
+    """Searches on one graph (holds nothing but the graph: it may be shared freely).
 
     Args:
         graph: a ``scipy.sparse`` CSR matrix of positive edge weights (row = from).
@@ -140,8 +131,6 @@ class ShortestPaths:
         self.indices = np.asarray(graph.indices)
         self.weights = np.asarray(graph.data, dtype=float)
         self.n = self.indptr.size - 1
-        self._kept: OrderedDict[tuple[bytes, float], tuple[np.ndarray, np.ndarray]] = OrderedDict()
-        self._keep = max(4, REUSE_BYTES // (12 * max(self.n, 1)))
 
     def run(
         self,
@@ -149,13 +138,11 @@ class ShortestPaths:
         limit_m: float = np.inf,
         predecessors: bool = False,
         targets: np.ndarray | None = None,
-        reuse: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Distances from the nearest of ``sources`` (``inf`` where unreached within
         ``limit_m``) and predecessors (int32, :data:`NO_PRED` at sources and unreached nodes;
         empty unless asked for). With ``targets``, only their entries (and their predecessor
-        chains) are final: the search stops once all are settled. With ``reuse``, the search
-        runs to completion and is kept (see the class); the arrays returned are read-only."""
+        chains) are final: the search stops once all are settled."""
         src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
         tgt = np.zeros(0, dtype=np.int64) if targets is None else np.asarray(targets, np.int64)
         for name, ids in (("source", src), ("target", tgt)):
@@ -164,18 +151,36 @@ class ShortestPaths:
         limit = float(limit_m)
         if not limit >= 0:
             raise ValueError("limit must be >= 0")
-        if not reuse:
-            return _search(
-                self.indptr, self.indices, self.weights, src, tgt.ravel(), limit, predecessors
-            )
-        key = (src.tobytes(), limit)
-        hit = self._kept.get(key)
-        if hit is None:
-            dist, pred = _search(self.indptr, self.indices, self.weights, src, tgt[:0], limit, True)
-            dist.flags.writeable = pred.flags.writeable = False
-            hit = self._kept[key] = (dist, pred)
-            while len(self._kept) > self._keep:
-                self._kept.popitem(last=False)
-        else:
-            self._kept.move_to_end(key)
-        return hit if predecessors else (hit[0], hit[1][:0])
+        return _search(
+            self.indptr, self.indices, self.weights, src, tgt.ravel(), limit, predecessors
+        )
+
+
+class KeptSearches:
+    """The last few complete searches of one caller, by source node: a caller that asks again
+    from the same node (HQ planning from the poses it last heard) gets the kept one back.
+
+    Owned by one caller, never shared: what it holds says where that caller searched from.
+
+    Args:
+        paths: the graph's searches.
+        budget_bytes: memory the kept searches may take.
+    """
+
+    def __init__(self, paths: ShortestPaths, budget_bytes: int = 16 << 20) -> None:
+        self.paths = paths
+        self.keep = int(min(64, max(2, budget_bytes // (12 * max(paths.n, 1)))))
+        self._kept: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+
+    def run(self, source: int) -> tuple[np.ndarray, np.ndarray]:
+        """Complete search (no limit) from ``source``: distances and predecessors, read-only."""
+        hit = self._kept.get(source)
+        if hit is not None:
+            self._kept.move_to_end(source)
+            return hit
+        dist, pred = self.paths.run(np.array([source]), np.inf, predecessors=True)
+        dist.flags.writeable = pred.flags.writeable = False
+        self._kept[source] = (dist, pred)
+        while len(self._kept) > self.keep:
+            self._kept.popitem(last=False)
+        return dist, pred

@@ -173,19 +173,16 @@ class GridPlanner:
         limit_m: float = np.inf,
         predecessors: bool = False,
         targets: np.ndarray | None = None,
-        reuse: bool = False,
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Geodesic distance [m] from the nearest of ``sources`` (node ids) to every node.
 
         With ``predecessors``, also the predecessor of each node on its shortest path (-9999
         where unreached), for :meth:`path_from_predecessors`. Unreached nodes have ``inf``.
         With ``targets``, the search stops once they are settled and only their entries (and
-        their paths) are final. With ``reuse``, complete searches are kept and handed out again
-        (read-only arrays), for callers that ask from the same places often. Results equal
-        :func:`scipy.sparse.csgraph.dijkstra`'s (``min_only=True``) bit for bit
-        (:mod:`searchtrack.world.dijkstra`).
+        their paths) are final. Results equal :func:`scipy.sparse.csgraph.dijkstra`'s
+        (``min_only=True``) bit for bit (:mod:`searchtrack.world.dijkstra`).
         """
-        return _distances(self, sources, limit_m, predecessors, targets, reuse)
+        return _distances(self, sources, limit_m, predecessors, targets)
 
     def path_from_predecessors(self, pred: np.ndarray, goal: int) -> np.ndarray:
         """Node ids from the search source to ``goal`` (empty if unreached)."""
@@ -239,10 +236,9 @@ def _distances(
     limit_m: float,
     predecessors: bool,
     targets: np.ndarray | None,
-    reuse: bool,
 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """The searches of a planner's graph (its :class:`ShortestPaths`)."""
-    dist, pred = owner.searches.run(sources, limit_m, predecessors, targets, reuse)
+    dist, pred = owner.searches.run(sources, limit_m, predecessors, targets)
     return (dist, pred) if predecessors else dist
 
 
@@ -297,11 +293,10 @@ class CellGraph:
         limit_m: float = np.inf,
         predecessors: bool = False,
         targets: np.ndarray | None = None,
-        reuse: bool = False,
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Road-map distance [m] from the nearest of ``sources`` (cell ids) to every cell; as
         :meth:`GridPlanner.distances`."""
-        return _distances(self, sources, limit_m, predecessors, targets, reuse)
+        return _distances(self, sources, limit_m, predecessors, targets)
 
     def path(self, start_xy: np.ndarray, pred: np.ndarray, goal: int) -> np.ndarray:
         """Polyline (K, 2) from ``start_xy`` through the cells on the way to ``goal``."""
