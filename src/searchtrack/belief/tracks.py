@@ -165,10 +165,13 @@ class TrackBank:
     def live(self, row: int) -> list[tuple[int, np.ndarray, np.ndarray]]:
         """(label, state (4,), covariance (4, 4)) of ``row``'s live tracks."""
         n = self.n_slots
-        return [
-            (self.labels[s], self.x[row, s].copy(), self.P[row, s].copy())
-            for s in np.flatnonzero(self.alive[row, :n])
-        ]
+        if n == 0:
+            return []
+        slots = self.alive[row, :n].nonzero()[0]
+        if slots.size == 0:
+            return []
+        x, p = self.x[row, slots], self.P[row, slots]  # copies (fancy indexing)
+        return [(self.labels[s], x[i], p[i]) for i, s in enumerate(slots.tolist())]
 
     def copy_track(self, src: int, dst: int, label: int) -> None:
         """Copy ``src``'s track of ``label`` into row ``dst``."""
