@@ -5,7 +5,8 @@ The planners run thousands of searches per mission, most of them local (a distan
 needing only a few goals. :func:`scipy.sparse.csgraph.dijkstra` cannot stop at a goal, and its
 per-call set-up (argument checks, conversions) costs as much as a small search. This is the
 same search with the same queue order: nodes leave the queue by increasing distance, ties by
-decreasing node index (scipy ≥ 1.15 keeps (−distance, index) pairs in a max-heap), an edge
+decreasing node index (scipy's Dijkstra, since its 2024 rewrite on a binary heap, keeps
+(−distance, index) pairs in a max-heap; the project requires a scipy that has it), an edge
 improves a node only when strictly shorter and within the limit, and stale queue entries are
 skipped. The distances and predecessors are therefore bit for bit those of
 ``dijkstra(graph, indices=sources, limit=limit, min_only=True, return_predecessors=True)``
