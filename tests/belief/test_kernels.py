@@ -59,3 +59,38 @@ def test_newer_than_counts_cells_updated_after_each_time():
     since = np.array([-np.inf, 0.0, 4.0, 9.0, 3.0])
     want = (t_row[None, :] > since[:, None]).sum(axis=1)
     np.testing.assert_array_equal(newer_than(t_row, since), want)
+
+
+def _observe_by_arrays(grid, rows, cells, inc, t):
+    """Reference: SearchGrid.observe written as array expressions (unique cells)."""
+    from searchtrack.belief.search_grid import logit, relaxed
+
+    flat = rows * grid.n_cells + cells
+    p_flat, t_flat = grid.p_last.reshape(-1), grid.t_last.reshape(-1)
+    now = relaxed(p_flat[flat], t_flat[flat], t, grid.rate_per_s, grid.freeze_t[rows])
+    lo, hi = grid.clamp
+    now = np.minimum(np.maximum(now, lo), hi)
+    post = 1.0 / (1.0 + np.exp(-(logit(now) + inc)))
+    p_flat[flat] = np.minimum(np.maximum(post, lo), hi)
+    t_flat[flat] = t
+
+
+def test_observe_equals_the_array_expressions_bit_for_bit():
+    from searchtrack.belief.search_grid import SearchGrid
+
+    rng = np.random.default_rng(4)
+    for rate in (1.0 / 90.0, 0.0):
+        a, b = SearchGrid(3, 400, (0.1, 0.9), rate), SearchGrid(3, 400, (0.1, 0.9), rate)
+        for g in (a, b):
+            g.p_last[:] = rng.choice([0.1, 0.3, 0.5, 0.7, 0.9], size=g.p_last.shape)
+            g.freeze_t[1] = 4.0
+        b.p_last[:], b.t_last[:] = a.p_last, a.t_last
+        for step in range(1, 30):
+            t = 0.2 * step * 3
+            flat = rng.choice(3 * 400, size=150, replace=False)
+            rows, cells = flat // 400, flat % 400
+            inc = rng.normal(size=150)
+            a.observe(rows, cells, inc, t, unique=True)
+            _observe_by_arrays(b, rows, cells, inc, t)
+            np.testing.assert_array_equal(a.p_last, b.p_last)
+            np.testing.assert_array_equal(a.t_last, b.t_last)

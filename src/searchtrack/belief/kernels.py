@@ -92,3 +92,68 @@ def newer_than(t_row: np.ndarray, since: np.ndarray) -> np.ndarray:
                 k += 1
         out[i] = k
     return out
+
+
+# ---------------------------------------------------------------------------- grid updates
+# The update of :meth:`SearchGrid.observe` in three passes around numpy's exp and log (kept
+# outside the kernels: numpy's vectorised exp/log and libm's can differ in the last bit).
+
+
+@njit(cache=True)
+def gather_relax(
+    p_flat: np.ndarray,
+    t_flat: np.ndarray,
+    flat: np.ndarray,
+    n_cells: int,
+    t: float,
+    rate: float,
+    freeze_t: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The stored values of cells ``flat`` and the exponent ``rate · max(Δt, 0)`` of their
+    relaxation to ``t`` (Δt up to the row's freeze time for cells below 0.5)."""
+    k = flat.size
+    p = np.empty(k)
+    x = np.empty(k)
+    for i in range(k):
+        f = flat[i]
+        pi, tl = p_flat[f], t_flat[f]
+        if pi < 0.5:
+            dt = min(t, freeze_t[f // n_cells]) - tl
+        else:
+            dt = t - tl
+        p[i] = pi
+        x[i] = rate * max(dt, 0.0)
+    return p, x
+
+
+@njit(cache=True)
+def relaxed_clamped(
+    p: np.ndarray, growth: np.ndarray, relax: bool, lo: float, hi: float
+) -> np.ndarray:
+    """Values ``p`` relaxed by ``growth`` = e^{rate·Δt} toward 0.5 (when ``relax``: a static
+    belief keeps them as they are), then clamped to [lo, hi]."""
+    out = np.empty(p.size)
+    for i in range(p.size):
+        v = p[i]
+        if relax:
+            g = growth[i]
+            v = min(0.5, v * g) if v < 0.5 else max(0.5, 1.0 - (1.0 - v) * g)
+        out[i] = min(max(v, lo), hi)
+    return out
+
+
+@njit(cache=True)
+def store_posterior(
+    p_flat: np.ndarray,
+    t_flat: np.ndarray,
+    flat: np.ndarray,
+    e: np.ndarray,
+    lo: float,
+    hi: float,
+    t: float,
+) -> None:
+    """In place: cells ``flat`` take 1 / (1 + e), clamped to [lo, hi], updated at ``t``."""
+    for i in range(flat.size):
+        post = 1.0 / (1.0 + e[i])
+        p_flat[flat[i]] = min(max(post, lo), hi)
+        t_flat[flat[i]] = t

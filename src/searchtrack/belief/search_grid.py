@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from searchtrack.belief.kernels import adopt_rows
+from searchtrack.belief.kernels import adopt_rows, gather_relax, relaxed_clamped, store_posterior
 
 _LOGIT_CAP = 30.0  # bounds a single increment, so α = 0 or β = 0 stay finite
 
@@ -152,13 +152,13 @@ class SearchGrid:
             inc = np.bincount(inverse, weights=inc, minlength=flat.size)
         p_flat = self.p_last.reshape(-1)
         t_flat = self.t_last.reshape(-1)
-        r = flat // self.n_cells
-        now = relaxed(p_flat[flat], t_flat[flat], t, self.rate_per_s, self.freeze_t[r])
         lo, hi = self.clamp
-        now = np.minimum(np.maximum(now, lo), hi)
-        post = 1.0 / (1.0 + np.exp(-(logit(now) + inc)))
-        p_flat[flat] = np.minimum(np.maximum(post, lo), hi)
-        t_flat[flat] = t
+        # relaxed(), the clamp and the Bayes step, with numpy's exp and log between compiled
+        # passes (the same operations as the array expressions, so the same bits).
+        p, x = gather_relax(p_flat, t_flat, flat, self.n_cells, t, self.rate_per_s, self.freeze_t)
+        relax = self.rate_per_s != 0.0
+        now = relaxed_clamped(p, np.exp(x) if relax else x, relax, lo, hi)
+        store_posterior(p_flat, t_flat, flat, np.exp(-(logit(now) + inc)), lo, hi, t)
 
     def freeze_low(self, row: int, t: float) -> None:
         """Stop relaxation of ``row``'s cells below 0.5 from time ``t`` on (all targets found)."""
