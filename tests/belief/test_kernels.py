@@ -94,3 +94,37 @@ def test_observe_equals_the_array_expressions_bit_for_bit():
             _observe_by_arrays(b, rows, cells, inc, t)
             np.testing.assert_array_equal(a.p_last, b.p_last)
             np.testing.assert_array_equal(a.t_last, b.t_last)
+
+
+def test_values_at_equals_the_array_expressions_bit_for_bit():
+    from searchtrack.belief.search_grid import SearchGrid
+
+    rng = np.random.default_rng(6)
+    g = SearchGrid(2, 300, (0.1, 0.9), 1.0 / 90.0)
+    g.p_last[:] = rng.choice([0.1, 0.2, 0.5, 0.8, 0.9], size=g.p_last.shape)
+    g.t_last[:] = rng.random(g.t_last.shape) * 10
+    g.freeze_t[1] = 6.0
+    cells = rng.integers(300, size=120)
+    times = 5.0 + 10 * rng.random(120)
+    for row in (0, 1):
+        p, tl = g.p_last[row, cells], g.t_last[row, cells]
+        low = p < 0.5
+        dt = np.where(low, np.minimum(times, g.freeze_t[row]) - tl, times - tl)
+        growth = np.exp(g.rate_per_s * np.maximum(dt, 0.0))
+        want = np.where(low, np.minimum(0.5, p * growth), np.maximum(0.5, 1.0 - (1.0 - p) * growth))
+        np.testing.assert_array_equal(g.values_at(row, cells, times), want)
+
+
+def test_frontier_flags_equal_the_array_test():
+    from searchtrack.belief.kernels import frontier_flags
+    from searchtrack.world.builtin import load_env
+    from searchtrack.world.visibility import geometry_for
+
+    geo = geometry_for(load_env("city2"), 1.0, 8.0, True)
+    rng = np.random.default_rng(8)
+    p = np.append(rng.choice([0.1, 0.3, 0.45, 0.5, 0.55, 0.8], size=geo.n_cells), np.nan)
+    cells = rng.integers(geo.n_cells, size=2000)
+    nb = geo.neighbours[cells]
+    want = (p[cells] < 0.5 - 0.1) & (np.abs(p[nb] - 0.5) <= 0.1).any(axis=1)
+    assert want.any() and not want.all()
+    np.testing.assert_array_equal(frontier_flags(p, cells, geo.neighbours, 0.1), want)

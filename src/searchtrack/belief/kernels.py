@@ -157,3 +157,41 @@ def store_posterior(
         post = 1.0 / (1.0 + e[i])
         p_flat[flat[i]] = min(max(post, lo), hi)
         t_flat[flat[i]] = t
+
+
+@njit(cache=True)
+def gather_relax_at(
+    p_row: np.ndarray,
+    t_row: np.ndarray,
+    cells: np.ndarray,
+    times: np.ndarray,
+    rate: float,
+    freeze_t: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`gather_relax` for one row, each cell at its own time ``times[i]``."""
+    k = cells.size
+    p = np.empty(k)
+    x = np.empty(k)
+    for i in range(k):
+        pi, tl = p_row[cells[i]], t_row[cells[i]]
+        dt = (min(times[i], freeze_t) if pi < 0.5 else times[i]) - tl
+        p[i] = pi
+        x[i] = rate * max(dt, 0.0)
+    return p, x
+
+
+@njit(cache=True)
+def frontier_flags(
+    p: np.ndarray, cells: np.ndarray, neighbours: np.ndarray, unknown_threshold: float
+) -> np.ndarray:
+    """Frontier test of ``cells`` given beliefs ``p`` (n_cells + 1,: index −1 reads the last
+    entry, NaN): known (p < 0.5 − u) with an unknown 8-neighbour (|p − 0.5| ≤ u)."""
+    out = np.zeros(cells.size, dtype=np.bool_)
+    for i in range(cells.size):
+        if not p[cells[i]] < 0.5 - unknown_threshold:
+            continue
+        for k in range(neighbours.shape[1]):
+            if abs(p[neighbours[cells[i], k]] - 0.5) <= unknown_threshold:
+                out[i] = True
+                break
+    return out

@@ -28,7 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from searchtrack.belief.kernels import adopt_rows, gather_relax, relaxed_clamped, store_posterior
+from searchtrack.belief.kernels import (
+    adopt_rows,
+    gather_relax,
+    gather_relax_at,
+    relaxed_clamped,
+    store_posterior,
+)
 
 _LOGIT_CAP = 30.0  # bounds a single increment, so α = 0 or β = 0 stay finite
 
@@ -118,13 +124,15 @@ class SearchGrid:
 
     def values_at(self, row: int, cells: np.ndarray, times: np.ndarray) -> np.ndarray:
         """Probabilities of ``cells`` at per-cell future ``times`` (a planner's look-ahead)."""
-        p, tl = self.p_last[row, cells], self.t_last[row, cells]
+        cells = np.asarray(cells, dtype=np.int64)
         if self.rate_per_s == 0.0:
-            return p.copy()
-        low = p < 0.5
-        dt = np.where(low, np.minimum(times, self.freeze_t[row]) - tl, times - tl)
-        growth = np.exp(self.rate_per_s * np.maximum(dt, 0.0))
-        return np.where(low, np.minimum(0.5, p * growth), np.maximum(0.5, 1.0 - (1.0 - p) * growth))
+            return self.p_last[row, cells]  # a copy (fancy indexing)
+        times = np.broadcast_to(np.asarray(times, dtype=float), cells.shape)
+        p, x = gather_relax_at(
+            self.p_last[row], self.t_last[row], cells.ravel(), times.ravel(),
+            self.rate_per_s, float(self.freeze_t[row]),
+        )  # fmt: skip
+        return relaxed_clamped(p, np.exp(x), True, -np.inf, np.inf).reshape(cells.shape)
 
     # ------------------------------------------------------------------ writing
     def observe(

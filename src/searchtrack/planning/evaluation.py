@@ -24,6 +24,7 @@ from typing import Protocol, TypeVar
 
 import numpy as np
 
+from searchtrack.belief.kernels import frontier_flags
 from searchtrack.belief.search_grid import BeliefArrays, detection_increments, logit, relaxed
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
 from searchtrack.planning.information import candidates_touching, explore_gains, path_samples
@@ -76,9 +77,7 @@ def is_frontier(
     need = np.flatnonzero(mark[:n])
     p = np.full(n + 1, np.nan)  # index −1 (no neighbour) reads NaN
     p[need] = belief.search_at(need, np.full(need.size, belief.t))
-    known = p[cells] < 0.5 - unknown_threshold
-    unknown = np.abs(p[nb] - 0.5) <= unknown_threshold
-    return known & unknown.any(axis=1)
+    return frontier_flags(p, cells, neighbours, unknown_threshold)
 
 
 def frontier_goals(
