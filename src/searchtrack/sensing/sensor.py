@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from searchtrack.registry import Registry
 from searchtrack.world.grid import OccupancyMap
@@ -103,15 +104,8 @@ class Sensor:
         resolves space no finer than the belief grid it feeds.
         """
         geo = self.geometry
-        agents = np.arange(len(pose))
-        home = geo.nearest_index(pose)
-        lo = geo.fp_ptr[home]
-        k = self._cut[agents, home]
-        total = int(k.sum())
-        # Concatenated ranges lo[a] .. lo[a] + k[a], without a Python loop.
-        starts = np.repeat(lo - np.concatenate([[0], np.cumsum(k)[:-1]]), k)
-        cells = geo.fp_cells[starts + np.arange(total)]
-        return np.repeat(agents, k), cells
+        home = np.asarray(geo.nearest_index(pose), dtype=np.int64)
+        return _view_cells(home, geo.fp_ptr, geo.fp_cells, self._cut)
 
     def sense(
         self,
@@ -194,3 +188,25 @@ def make_sensor(
 ) -> Sensor:
     """Build sensor model ``name`` (an unknown name is a :class:`ConfigError`)."""
     return SENSORS.get(name)(grid_map, geometry, params, occlusion)
+
+
+@njit(cache=True)
+def _view_cells(
+    home: np.ndarray, fp_ptr: np.ndarray, fp_cells: np.ndarray, cut: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(agent, cell) pairs of every agent's view: the first ``cut[a, home[a]]`` footprint
+    entries of the belief cell ``home[a]`` it stands in, agent by agent."""
+    n = home.size
+    total = 0
+    for a in range(n):
+        total += cut[a, home[a]]
+    agents = np.empty(total, dtype=np.int64)
+    cells = np.empty(total, dtype=fp_cells.dtype)
+    k = 0
+    for a in range(n):
+        lo = fp_ptr[home[a]]
+        for j in range(cut[a, home[a]]):
+            agents[k] = a
+            cells[k] = fp_cells[lo + j]
+            k += 1
+    return agents, cells
