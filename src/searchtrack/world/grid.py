@@ -8,9 +8,11 @@ PNG) so that the picture keeps its orientation when drawn with the y axis pointi
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from searchtrack.errors import MapError
@@ -92,11 +94,12 @@ class OccupancyMap:
     def is_free(self, xy: np.ndarray, grid: np.ndarray | None = None) -> np.ndarray:
         """Mask of world points (..., 2) in a free cell of ``grid`` (default: this map)."""
         grid = self.occupied if grid is None else grid
-        cells = self.to_cell(xy)
-        ok = self.in_bounds(cells)
-        out = np.zeros(ok.shape, dtype=bool)
-        out[ok] = ~grid[cells[..., 0][ok], cells[..., 1][ok]]
-        return out
+        xy = np.asarray(xy, dtype=float)
+        flat = np.ascontiguousarray(xy.reshape(-1, 2))
+        ox, oy = self.origin_m
+        return _free_at(grid, flat, float(ox), float(oy), float(self.resolution_m)).reshape(
+            xy.shape[:-1]
+        )
 
     def inflated(self, radius_m: float) -> np.ndarray:
         """Obstacles grown by ``radius_m`` (the agent radius), for planning; cached per radius.
@@ -150,3 +153,16 @@ class OccupancyMap:
             h.update(np.asarray([*self.shape, self.resolution_m, *self.origin_m]).tobytes())
             self._cache[key] = h.hexdigest()[:16]
         return self._cache[key]
+
+
+@njit(cache=True)
+def _free_at(grid: np.ndarray, xy: np.ndarray, ox: float, oy: float, res: float) -> np.ndarray:
+    """Whether each point (K, 2) lies in a cell of ``grid`` that is in bounds and not blocked
+    (the cell as :meth:`OccupancyMap.to_cell` finds it)."""
+    h, w = grid.shape
+    out = np.zeros(xy.shape[0], dtype=np.bool_)
+    for i in range(xy.shape[0]):
+        col = math.floor((xy[i, 0] - ox) / res)
+        row = math.floor((xy[i, 1] - oy) / res)
+        out[i] = 0 <= row < h and 0 <= col < w and not grid[row, col]
+    return out
