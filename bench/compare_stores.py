@@ -6,11 +6,14 @@ computation) is checked per cell with a paired t-test on the runs both stores ho
 run key is the same scenario and seed): the figures should stay within noise.
 
     python bench/compare_stores.py OLD_DIR NEW_DIR [--metric mission_time_s] [--alpha 0.05]
+    python bench/compare_stores.py results/comparative/runs.jsonl.gz NEW_DIR
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
+import json
 import sys
 from collections import defaultdict
 
@@ -23,8 +26,13 @@ from searchtrack.experiments.worker import WALL_KEYS
 CELL_LABELS = ("env", "agents", "targets", "method", "factor", "level")
 
 
-def _ok_runs(folder: str) -> dict[str, dict]:
-    with ResultStore(folder, create=False) as store:
+def _ok_runs(source: str) -> dict[str, dict]:
+    """The ok runs of a sweep folder, or of a ``runs.jsonl.gz`` export (one JSON object per
+    run: key, labels, metrics), such as ``results/comparative/runs.jsonl.gz``."""
+    if source.endswith(".jsonl.gz"):
+        with gzip.open(source, "rt") as f:
+            return {r["key"]: r for r in map(json.loads, f)}
+    with ResultStore(source, create=False) as store:
         return {r["key"]: r for r in store.rows() if r["status"] == "ok"}
 
 
