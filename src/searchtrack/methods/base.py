@@ -187,7 +187,7 @@ class BeliefView:
     def track_count(self) -> int:
         """Number of this owner's own live tracks (cheaper than ``len(tracks())``)."""
         bank = self._p.tracks
-        return int(bank.alive[self.row, : bank.n_slots].sum())
+        return int(np.count_nonzero(bank.alive[self.row, : bank.n_slots]))
 
     def track_updated_at(self, label: int) -> float:
         """Time [s] of the last measurement in this owner's own track of ``label`` (−inf when
