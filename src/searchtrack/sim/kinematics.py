@@ -73,21 +73,22 @@ class Kinematics:
         old = self.xy
         cand = old.copy()
         saved: dict[int, tuple[int, np.ndarray, bool]] = {}
+        stopped, velocity, followers = self.stopped.tolist(), self.velocity, self.followers
         for a in range(len(old)):
-            if self.stopped[a]:
+            if stopped[a]:
                 continue
-            v = self.velocity.get(a)
+            v = velocity.get(a)
             if v is not None:
                 norm = float(np.hypot(*v))
                 if norm > speed:
                     v = v * (speed / norm)
                 cand[a] = old[a] + v * dt_s
                 continue
-            f = self.followers[a]
+            f = followers[a]
             if f is not None and not f.done:
                 saved[a] = (f.seg, f.pos.copy(), f.done)
                 cand[a] = f.advance(step_m)
-        moved = np.flatnonzero(np.any(cand != old, axis=1))
+        moved = np.flatnonzero((cand != old).any(axis=1))
         if moved.size == 0:
             return
         # Every move must land in free space. Paths are planned free, but from the agent's
