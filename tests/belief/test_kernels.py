@@ -32,7 +32,9 @@ def test_take_evidence_matches_the_array_version_and_clears_every_buffer():
     inc = (m[ai, cells] * miss_inc[a] + h[ai, cells] * hit_inc[a]) * weight[a]
     seen = (m > 0).any(axis=0)
 
-    got_cells, got_inc, got_seen = take_evidence(miss, hit, ok, miss_inc, hit_inc, weight)
+    got_cells, got_inc, got_seen = take_evidence(
+        miss, hit, ok, evidence_cells(miss, hit), miss_inc, hit_inc, weight
+    )
     np.testing.assert_array_equal(got_cells, cells)
     np.testing.assert_array_equal(got_inc, inc)  # same values in the same order
     np.testing.assert_array_equal(got_seen, seen)

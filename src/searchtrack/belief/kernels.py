@@ -32,11 +32,13 @@ def take_evidence(
     ev_miss: np.ndarray,
     ev_hit: np.ndarray,
     delivered: np.ndarray,
+    row_cells: np.ndarray,
     miss_inc: np.ndarray,
     hit_inc: np.ndarray,
     weight: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The evidence of the rows in ``delivered`` as HQ applies it, and clear every buffer.
+    """The evidence of the rows in ``delivered`` as HQ applies it, and clear every buffer;
+    ``row_cells`` is :func:`evidence_cells` of the buffers (what the messages announced).
 
     Returns (cells, increments, seen): the cells with evidence, row by row in increasing row
     and cell order, with their log-odds increments ``(misses·miss_inc + hits·hit_inc)·weight``
@@ -46,9 +48,7 @@ def take_evidence(
     total = 0
     for a in range(n):
         if delivered[a]:
-            for c in range(m):
-                if ev_miss[a, c] > 0 or ev_hit[a, c] > 0:
-                    total += 1
+            total += row_cells[a]
     cells = np.empty(total, dtype=np.int64)
     inc = np.empty(total)
     seen = np.zeros(m, dtype=np.bool_)
@@ -105,22 +105,20 @@ def gather_relax(
     t_flat: np.ndarray,
     flat: np.ndarray,
     n_cells: int,
-    t: float,
+    times: np.ndarray,
     rate: float,
     freeze_t: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The stored values of cells ``flat`` and the exponent ``rate · max(Δt, 0)`` of their
-    relaxation to ``t`` (Δt up to the row's freeze time for cells below 0.5)."""
+    """The stored values of cells ``flat`` (row · n_cells + cell) and the exponent
+    ``rate · max(Δt, 0)`` of their relaxation to ``times[i]`` (Δt up to the row's freeze time
+    for cells below 0.5)."""
     k = flat.size
     p = np.empty(k)
     x = np.empty(k)
     for i in range(k):
         f = flat[i]
         pi, tl = p_flat[f], t_flat[f]
-        if pi < 0.5:
-            dt = min(t, freeze_t[f // n_cells]) - tl
-        else:
-            dt = t - tl
+        dt = (min(times[i], freeze_t[f // n_cells]) if pi < 0.5 else times[i]) - tl
         p[i] = pi
         x[i] = rate * max(dt, 0.0)
     return p, x
@@ -157,27 +155,6 @@ def store_posterior(
         post = 1.0 / (1.0 + e[i])
         p_flat[flat[i]] = min(max(post, lo), hi)
         t_flat[flat[i]] = t
-
-
-@njit(cache=True)
-def gather_relax_at(
-    p_row: np.ndarray,
-    t_row: np.ndarray,
-    cells: np.ndarray,
-    times: np.ndarray,
-    rate: float,
-    freeze_t: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`gather_relax` for one row, each cell at its own time ``times[i]``."""
-    k = cells.size
-    p = np.empty(k)
-    x = np.empty(k)
-    for i in range(k):
-        pi, tl = p_row[cells[i]], t_row[cells[i]]
-        dt = (min(times[i], freeze_t) if pi < 0.5 else times[i]) - tl
-        p[i] = pi
-        x[i] = rate * max(dt, 0.0)
-    return p, x
 
 
 @njit(cache=True)

@@ -31,7 +31,6 @@ import numpy as np
 from searchtrack.belief.kernels import (
     adopt_rows,
     gather_relax,
-    gather_relax_at,
     relaxed_clamped,
     store_posterior,
 )
@@ -128,9 +127,9 @@ class SearchGrid:
         if self.rate_per_s == 0.0:
             return self.p_last[row, cells]  # a copy (fancy indexing)
         times = np.broadcast_to(np.asarray(times, dtype=float), cells.shape)
-        p, x = gather_relax_at(
-            self.p_last[row], self.t_last[row], cells.ravel(), times.ravel(),
-            self.rate_per_s, float(self.freeze_t[row]),
+        p, x = gather_relax(
+            self.p_last.reshape(-1), self.t_last.reshape(-1), row * self.n_cells + cells.ravel(),
+            self.n_cells, times.ravel(), self.rate_per_s, self.freeze_t,
         )  # fmt: skip
         return relaxed_clamped(p, np.exp(x), True, -np.inf, np.inf).reshape(cells.shape)
 
@@ -163,7 +162,10 @@ class SearchGrid:
         lo, hi = self.clamp
         # relaxed(), the clamp and the Bayes step, with numpy's exp and log between compiled
         # passes (the same operations as the array expressions, so the same bits).
-        p, x = gather_relax(p_flat, t_flat, flat, self.n_cells, t, self.rate_per_s, self.freeze_t)
+        p, x = gather_relax(
+            p_flat, t_flat, flat, self.n_cells, np.full(flat.size, t), self.rate_per_s,
+            self.freeze_t,
+        )  # fmt: skip
         relax = self.rate_per_s != 0.0
         now = relaxed_clamped(p, np.exp(x) if relax else x, relax, lo, hi)
         store_posterior(p_flat, t_flat, flat, np.exp(-(logit(now) + inc)), lo, hi, t)

@@ -318,9 +318,9 @@ class TeamPerception:
             for a, k, z, v in zip(r.det_agent, r.det_label, r.det_z, r.det_var, strict=True):
                 self._ev_detections.append((int(a), int(k), z, float(v)))
 
-    def _uplink(self) -> list[Message]:
-        """Each agent's belief update of the last HQ period (one message per agent)."""
-        cells = evidence_cells(self._ev_miss, self._ev_hit)
+    def _uplink(self, cells: np.ndarray) -> list[Message]:
+        """Each agent's belief update of the last HQ period (one message per agent); ``cells``:
+        how many cells of evidence each carries."""
         dets = np.bincount(
             np.array([d[0] for d in self._ev_detections], dtype=np.int64), minlength=self.n
         )
@@ -338,7 +338,7 @@ class TeamPerception:
         n_clr = len(self.cleared[self.hq])
         return [TeamBelief(HQ, a, int(changed[a]), n_tracks, n_hyp, n_clr) for a in range(self.n)]
 
-    def _receive_observations(self, t: float, ok: np.ndarray) -> None:
+    def _receive_observations(self, t: float, ok: np.ndarray, row_cells: np.ndarray) -> None:
         """Agents' messages of the last HQ period reach HQ (or not); HQ applies what arrives.
 
         Evidence is sent once per HQ period: per cell, the number of steps it was in view
@@ -347,7 +347,7 @@ class TeamPerception:
         """
         agents = np.flatnonzero(ok)
         cells, inc, seen = take_evidence(
-            self._ev_miss, self._ev_hit, ok, self.miss_inc, self.hit_inc, self.weight
+            self._ev_miss, self._ev_hit, ok, row_cells, self.miss_inc, self.hit_inc, self.weight
         )  # and clears the buffers
         if agents.size and self.fusion == "evidence":
             self.grid.observe(np.full(cells.size, self.hq), cells, inc, t)
@@ -391,7 +391,8 @@ class TeamPerception:
         for this call only."""
         if not self.sharing:
             return np.zeros(self.n, dtype=bool)
-        self._receive_observations(t, send(self._uplink()))
+        cells = evidence_cells(self._ev_miss, self._ev_hit)
+        self._receive_observations(t, send(self._uplink(cells)), cells)
         self._fuse_tracks()
         if self.fusion == "average" and self._received_avg:
             agents = sorted(self._received_avg)

@@ -22,16 +22,13 @@ from searchtrack.world.planner import GridPlanner
 class PathFollower:
     """Moves a point along a polyline by a given distance per step (scalar bookkeeping)."""
 
-    __slots__ = ("_pts", "done", "path", "pos", "seg", "seg_len")
+    __slots__ = ("_pts", "done", "path", "pos", "seg")
 
     def __init__(self, path: np.ndarray) -> None:
         self.path = np.asarray(path, dtype=float)
         self._pts: list[list[float]] = self.path.tolist()  # scalar access without numpy
         self.seg = 0
         self.pos = self.path[0].copy()
-        self.seg_len = (
-            np.hypot(*np.diff(self.path, axis=0).T) if len(self.path) > 1 else np.zeros(0)
-        )
         self.done = len(self.path) < 2
 
     def advance(self, distance: float) -> np.ndarray:
