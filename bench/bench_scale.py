@@ -5,7 +5,7 @@ into the engine (targets, motion, sensing, beliefs, HQ fusion, radio) and the me
 decisions, HQ's ticks, of which HQ's auctions are reported separately), after a warm-up mission
 that pays compilation and map set-up.
 
-    python bench/bench_scale.py [--env berlin-large] [--method ours] [--agents 8,16,32,64]
+    python bench/bench_scale.py [--env berlin-large] [--method hybrid] [--agents 8,16,32,64]
                                 [--targets 10,50,100] [--sim-s 20]
 """
 
@@ -73,7 +73,7 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--env", default="berlin-large")
-    ap.add_argument("--method", default="ours")
+    ap.add_argument("--method", default="hybrid")
     ap.add_argument("--agents", default="8,16,32,64")
     ap.add_argument("--targets", default="10,50,100")
     ap.add_argument("--sim-s", type=float, default=20.0)

@@ -1,6 +1,6 @@
 """Mean ± std mission time of methods over seeds (the table in the issue notes).
 
-    python bench/compare_methods.py --envs open city2 --methods ours nearest-frontier \
+    python bench/compare_methods.py --envs open city2 --methods hybrid-plus nearest-frontier \
         --agents 4 --targets 5 --seeds 10 [--p-cf 0.8]
 """
 
@@ -17,7 +17,7 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--envs", nargs="+", default=["open", "city2"])
-    ap.add_argument("--methods", nargs="+", default=["ours", "nearest-frontier"])
+    ap.add_argument("--methods", nargs="+", default=["hybrid-plus", "nearest-frontier"])
     ap.add_argument("--agents", type=int, default=4)
     ap.add_argument("--targets", type=int, default=5)
     ap.add_argument("--seeds", type=int, default=10)

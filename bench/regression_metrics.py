@@ -15,7 +15,16 @@ from searchtrack import Scenario
 from searchtrack.sim.engine import Mission
 
 WALL = {"wall_time_s", "real_time_factor"}
-METHODS = ["nearest-frontier", "random", "exhaustive", "swarm", "independent", "central-kf", "ours"]
+METHODS = [
+    "nearest-frontier",
+    "random",
+    "exhaustive",
+    "swarm",
+    "independent",
+    "central-kf",
+    "ours",
+    "hybrid-plus",
+]
 
 
 def cases(methods: list[str], p_cf: float):

@@ -1,7 +1,9 @@
 """The ``searchtrack`` command line.
 
 Bad input (unknown names, malformed files, impossible parameters) ends with one line on stderr
-and exit code 2; results already written are kept.
+and exit code 2; results already written are kept. SIGINT (Ctrl-C) and SIGTERM both stop a
+command cleanly, with exit code 130 or 143 (a sweep says on stderr what it kept and how to
+resume).
 """
 
 from __future__ import annotations
@@ -180,7 +182,11 @@ def run(
         ),
     ] = None,
     render: Annotated[
-        Path | None, typer.Option(help="Write a picture of the mission (PNG/PDF/SVG).")
+        Path | None,
+        typer.Option(
+            help="Write a picture of the mission: FILE.png, .pdf or .svg, or a folder (it gets "
+            "mission.png); checked before the mission runs."
+        ),
     ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the metrics as one JSON object.")
@@ -190,6 +196,12 @@ def run(
     from searchtrack.scenario import Scenario, deep_merge
     from searchtrack.sim.engine import run_mission
 
+    picture = None
+    if render is not None:
+        from searchtrack.viz.render import render_path
+
+        # Checked before the mission: a bad path must not throw a finished mission away.
+        picture = render_path(render)
     changes: dict[str, Any] = {}
     if env is not None and map_file is not None:
         raise ConfigError("give either --env or --map, not both")
@@ -251,16 +263,15 @@ def run(
         raise ConfigError(_name_flags(str(exc), given)) from None
 
     result = run_mission(sc)
-    if render is not None:
-        from searchtrack.viz.render import render_mission
-
-        render_mission(result, render)
     if as_json:
         typer.echo(json.dumps(result.metrics))
     else:
         _print_metrics(result.metrics)
-    if render is not None:
-        typer.echo(f"picture written to {render}", err=as_json)
+    if picture is not None:
+        from searchtrack.viz.render import render_mission
+
+        picture = render_mission(result, picture)
+        typer.echo(f"picture written to {picture}", err=as_json)
 
 
 def _agent_pairs(items: list[str], sep: str, flag: str) -> list[tuple[int, float]]:
@@ -458,23 +469,31 @@ def _is_usage_error(exc: BaseException) -> bool:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: runs the app and turns bad input into one line and exit code 2."""
+    """Console entry point: runs the app and turns bad input into one line and exit code 2,
+    an interruption (SIGINT, SIGTERM) into exit code 128 + the signal number."""
+    from searchtrack.interrupts import Terminated, exit_code, signal_name, sigterm_as_interrupt
+
     try:
-        rc = app(args=argv, standalone_mode=False, prog_name="searchtrack")
+        with sigterm_as_interrupt() as caught:
+            rc = app(args=argv, standalone_mode=False, prog_name="searchtrack")
+        if caught.terminated:
+            # Typer turns any interruption inside a command into exit code 130.
+            rc = Terminated.exit_code
         if isinstance(rc, int) and rc != 0:
             # Without standalone mode, a command's typer.Exit(code) comes back as a return value.
             sys.exit(rc)
     except SearchtrackError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        # One line, even when a library's text inside the message spans several.
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         sys.exit(2)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort:
         print("aborted", file=sys.stderr)
         sys.exit(130)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        sys.exit(130)
+    except KeyboardInterrupt as exc:
+        print(f"interrupted ({signal_name(exc)})", file=sys.stderr)
+        sys.exit(exit_code(exc))
     except Exception as exc:
         if type(exc).__name__ == "NoArgsIsHelpError":
             ctx = getattr(exc, "ctx", None)

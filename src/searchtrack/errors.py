@@ -19,6 +19,13 @@ class ConfigError(SearchtrackError):
     """A scenario, method or sweep configuration that is malformed or impossible."""
 
 
+class FileFormatError(SearchtrackError):
+    """A data file that is not what it should be: a results store that is not an SQLite
+    database, is damaged or has another schema; replayed trajectories or predictor weights of
+    the wrong layout. The message names the file and what is wrong; the file is left as it
+    is."""
+
+
 class UnknownNameError(SearchtrackError):
     """An environment, method, predictor or preset name that is not registered."""
 

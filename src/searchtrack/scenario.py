@@ -198,6 +198,7 @@ class ReporterSpec(_Spec):
     loss_prob: Probability = 0.0  # p_ef: a report is lost on its way to HQ
     unreliable: Annotated[Count, Field(ge=0)] = 0  # how many reporters are unreliable
     unreliable_prob: Probability = 0.5  # q: an unreliable report names a random free spot
+    learn_trust: bool = True  # HQ learns each reporter's reliability online (SPEC 6.3)
 
     @field_validator("noise_m")
     @classmethod
@@ -411,13 +412,12 @@ class Scenario(_Spec):
     @classmethod
     def from_toml(cls, path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
         """Load a scenario file; ``overrides`` (nested dict) win over the file's values."""
+        from searchtrack.files import read_text
+
         path = Path(path)
+        text = read_text(path, "scenario file")
         try:
-            data = tomllib.loads(path.read_text())
-        except OSError as exc:
-            raise ConfigError(
-                f"{path}: cannot read scenario file ({exc.strerror or exc})"
-            ) from None
+            data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: not valid TOML ({exc})") from None
         if overrides:
@@ -444,6 +444,132 @@ class Scenario(_Spec):
         if self.cap_s is None:
             data["cap_s"] = "none"  # TOML has no null
         return dump_toml(data)
+
+
+# ---------------------------------------------------------------------------------- memory
+MEMORY_BUDGET_ENV = "SEARCHTRACK_MEMORY_GIB"
+"""Environment variable that sets the memory budget of one mission [GiB]."""
+MEMORY_BUDGET_SHARE = 0.8
+"""Default budget: this share of the machine's memory (or of the process's cgroup limit)."""
+_GIB = 2.0**30
+
+
+def memory_budget_bytes() -> float:
+    """The most memory one mission may be expected to need [bytes]: ``$SEARCHTRACK_MEMORY_GIB``
+    GiB when set, else :data:`MEMORY_BUDGET_SHARE` of the machine's physical memory or of the
+    cgroup limit below it.
+
+    Raises:
+        ConfigError: the variable is set to something other than a positive number.
+    """
+    import os
+
+    text = os.environ.get(MEMORY_BUDGET_ENV, "").strip()
+    if text:
+        try:
+            gib = float(text)
+        except ValueError:
+            gib = math.nan
+        if not (math.isfinite(gib) and gib > 0):
+            raise ConfigError(
+                f"{MEMORY_BUDGET_ENV} must be a positive number of GiB, got {text!r}"
+            ) from None
+        return gib * _GIB
+    total = float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    for limit_file in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            limit = Path(limit_file).read_text().strip()
+        except OSError:
+            continue
+        if limit.isdigit():
+            total = min(total, float(limit))
+    return MEMORY_BUDGET_SHARE * total
+
+
+def mission_memory(
+    scenario: Scenario, map_shape: tuple[int, int], size_m: tuple[float, float]
+) -> dict[str, float]:
+    """Estimated peak memory of one mission by part [bytes], from sizes alone (nothing is
+    allocated): what building the world and running the mission need, on the high side
+    (measured: 1.5 GB for an estimate of 1.6 GB, 0.45 GB for one of 2.1 GB).
+
+    Parts (B: bytes; G: belief-grid cells, ⌈w/res⌉·⌈h/res⌉; S: the sensor stencil's side,
+    2·⌈(range + √2·res)/res⌉ + 1 for the largest range; K ≈ π·S²/4 offsets in its disc):
+
+    - ``belief grid``: per-grid arrays built once (cell index, nearest free cell, distance
+      transform), 64 B · G;
+    - ``sensor stencil``: the offsets' grids, 40 B · S²;
+    - ``footprints``: visibility footprints and their build, (K + 12 · min(K, G) + 128) B · G
+      (a flag per cell and offset, then at most every cell, 12 B each, in view of each cell);
+    - ``beliefs``: every agent's and HQ's search grid and the sensors' range cuts,
+      (32 · (agents + 1) + 8 · agents) B · G;
+    - ``map``: the occupancy grid and the planner's graph, 128 B per map cell;
+    - ``recording``: positions kept every step up to the cap, (256 + 16 · (agents +
+      targets)) B per step (nothing when the cap is ``none``: the length is then unknown);
+    - ``libraries``: the interpreter, numpy, numba and the rest, 256 MiB.
+
+    Args:
+        scenario: the scenario.
+        map_shape: the map's (rows, cols) cells.
+        size_m: the map's (width, height) [m].
+    """
+    res = scenario.belief.resolution_m
+    width_m, height_m = size_m
+    grid = math.ceil(height_m / res - 1e-9) * math.ceil(width_m / res - 1e-9)
+    reach = scenario.agents.range_m[1] + res * math.sqrt(2.0)
+    side = 2.0 * math.ceil(reach / res) + 1.0
+    offsets = math.pi * side**2 / 4.0
+    n, m = scenario.agents.count, scenario.targets.count
+    steps = 0.0 if scenario.cap_s is None else scenario.cap_s / scenario.dt_s
+    return {
+        "belief grid": 64.0 * grid,
+        "sensor stencil": 40.0 * side**2,
+        "footprints": (offsets + 12.0 * min(offsets, grid) + 128.0) * grid,
+        "beliefs": (32.0 * (n + 1) + 8.0 * n) * grid,
+        "map": 128.0 * map_shape[0] * map_shape[1],
+        "recording": (256.0 + 16.0 * (n + m)) * steps,
+        "libraries": 256.0 * 2.0**20,
+    }
+
+
+_MEMORY_CAUSES = {
+    "belief grid": "belief.resolution_m against the map's size",
+    "sensor stencil": "agents.range_m against belief.resolution_m",
+    "footprints": "agents.range_m against belief.resolution_m",
+    "beliefs": "agents.count and belief.resolution_m",
+    "map": "the map's size in cells",
+    "recording": "cap_s / dt_s steps of agents.count + targets.count positions",
+    "libraries": "the program itself",
+}
+
+
+def _size(nbytes: float) -> str:
+    if nbytes >= 1e3 * _GIB:
+        return f"{nbytes / 2.0**40:.3g} TiB"
+    return f"{nbytes / _GIB:.1f} GiB" if nbytes >= _GIB else f"{nbytes / 2.0**20:.0f} MiB"
+
+
+def check_memory(
+    scenario: Scenario, map_shape: tuple[int, int], size_m: tuple[float, float], where: str
+) -> None:
+    """Refuse, before anything is allocated, a mission whose :func:`mission_memory` exceeds
+    :func:`memory_budget_bytes`; the message gives the size it would need and its cause.
+
+    Raises:
+        ConfigError: over the budget (``where`` names the scenario or sweep).
+    """
+    parts = mission_memory(scenario, map_shape, size_m)
+    need = sum(parts.values())
+    budget = memory_budget_bytes()
+    if need <= budget:
+        return
+    part = max(parts, key=parts.__getitem__)
+    raise ConfigError(
+        f"{where}: a mission on {scenario.map.label} ({size_m[0]:g} x {size_m[1]:g} m) with "
+        f"belief.resolution_m = {scenario.belief.resolution_m:g} would need about "
+        f"{_size(need)} of memory, most of it for the {part} ({_MEMORY_CAUSES[part]}); the "
+        f"budget is {_size(budget)} ({MEMORY_BUDGET_ENV} sets it)"
+    )
 
 
 def deep_merge(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:

@@ -203,3 +203,39 @@ def test_predictor_and_lstm_vs_kf_sweeps_report(tmp_path):
     assert report.summary == [report.summary[0]] and "hotel: lowest ADE" in report.summary[0]
     table = _table(report, "predictors")
     assert table.raw["n_windows"].tolist() == [30, 30]
+
+
+def test_mean_clear_time_has_its_tables_tests_and_summary(tmp_path):
+    """The clear time (uncleared targets at the cap) is reported beside mission time, with its
+    own paired tests, so cells where every mission hits the cap still separate methods."""
+    spec = build_sweep(
+        {
+            "name": "tiny-clear",
+            "envs": ["open"],
+            "agents": [2],
+            "targets": [3],
+            "position_sets": 1,
+            "reps": 3,
+            "methods": ["nearest-frontier", "random"],
+            "scenario": {"cap_s": 40.0},
+        },
+        "tiny-clear",
+    )
+    run_sweep(spec, tmp_path, workers=1, progress=False)
+    report, _ = write_report(tmp_path, "md", figures=False)
+    results = load_results(tmp_path)
+    df = results.frame
+    table = _table(report, "mean_clear_time_open")
+    assert table.columns == ["nearest-frontier", "random"]
+    nf = df[df["method"] == "nearest-frontier"]["mean_clear_time_s"].astype(float)
+    assert table.rows[0][1][0].text.startswith(f"{nf.mean():.1f} ± ")
+    tests = _table(report, "ttest_mean_clear_time_open")
+    assert "clear time" in tests.title
+    a = df[df["method"] == "nearest-frontier"].sort_values("rep")["mean_clear_time_s"]
+    b = df[df["method"] == "random"].sort_values("rep")["mean_clear_time_s"]
+    raw = tests.raw[(tests.raw["agents"] == 2) & (tests.raw["method"] == "random")]
+    assert float(raw["mean_diff"].iloc[0]) == pytest.approx(float((a.values - b.values).mean()))
+    assert any(
+        line.startswith("open, clear time: nearest-frontier has the lowest")
+        for line in report.summary
+    )

@@ -20,7 +20,8 @@ def test_comparative_preset_is_the_papers_grid():
     per_method = Counter(r.labels["method"] for r in runs)
     # 3 envs x 9 cells x 3 position sets x 10 reps = 810 per method; swarm on open only.
     assert per_method == {
-        "ours": 810,
+        "hybrid-plus": 810,
+        "hybrid": 810,
         "random": 810,
         "independent": 810,
         "central-kf": 810,
@@ -33,7 +34,14 @@ def test_comparative_preset_is_the_papers_grid():
 
 @pytest.mark.parametrize(
     ("name", "count"),
-    [("ablation", 5 * 405), ("robustness", 3 * 18 * 10), ("lstm-vs-kf", 300), ("smoke", 12)],
+    [
+        ("ablation", 7 * 405),
+        ("ablation-paper", 5 * 405),
+        ("generalisation", 4 * 4 * 6 * 6),
+        ("robustness", 3 * 18 * 10),
+        ("lstm-vs-kf", 300),
+        ("smoke", 16),
+    ],
 )
 def test_preset_sizes(name, count):
     assert len(expand(load_sweep(name))) == count
@@ -43,7 +51,7 @@ def test_aquatic_replays_drift_tracks_with_the_drift_lstm(tmp_path):
     runs = expand(load_sweep("aquatic"), tmp_path)
     assert len(runs) == 9 * 10 * 6  # 90 per method, as in the paper
     assert (tmp_path / "drift_experiment.npz").is_file()
-    ours = next(r for r in runs if r.labels["method"] == "ours")
+    ours = next(r for r in runs if r.labels["method"] == "hybrid")
     toml = ours.payload["scenario"]
     assert 'motion = "replay"' in toml and "drift_experiment.npz" in toml
     assert 'predictor = "lstm-drift"' in toml
@@ -113,7 +121,7 @@ def test_malformed_sweep_files_are_rejected_in_one_line(case, tmp_path, capsys):
         (["sweep", "nonesuch", "--out", "OUT"], "unknown preset 'nonesuch'"),
         (["sweep", "missing.toml", "--out", "OUT"], "no such sweep file"),
         (["sweep", "smoke", "--out", "OUT", "--filter", "colour=red"], "colour"),
-        (["sweep", "smoke", "--out", "OUT", "--filter", "env=mars"], "select no run"),
+        (["sweep", "smoke", "--out", "OUT", "--filter", "env=mars"], "matches no run"),
         (["sweep", "smoke", "--out", "OUT", "--filter", "env"], "KEY=VALUE"),
         (["sweep", "smoke", "--out", "OUT", "--backend", "slurm"], "slurm"),
         (["sweep", "smoke", "--out", "OUT", "--workers", "0"], "--workers"),

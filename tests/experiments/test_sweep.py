@@ -121,8 +121,10 @@ def test_factors_vary_one_at_a_time_on_common_seeds():
 def test_filters():
     runs = expand(load_sweep("comparative"))
     sl = select(runs, parse_filters(["env=open", "agents=2"]))
-    assert len(sl) == 3 * 3 * 10 * 6
-    sl = select(runs, parse_filters(["env=city1,city2", "method!=ours,random", "rep=0"]))
+    assert len(sl) == 3 * 3 * 10 * 7
+    sl = select(
+        runs, parse_filters(["env=city1,city2", "method!=hybrid,hybrid-plus,random", "rep=0"])
+    )
     assert {r.labels["method"] for r in sl} == {"independent", "central-kf", "exhaustive"}
     assert {r.labels["env"] for r in sl} == {"city1", "city2"}
     assert len(sl) == 2 * 9 * 3 * 1 * 3
@@ -281,7 +283,7 @@ def test_cli_sweep_dry_run_and_summary(tmp_path, capsys):
         ],
         capsys,
     )
-    assert code == 0 and "4320 runs, 540 selected, 0 stored, 540 to run" in text
+    assert code == 0 and "5130 runs, 630 selected, 0 stored, 630 to run" in text
     assert not out.exists()
     code, text, err = cli(
         ["sweep", TINY, "--out", out, "--workers", "1", "--no-progress", "--filter", "agents=1"],

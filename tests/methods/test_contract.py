@@ -31,7 +31,9 @@ EASY = {"map": {"env": "open"}, "agents": {"count": 2}, "targets": {"count": 2},
 #: A seed on which every method completes the easy mission (chosen once over seeds 0-4: it is
 #: the one all methods completed then; a method that fails here has a bug to look at).
 SEED = 2
-METHODS = method_names()
+#: Every registered method except the old names kept as aliases (the same classes as the new
+#: names, checked as aliases in test_hybrid.py).
+METHODS = [m for m in method_names() if not m.startswith("ours")]
 
 
 def _scenario(name: str, **changes) -> Scenario:

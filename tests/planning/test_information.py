@@ -320,9 +320,13 @@ def run_exploit(
     occlusion=False,
     times=TIMES,
     clear=None,
+    tail_s=0.0,
+    uncertain_range=False,
 ):
     """``cands``: list of (H, 2) agent positions at ``times``; ``targets``: list of (H, 2);
-    ``clear``: per target clear threshold on tr(Σ_pos) (default 0: never cleared)."""
+    ``clear``: per target clear threshold on tr(Σ_pos) (default 0: never cleared); ``tail_s``
+    and ``uncertain_range``: the terminal close-in rollout (at 0.4 m/s, 1 m standoff) and the
+    expected-range noise."""
     k = len(cands)
     h = len(times)
     samp_xy = np.concatenate(cands).astype(float)
@@ -351,6 +355,11 @@ def run_exploit(
         0.4,
         occlusion,
         tgt_clear,
+        round(tail_s / 0.2),
+        0.2,
+        0.4,
+        1.0,
+        uncertain_range,
     )
 
 
@@ -564,3 +573,52 @@ def test_path_samples_goal_at_the_start():
     np.testing.assert_array_equal(cells, [0])
     np.testing.assert_allclose(times, [7.0])
     assert travel[0] == 0.0 and length[0] == 0.0
+
+
+# ---------------------------------------------------------------------------- J_exploit repairs
+
+
+def test_beyond_reach_every_candidate_is_worth_zero_without_the_tail():
+    """The flaw the tail repairs: a prediction out of range for the whole horizon gives every
+    candidate zero, whether it heads for the target or away from it."""
+    tgt = np.tile([18.0, 10.0], (len(TIMES), 1))
+    toward = np.column_stack([2.0 + 0.4 * TIMES, np.full_like(TIMES, 10.0)])
+    away = np.column_stack([2.0 - 0.4 * TIMES, np.full_like(TIMES, 10.0)])
+    plain = run_exploit([toward, away], [tgt], [p0(20.0)], range_m=6.0, clear=[2.0])
+    assert plain.tolist() == [0.0, 0.0]
+    tail = run_exploit([toward, away], [tgt], [p0(20.0)], range_m=6.0, clear=[2.0], tail_s=30.0)
+    assert tail[0] > tail[1] > 0.0  # both get there in the rollout; heading there first is sooner
+
+
+def test_the_tail_prefers_ending_close_to_ending_far():
+    """Both candidates see the target all along; only the one that ends near clears it soon."""
+    tgt = np.tile([10.0, 10.0], (len(TIMES), 1))
+    hold_far = np.tile([5.5, 10.0], (len(TIMES), 1))  # 4.5 m away throughout
+    close_in = np.column_stack([5.5 + 0.2 * TIMES, np.full_like(TIMES, 10.0)])
+    args = dict(range_m=8.0, clear=[2.0])
+    plain = run_exploit([hold_far, close_in], [tgt], [p0(6.0)], **args)
+    tail = run_exploit([hold_far, close_in], [tgt], [p0(6.0)], tail_s=10.0, **args)
+    assert tail[1] > tail[0]
+    # The relative advantage of closing in grows with the tail.
+    assert tail[1] / tail[0] > plain[1] / plain[0]
+
+
+def test_a_zero_tail_is_the_paper_kernel():
+    tgt = moving_target()
+    follow = tgt - [3.0, 0.0]
+    a = run_exploit([follow], [tgt], [p0()], range_m=4.0, clear=[2.0])
+    b = run_exploit([follow], [tgt], [p0()], range_m=4.0, clear=[2.0], tail_s=0.0)
+    assert a.tolist() == b.tolist()
+    assert a[0] == pytest.approx(reference_exploit(follow, tgt, p0(), range_m=4.0, clear=2.0))
+
+
+def test_uncertain_range_adds_the_track_variance_to_the_squared_range():
+    """With the expected range the same sightings are worth less, and a candidate right on the
+    estimate is not measured as if from 0.5 m."""
+    tgt = np.tile([10.0, 10.0], (len(TIMES), 1))
+    on_top = tgt.copy()
+    at3 = tgt - [3.0, 0.0]
+    plain = run_exploit([on_top, at3], [tgt], [p0(8.0)], range_m=8.0)
+    expected = run_exploit([on_top, at3], [tgt], [p0(8.0)], range_m=8.0, uncertain_range=True)
+    assert (expected < plain).all()
+    assert expected[0] > expected[1] > 0.0

@@ -62,6 +62,8 @@ class ReportBelief:
         target_speed_mps: s_o, the rate hypotheses spread [m/s].
         gate_sigma: association gate (Mahalanobis distance).
         max_std_m: a hypothesis is dropped once its std exceeds this [m].
+        learn: fold the learnt reliability into the weights (False: trust from σ_e alone,
+            the paper's w_e ∝ tr(Σ_e⁻¹)).
     """
 
     def __init__(
@@ -70,7 +72,9 @@ class ReportBelief:
         target_speed_mps: float,
         gate_sigma: float = 3.0,
         max_std_m: float = 15.0,
+        learn: bool = True,
     ) -> None:
+        self.learn = learn
         sig = np.asarray(reporter_sigma_m, dtype=float)
         self.sigma = sig
         info = 2.0 / np.maximum(sig**2, 1e-12)
@@ -90,8 +94,9 @@ class ReportBelief:
         return (1.0 + self.confirmed) / (2.0 + self.confirmed + self.refuted)
 
     def weights(self) -> np.ndarray:
-        """Trust weight of each reporter, w_e ∝ tr(Σ_e⁻¹) · reliability."""
-        return self.trust * self.reliability()
+        """Trust weight of each reporter, w_e ∝ tr(Σ_e⁻¹) · reliability (without learning:
+        tr(Σ_e⁻¹) alone)."""
+        return self.trust * self.reliability() if self.learn else self.trust
 
     def var_now(self, t: float) -> np.ndarray:
         """Per-axis variance of every hypothesis at time ``t`` [m²]."""

@@ -105,7 +105,12 @@ class TeamPerception:
         var_speed = scenario.targets.speed_mps**2
         self.tracks = TrackBank(self.n + 1, scenario.dt_s, tr.process_noise, var_speed)
         self.team_tracks = TrackBank(self.n, scenario.dt_s, tr.process_noise, var_speed)
-        self.reports = ReportBelief(reporter_sigma_m, scenario.targets.speed_mps, tr.gate_sigma)
+        self.reports = ReportBelief(
+            reporter_sigma_m,
+            scenario.targets.speed_mps,
+            tr.gate_sigma,
+            learn=scenario.reporters.learn_trust,
+        )
         self.hypotheses = [Hypotheses.empty(scenario.targets.speed_mps) for _ in range(self.n)]
         self.clear_trace = tr.clear_trace_m2
         self.confirm_hits, self.confirm_window = tr.confirm_hits, tr.confirm_window

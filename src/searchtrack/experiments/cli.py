@@ -54,7 +54,12 @@ def sweep_cmd(
         bool, typer.Option("--retry-failed", help="Run again the runs stored as failed.")
     ] = False,
     dry_run: Annotated[
-        bool, typer.Option("--dry-run", help="Count the runs (total, stored, to run); run none.")
+        bool,
+        typer.Option(
+            "--dry-run",
+            help="Count the runs (total, stored, to run) after the checks a real run makes; "
+            "run and write nothing.",
+        ),
     ] = False,
     no_progress: Annotated[
         bool, typer.Option("--no-progress", help="No progress bar or progress lines.")
@@ -70,15 +75,26 @@ def sweep_cmd(
     """Run a grid of missions (resumable: finished runs in --out are skipped).
 
     Exits with 1 when some runs failed (they are stored with their errors; --retry-failed runs
-    them again) and 2 on bad input.
+    them again), 2 on bad input, and 130 or 143 when stopped by SIGINT (Ctrl-C) or SIGTERM
+    (finished runs are kept; the same command resumes).
     """
     from searchtrack.experiments.spec import load_sweep
-    from searchtrack.experiments.sweep import run_sweep
+    from searchtrack.experiments.sweep import plan_sweep, run_sweep
 
     spec = load_sweep(source, reps)
     filters = filter_ or []
     if dry_run:
-        _dry_run(spec, out, filters, retry_failed)
+        plan = plan_sweep(
+            spec,
+            out,
+            workers=workers,
+            backend=backend,
+            ray_address=ray_address,
+            filters=filters,
+            retry_failed=retry_failed,
+            run_timeout_s=run_timeout or None,
+        )
+        typer.echo(plan.line())
         return
     argv = ["searchtrack", *sys.argv[1:]] if sys.argv and "searchtrack" in sys.argv[0] else None
     summary = run_sweep(
@@ -105,28 +121,6 @@ def sweep_cmd(
             err=True,
         )
         raise typer.Exit(1)
-
-
-def _dry_run(spec, out: Path, filters: list[str], retry_failed: bool) -> None:
-    import tempfile
-
-    from searchtrack.experiments.store import DB_NAME, ResultStore
-    from searchtrack.experiments.sweep import INPUTS_DIR, expand, parse_filters, select
-
-    parsed = parse_filters(filters)
-    with tempfile.TemporaryDirectory() as tmp:
-        inputs = out / INPUTS_DIR if (out / INPUTS_DIR).is_dir() else Path(tmp)
-        every = expand(spec, inputs)
-    runs = select(every, parsed)
-    stored: set[str] = set()
-    if (out / DB_NAME).is_file():
-        with ResultStore(out, create=False) as store:
-            stored = store.finished_keys(include_failed=not retry_failed)
-    todo = sum(r.key not in stored for r in runs)
-    typer.echo(
-        f"{spec.name}: {len(every)} runs, {len(runs)} selected, "
-        f"{len(runs) - todo} stored, {todo} to run"
-    )
 
 
 @app.command("report")

@@ -137,7 +137,17 @@ class LocalExecutor(Executor):
         return out
 
     def close(self, cancel: bool = False) -> None:
-        self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
+        """Shut the pool down; ``cancel`` (an interruption) also stops the workers at once:
+        their chunks are not stored, so they are simply run again on resume."""
+        if cancel:
+            # A SIGTERM reaches only this process (a terminal's Ctrl-C reaches the whole
+            # group); the pool has no public way to stop busy workers.
+            procs = list((getattr(self._pool, "_processes", None) or {}).values())
+            for proc in procs:
+                proc.terminate()
+            for proc in procs:
+                proc.join(timeout=5)
+        self._pool.shutdown(wait=True, cancel_futures=cancel)
 
 
 def _import_ray():

@@ -27,7 +27,7 @@ from scipy import stats
 
 from searchtrack.comms.messages import Message
 from searchtrack.methods.base import AgentPolicy, AgentView, Command, HQPolicy
-from searchtrack.methods.ours import OursAgent, OursMethod, OursParams
+from searchtrack.methods.hybrid import HybridAgent, HybridMethod, HybridParams
 from searchtrack.scenario import Scenario
 from searchtrack.sim.engine import Mission
 from searchtrack.sim.rng import stream
@@ -40,7 +40,7 @@ RANGE_M = 6.0
 CAP_S = 120.0
 
 
-class TrackOnlyAgent(OursAgent):
+class TrackOnlyAgent(HybridAgent):
     """The proposed method's track mode alone: no HQ, no search, no reports.
 
     While the agent holds a track it decides as ``ours`` does in track mode; when it has lost
@@ -59,7 +59,7 @@ class TrackOnlyAgent(OursAgent):
         return None
 
 
-class TrackOnlyMethod(OursMethod):
+class TrackOnlyMethod(HybridMethod):
     """``ours`` reduced to :class:`TrackOnlyAgent` (no sharing, no HQ)."""
 
     name = "track-only"
@@ -145,7 +145,7 @@ def run_case(case: str, runs: int = 50, seed0: int = 0) -> CaseResult:
         sc = base.replace(seed=seed0 + k)
         agent, target, paths = _placement(case, seed0 + k, sc.targets.speed_mps)
         for arm, predictor in (("lstm", lstm_name), ("kf", "cv")):
-            method = TrackOnlyMethod(OursParams(predictor=predictor, third_party=False))
+            method = TrackOnlyMethod(HybridParams(predictor=predictor, third_party=False))
             motion = ReplayMotion(planner, paths, sc.targets.speed_mps * 1.001, sc.dt_s)
             mission = Mission(
                 sc, method, agent_start=agent[None], target_start=target[None], target_motion=motion

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from searchtrack.errors import ConfigError
+from searchtrack.errors import ConfigError, FileFormatError
 from searchtrack.experiments.stats import (
     METRICS,
     PAIR,
@@ -43,6 +43,9 @@ from searchtrack.experiments.sweep import FILTER_KEYS
 
 FORMATS = ("md", "latex", "csv")
 REPORT_DIR = "report"
+CSV_FLOAT_FORMAT = "%.12g"
+"""Numbers in CSV tables: 12 significant digits, so that the last bits of a sum (which depend
+on how it was computed) never show."""
 SIGNIFICANCE = 0.05
 """Level below which a paired difference counts as significant in the summary."""
 
@@ -90,8 +93,40 @@ class Results:
     meta: dict[str, Any]
 
 
+def _sort_key(value: Any) -> tuple[int, float, str]:
+    """Order of label values: missing first, then numbers by value, then text."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return (0, 0.0, "")
+    if isinstance(value, int | float | np.number):
+        return (1, float(value), "")
+    return (2, 0.0, str(value))
+
+
+def _canonical_order(df: pd.DataFrame, meta: dict[str, Any]) -> pd.DataFrame:
+    """The runs sorted by their labels (then key): the order in which they finished, which
+    depends on the executor, must not change a report. Envs and methods come in the sweep's
+    order, other labels by value."""
+    cols = [c for c in (*FILTER_KEYS, "key") if c in df]
+    if df.empty or not cols:
+        return df
+    preferred = {
+        col: {v: i for i, v in enumerate(meta.get(name) or [])}
+        for col, name in (("env", "envs"), ("method", "methods"))
+    }
+
+    def key(value: Any, col: str) -> tuple[int, tuple[int, float, str]]:
+        rank = preferred.get(col, {}).get(value)
+        return (0, (rank, 0.0, "")) if rank is not None else (1, _sort_key(value))
+
+    rows = list(df[cols].itertuples(index=False, name=None))
+    order = sorted(
+        range(len(rows)), key=lambda i: [key(v, c) for v, c in zip(rows[i], cols, strict=True)]
+    )
+    return df.iloc[order].reset_index(drop=True)
+
+
 def load_results(folder: str | Path) -> Results:
-    """Read a sweep folder's store."""
+    """Read a sweep folder's store; the runs come in an order fixed by their labels alone."""
     from searchtrack.experiments.store import ResultStore
 
     folder = Path(folder)
@@ -105,7 +140,11 @@ def load_results(folder: str | Path) -> Results:
         }
         meta["invocations"] = store.invocations()
     for k in ("methods", "envs", "factors"):
-        meta[k] = json.loads(meta[k]) if meta.get(k) else None
+        try:
+            meta[k] = json.loads(meta[k]) if meta.get(k) else None
+        except ValueError:
+            raise FileFormatError(f"{store.path}: meta {k!r} is not JSON") from None
+    df = _canonical_order(df, meta)
     if df.empty:
         raise ConfigError(f"{folder}: the store holds no runs yet")
     ok = df[df["status"] == "ok"].reset_index(drop=True)
@@ -123,8 +162,9 @@ def _wall_time_line(invocations: list[dict[str, Any]]) -> str:
     wall = sum(float(i["wall_time_s"]) for i in done)
     ran = sum(int(i["ran"]) for i in done)
     backends = ", ".join(dict.fromkeys(str(i.get("backend") or "?") for i in done))
+    # Interrupted invocations record their end; only a killed one (SIGKILL) cannot.
     unfinished = len(invocations) - len([i for i in invocations if i.get("finished_at")])
-    more = f"; {unfinished} invocation(s) interrupted, not counted" if unfinished else ""
+    more = f"; {unfinished} invocation(s) killed, not counted" if unfinished else ""
     span = f"{wall:.1f} s" if wall < 120 else f"{wall / 60:.1f} min"
     return f"wall time: {span} for {ran} runs over {len(done)} invocation(s) on {backends}{more}"
 
@@ -277,12 +317,21 @@ def _metric_table(df: pd.DataFrame, env: str, methods: list[str], key: str) -> T
     )
 
 
-def _ttest_table(df: pd.DataFrame, env: str, methods: list[str], reference: str) -> Table | None:
+#: Metrics with paired t-tests in mission reports (the clear time still separates methods
+#: where missions sit at the cap).
+TESTED = ("mission_time_s", "mean_clear_time_s")
+
+
+def _ttest_table(
+    df: pd.DataFrame, env: str, methods: list[str], reference: str, key: str = "mission_time_s"
+) -> Table | None:
     sub = df[df["env"] == env]
-    if reference not in set(sub["method"]):
+    if reference not in set(sub["method"]) or key not in sub:
         return None
-    tests = paired_tests(sub, reference)
-    pooled = paired_tests(sub, reference, by=("env",), pair_on=("agents", "targets", *PAIR))
+    tests = paired_tests(sub, reference, metric=key)
+    pooled = paired_tests(
+        sub, reference, metric=key, by=("env",), pair_on=("agents", "targets", *PAIR)
+    )
     others = [m for m in methods if m in set(tests["method"])]
     if not others:
         return None
@@ -301,9 +350,12 @@ def _ttest_table(df: pd.DataFrame, env: str, methods: list[str], reference: str)
     raw = pd.concat(
         [tests, pooled.assign(agents="all", targets="all")[tests.columns]], ignore_index=True
     )
+    what = METRICS[key].title.split(" (")[0].lower()
     return Table(
-        _slug(f"ttest_{env}"),
-        f"Paired t-tests of mission time, {reference} against each method, {env}",
+        _slug(
+            f"ttest_{env}" if key == "mission_time_s" else f"ttest_{key.removesuffix('_s')}_{env}"
+        ),
+        f"Paired t-tests of {what}, {reference} against each method, {env}",
         ["agents", "targets"],
         others,
         rows,
@@ -344,10 +396,17 @@ def _missions_report(results: Results) -> Report:
         ]
         sections.append((METRICS[key].title, tables))
     if len(methods) > 1:
-        ttests = [t for env in envs if (t := _ttest_table(nominal, env, methods, reference))]
+        ttests = [
+            t
+            for key in TESTED
+            for env in envs
+            if (t := _ttest_table(nominal, env, methods, reference, key))
+        ]
         if ttests:
             sections.append(("Paired t-tests", ttests))
     summary = _missions_summary(nominal, envs, methods, reference)
+    if "mean_clear_time_s" in nominal:
+        summary += _missions_summary(nominal, envs, methods, reference, "mean_clear_time_s")
     report = Report("", summary, sections)
     factors = meta.get("factors") or []
     if "factor" in df and df["factor"].notna().any():
@@ -356,18 +415,26 @@ def _missions_report(results: Results) -> Report:
     return report
 
 
-def _missions_summary(df: pd.DataFrame, envs: list[str], methods: list[str], ref: str) -> list[str]:
+def _missions_summary(
+    df: pd.DataFrame, envs: list[str], methods: list[str], ref: str, key: str = "mission_time_s"
+) -> list[str]:
+    what = METRICS[key].title.split(" (")[0].lower()
+    what = what if what.startswith("mean") else f"mean {what}"
     lines = []
     for env in envs:
         sub = df[df["env"] == env]
+        label = env if key == "mission_time_s" else f"{env}, {what[5:]}"
         present = [m for m in methods if m in set(sub["method"])]
         if ref not in present:
-            lines.append(f"{env}: no results of the reference method {ref} (nothing to compare).")
+            if key == "mission_time_s":
+                lines.append(
+                    f"{env}: no results of the reference method {ref} (nothing to compare)."
+                )
             continue
         if len(present) < 2:
             continue
-        stats = cell_summary(sub, "mission_time_s")
-        tests = paired_tests(sub, ref)
+        stats = cell_summary(sub, key)
+        tests = paired_tests(sub, ref, metric=key)
         cells = sorted(
             {(int(a), int(t)) for a, t in zip(stats["agents"], stats["targets"], strict=True)}
         )
@@ -400,16 +467,16 @@ def _missions_summary(df: pd.DataFrame, envs: list[str], methods: list[str], ref
         }
         others_avg = ", ".join(f"{m} {avg[m]:.1f}" for m in present if m != ref)
         lines.append(
-            f"{env}: {ref} has the lowest mean mission time in {best} of {len(cells)} cells "
+            f"{label}: {ref} has the lowest {what} in {best} of {len(cells)} cells "
             f"(second in {second}); mean over cells {avg[ref]:.1f} s against {others_avg} s "
             f"(others take {lo:.2f}–{hi:.2f}× as long)."
         )
         lines.append(
-            f"{env}: significantly faster (paired t-test, p < {SIGNIFICANCE}) than "
+            f"{label}: significantly faster (paired t-test, p < {SIGNIFICANCE}) than "
             + ", ".join(f"{m} in {k}/{len(cells)} cells" for m, k in sig_wins.items())
             + "."
         )
-        lines += _losses_summary(env, ref, losses)
+        lines += _losses_summary(label, ref, losses)
     return lines
 
 
@@ -947,11 +1014,13 @@ def write_report(
         out: where to write (default ``folder/report``).
         figures: draw the PNG figures.
     """
+    from searchtrack.files import check_output_dir
+
     if fmt not in FORMATS:
         raise ConfigError(f"unknown report format {fmt!r}; known: {', '.join(FORMATS)}")
     results = load_results(folder)
+    target = check_output_dir(out if out is not None else Path(folder) / REPORT_DIR, "--out")
     report = build_report(results)
-    target = Path(out) if out is not None else Path(folder) / REPORT_DIR
     target.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     if figures:
@@ -961,12 +1030,12 @@ def write_report(
         for _, tables in report.sections:
             for t in tables:
                 path = target / f"{t.name}.csv"
-                t.raw.to_csv(path, index=False)
+                t.raw.to_csv(path, index=False, float_format=CSV_FLOAT_FORMAT)
                 written.append(path)
         if not results.failed.empty:
             path = target / "failed_runs.csv"
             cols = [c for c in ("key", *FILTER_KEYS, "error") if c in results.failed]
-            results.failed[cols].to_csv(path, index=False)
+            results.failed[cols].to_csv(path, index=False, float_format=CSV_FLOAT_FORMAT)
             written.append(path)
     else:
         path = target / ("report.md" if fmt == "md" else "report.tex")

@@ -17,9 +17,9 @@ A sweep file is TOML; unknown keys are rejected with the key and the file named.
     targets = [2, 5]
     position_sets = 3              # initial-position draws per cell, shared by methods and reps
     reps = 5                       # repetitions per position set
-    methods = ["ours", "random", {name = "swarm", envs = ["open"]},
-               {name = "ours", label = "ours (cv)", params = {predictor = "cv"}}]
-    reference = "ours"             # the method the report compares every other one against
+    methods = ["hybrid-plus", "random", {name = "swarm", envs = ["open"]},
+               {name = "hybrid", label = "hybrid (cv)", params = {predictor = "cv"}}]
+    reference = "hybrid-plus"      # the method the report compares every other one against
 
     [scenario]                     # any scenario field, applied to every run
     cap_s = 300
@@ -163,33 +163,79 @@ _BASELINES: list[Any] = [
 PRESETS: dict[str, dict[str, Any]] = {
     "comparative": {
         "name": "comparative",
-        "description": "Paper Table 2: ours against five baselines (swarm on open only).",
+        "description": "Paper Table 2: hybrid-plus (ours) and hybrid (the paper's method) against "
+        "five baselines (swarm on open only).",
         "envs": ["open", "city1", "city2"],
         "agents": [2, 4, 8],
         "targets": [2, 5, 10],
         "position_sets": 3,
         "reps": 10,
-        "methods": ["ours", *_BASELINES],
+        "methods": ["hybrid-plus", "hybrid", *_BASELINES],
+        "reference": "hybrid-plus",
     },
     "ablation": {
         "name": "ablation",
-        "description": "Paper Table 3: ours against its ablations (columns as in the paper).",
+        "description": "What each mechanism of hybrid-plus is worth: it against itself with one "
+        "mechanism taken out (or, for the LSTM, put back), and the paper's hybrid.",
         "envs": ["open", "city1", "city2"],
         "agents": [2, 4, 8],
         "targets": [2, 5, 10],
         "position_sets": 3,
         "reps": 5,
         "methods": [
-            {"name": "ours", "label": "ours"},
-            {"name": "ours-no-tv", "label": "TR, LSTM"},
-            {"name": "ours-lstm-only", "label": "LSTM"},
-            {"name": "ours-no-tr", "label": "TV, LSTM"},
-            {"name": "ours-no-lstm", "label": "TR, TV"},
+            {"name": "hybrid-plus", "label": "hybrid-plus"},
+            {
+                "name": "hybrid-plus",
+                "label": "J_exploit track",
+                "params": {"track_policy": "exploit"},
+            },
+            {"name": "hybrid-plus", "label": "commit 8 s", "params": {"commit_s": 8.0}},
+            {"name": "hybrid-plus-no-tv", "label": "no TV"},
+            {"name": "hybrid-plus", "label": "no TR", "params": {"third_party": False}},
+            {"name": "hybrid-plus", "label": "LSTM", "params": {"predictor": "lstm"}},
+            {"name": "hybrid", "label": "hybrid"},
         ],
+        "reference": "hybrid-plus",
+    },
+    "ablation-paper": {
+        "name": "ablation-paper",
+        "description": "Paper Table 3: hybrid against its ablations (columns as in the paper).",
+        "envs": ["open", "city1", "city2"],
+        "agents": [2, 4, 8],
+        "targets": [2, 5, 10],
+        "position_sets": 3,
+        "reps": 5,
+        "methods": [
+            {"name": "hybrid", "label": "hybrid"},
+            {"name": "hybrid-no-tv", "label": "TR, LSTM"},
+            {"name": "hybrid-lstm-only", "label": "LSTM"},
+            {"name": "hybrid-no-tr", "label": "TV, LSTM"},
+            {"name": "hybrid-no-lstm", "label": "TR, TV"},
+        ],
+    },
+    "generalisation": {
+        "name": "generalisation",
+        "description": "Maps of other kinds than the paper's (rooms, a warehouse, two game "
+        "levels): hybrid-plus and hybrid against the baselines.",
+        "envs": ["room", "warehouse", "den520d", "chantry"],
+        "agents": [4, 8],
+        "targets": [5, 10],
+        "position_sets": 3,
+        "reps": 2,
+        "methods": [
+            "hybrid-plus",
+            "hybrid",
+            "random",
+            "independent",
+            "central-kf",
+            "exhaustive",
+        ],
+        "reference": "hybrid-plus",
+        "seed": 20261215,
     },
     "robustness": {
         "name": "robustness",
-        "description": "Paper §5.4: ours under message loss, report loss and false positives; "
+        "description": "Paper §5.4: hybrid under message loss, report loss and false positives; "
         "beyond the paper: a range-limited radio, one agent breaking down at 60 s, and agents "
         "whose outgoing messages fail half the time.",
         "envs": ["open"],
@@ -197,7 +243,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "targets": [10],
         "position_sets": 1,
         "reps": 10,
-        "methods": ["ours"],
+        "methods": ["hybrid"],
         "factors": [
             {"label": "p_cf", "key": "comm.loss_prob", "values": [0.2, 0.4, 0.6, 0.8]},
             {"label": "p_ef", "key": "reporters.loss_prob", "values": [0.2, 0.4, 0.6, 0.8]},
@@ -214,13 +260,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     "aquatic": {
         "name": "aquatic",
         "description": "Paper Table 9: targets replay OpenDrift Leeway drift on the open area; "
-        "ours uses the drift LSTM.",
+        "hybrid uses the drift LSTM.",
         "envs": ["open"],
         "agents": [2, 4, 8],
         "targets": [2, 5, 10],
         "position_sets": 2,
         "reps": 5,
-        "methods": [{"name": "ours", "params": {"predictor": "lstm-drift"}}, *_BASELINES],
+        "methods": [{"name": "hybrid", "params": {"predictor": "lstm-drift"}}, *_BASELINES],
         "target_tracks": "drift-experiment",
     },
     "lstm-vs-kf": {
@@ -244,7 +290,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "targets": [1, 2],
         "position_sets": 1,
         "reps": 2,
-        "methods": ["ours", "random", "nearest-frontier"],
+        "methods": ["hybrid-plus", "hybrid", "random", "nearest-frontier"],
         "scenario": {"cap_s": 60.0},
     },
 }
@@ -264,13 +310,11 @@ def load_sweep(source: str | Path, reps: int | None = None) -> SweepSpec:
     if text in PRESETS and not path.is_file():
         return build_sweep(PRESETS[text], f"preset {text}", None, reps)
     if path.suffix == ".toml" or path.is_file():
+        from searchtrack.files import read_text
+
         try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: no such sweep file") from None
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read sweep file ({exc.strerror or exc})") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            data = tomllib.loads(read_text(path, "sweep file"))
+        except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: not valid TOML ({exc})") from None
         return build_sweep(data, str(path), path.parent, reps)
     raise UnknownNameError("preset", text, list(PRESETS))
@@ -435,6 +479,7 @@ def _check_missions(spec: MissionSweep, source: str, base_dir: Path | None) -> M
 
     # Factors: each level must make a valid scenario.
     factor_labels = set()
+    levels = [base]
     for i, f in enumerate(spec.factors):
         where = f"{source}: factors.{i}"
         if f.label in factor_labels or f.label == "nominal":
@@ -444,13 +489,41 @@ def _check_missions(spec: MissionSweep, source: str, base_dir: Path | None) -> M
             raise ConfigError(f"{where}: key {f.key!r} is set by the sweep grid")
         for value in f.values:
             try:
-                base.replace(**nested(f.key, value))
+                levels.append(base.replace(**nested(f.key, value)))
             except ConfigError as exc:
                 raise ConfigError(f"{where}: {f.key} = {value!r}: {_strip_source(exc)}") from None
         if len(set(map(repr, f.values))) != len(f.values):
             raise ConfigError(f"{where}: values: a level is listed twice")
 
+    _check_envs(envs, levels, max(spec.agents), max(spec.targets), source)
     return spec.model_copy(update={"envs": envs, "methods": entries, "scenario": override})
+
+
+def _check_envs(
+    envs: list[str], levels: list[Scenario], agents: int, targets: int, source: str
+) -> None:
+    """Load every env's map (a malformed map file fails here, not in each of its runs) and
+    check the largest team of every variant against the memory budget."""
+    from searchtrack.errors import MapError
+    from searchtrack.scenario import check_memory
+    from searchtrack.world.builtin import load_env
+    from searchtrack.world.loaders import load_map
+
+    for env in envs:
+        if env_is_file(env):
+            try:
+                grid_map = load_map(env, levels[0].map.resolution_m)
+            except MapError as exc:
+                raise MapError(f"{source}: envs: {exc}") from None
+            map_change: dict[str, Any] = {"file": env, "env": None}
+        else:
+            grid_map = load_env(env)
+            map_change = {"env": env, "file": None}
+        for sc in levels:
+            largest = sc.replace(
+                map=map_change, agents={"count": agents}, targets={"count": targets}
+            )
+            check_memory(largest, grid_map.shape, grid_map.size_m, f"{source}: envs: {env}")
 
 
 def _check_lstm_vs_kf(spec: LstmVsKfSweep, source: str) -> LstmVsKfSweep:

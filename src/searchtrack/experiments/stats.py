@@ -36,6 +36,9 @@ class Metric:
 
 METRICS = {
     "mission_time_s": Metric("mission_time_s", "Mission time", "s", True, digits=1),
+    "mean_clear_time_s": Metric(
+        "mean_clear_time_s", "Mean clear time (uncleared at the cap)", "s", True, digits=1
+    ),
     "tracked_ratio": Metric("tracked_ratio", "Tracked ratio", "%", False, 100.0, digits=1),
     "mean_tracking_time_s": Metric(
         "mean_tracking_time_s", "Mean tracking time", "s", True, digits=1

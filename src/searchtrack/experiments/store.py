@@ -8,7 +8,14 @@
   (JSON), metrics (JSON), error text and traceback, wall and CPU time, worker, package
   version, time;
 - ``meta``: the sweep's configuration (``sweep_toml``, ``spec_json``), package version, schema;
-- ``invocations``: every ``searchtrack sweep`` run on the folder (arguments, counts, times).
+- ``invocations``: every ``searchtrack sweep`` run on the folder (arguments, counts, times,
+  and how it ended: ``completed``, ``interrupted (SIGINT)``, ``interrupted (SIGTERM)`` or
+  ``failed: ...``; a sweep killed by SIGKILL leaves it empty).
+
+An existing file is checked for what it is before SQLite writes anything to it: the SQLite
+header, a size that matches the header (a truncated copy is refused), SQLite's own quick check,
+the three tables with their columns and a schema version this code reads. Anything else is a
+:class:`~searchtrack.errors.FileFormatError` naming the file; the file is left untouched.
 
 Each batch of finished runs is inserted in one transaction, so a sweep killed at any moment
 (even by SIGKILL) leaves every committed run intact and loses only the runs in flight.
@@ -24,7 +31,11 @@ from pathlib import Path
 from typing import Any
 
 DB_NAME = "results.sqlite"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""Version of the layout below. 2 added ``invocations.ended``; a version-1 store is read as it
+is and gains the column when a sweep next writes to it."""
+SQLITE_HEADER = b"SQLite format 3\x00"
+"""The first 16 bytes of every SQLite database file."""
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -55,9 +66,75 @@ CREATE TABLE IF NOT EXISTS invocations (
     todo INTEGER,
     ran INTEGER,
     failed INTEGER,
-    wall_time_s REAL
+    wall_time_s REAL,
+    ended TEXT
 );
 """
+
+_COLUMNS = {
+    "runs": {
+        "key",
+        "kind",
+        "status",
+        "labels",
+        "payload",
+        "metrics",
+        "error",
+        "traceback",
+        "wall_time_s",
+        "cpu_time_s",
+        "worker",
+        "version",
+        "finished_at",
+    },
+    "meta": {"key", "value"},
+    "invocations": {
+        "id",
+        "started_at",
+        "finished_at",
+        "argv",
+        "version",
+        "backend",
+        "workers",
+        "selected",
+        "todo",
+        "ran",
+        "failed",
+        "wall_time_s",
+    },
+}
+"""Columns every store has (version 1 on); ``invocations.ended`` is added by migration."""
+
+
+def check_store_file(path: Path) -> None:
+    """Refuse a file that cannot be a whole SQLite database, reading only its header.
+
+    Raises:
+        FileFormatError: not an SQLite file, or shorter than its header says (truncated).
+    """
+    from searchtrack.errors import FileFormatError
+
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as fh:
+            header = fh.read(100)
+    except OSError as exc:
+        raise FileFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if size == 0:
+        return  # an empty file is an empty database to SQLite
+    if not header.startswith(SQLITE_HEADER):
+        raise FileFormatError(f"{path}: not a results store (not an SQLite database)")
+    if len(header) < 100:
+        raise FileFormatError(f"{path}: not a results store (truncated SQLite header)")
+    page_size = int.from_bytes(header[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size
+    pages = int.from_bytes(header[28:32], "big")
+    # The page count in the header is valid when its version stamp matches the change counter.
+    if header[92:96] == header[24:28] and pages and size < page_size * pages:
+        raise FileFormatError(
+            f"{path}: results store is truncated ({size} of {page_size * pages} bytes; an "
+            "incomplete copy?)"
+        )
 
 
 class ResultStore:
@@ -69,22 +146,97 @@ class ResultStore:
     """
 
     def __init__(self, path: str | Path, create: bool = True) -> None:
-        from searchtrack.errors import ConfigError
+        from searchtrack.errors import ConfigError, FileFormatError
 
         path = Path(path)
         self.path = path / DB_NAME if path.suffix != ".sqlite" else path
-        if not create and not self.path.is_file():
+        existed = self.path.exists()
+        if existed and not self.path.is_file():
+            raise FileFormatError(f"{self.path}: is a folder, not a results store")
+        if not create and not existed:
             raise ConfigError(f"{path}: no results store ({DB_NAME}) in this folder")
+        if existed:
+            check_store_file(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        # NORMAL in WAL mode: committed transactions survive a process crash (SIGKILL); only an
-        # operating-system crash can lose the last ones.
-        self.db.execute("PRAGMA synchronous=NORMAL")
-        if create:
-            self.db.executescript(_SCHEMA)
-            if self.get_meta("schema") is None:
-                self.set_meta("schema", str(SCHEMA_VERSION))
+        try:
+            # Checked before the first write: a foreign or damaged file is never modified.
+            fresh = self._check_schema(create) if existed else True
+            self.db.execute("PRAGMA journal_mode=WAL")
+            # NORMAL in WAL mode: committed transactions survive a process crash (SIGKILL);
+            # only an operating-system crash can lose the last ones.
+            self.db.execute("PRAGMA synchronous=NORMAL")
+            if create:
+                self.db.executescript(_SCHEMA)
+                self._migrate()
+                if fresh:
+                    self.set_meta("schema", str(SCHEMA_VERSION))
+        except sqlite3.DatabaseError as exc:
+            self.db.close()
+            raise FileFormatError(f"{self.path}: not a readable results store ({exc})") from None
+        except BaseException:
+            self.db.close()
+            raise
+
+    def _check_schema(self, create: bool) -> bool:
+        """Check an existing file before anything is written; True when it holds no tables
+        yet (a new store, when ``create``).
+
+        Raises:
+            FileFormatError: damaged, another program's database, or a newer schema.
+            sqlite3.DatabaseError: SQLite cannot read it at all.
+        """
+        from searchtrack.errors import FileFormatError
+
+        check = self.db.execute("PRAGMA quick_check(1)").fetchone()
+        if check is None or check[0] != "ok":
+            raise FileFormatError(
+                f"{self.path}: results store is damaged ({check[0] if check else 'no answer'})"
+            )
+        tables = {
+            name for (name,) in self.db.execute("SELECT name FROM sqlite_master WHERE type='table'")
+        }
+        tables.discard("sqlite_sequence")
+        if not tables:
+            if not create:
+                raise FileFormatError(f"{self.path}: an empty database, not a results store")
+            return True
+        for table, columns in _COLUMNS.items():
+            if table not in tables:
+                raise FileFormatError(
+                    f"{self.path}: not a searchtrack results store (no table {table!r}; it has "
+                    f"{', '.join(sorted(tables))})"
+                )
+            have = {row[1] for row in self.db.execute(f"PRAGMA table_info({table})")}
+            missing = sorted(columns - have)
+            if missing:
+                shown = ", ".join(missing[:3]) + (", ..." if len(missing) > 3 else "")
+                raise FileFormatError(
+                    f"{self.path}: not a searchtrack results store (table {table!r} lacks "
+                    f"{len(missing)} of its columns: {shown})"
+                )
+        # No version: a store killed while it was being created (version 1 then).
+        version = self.get_meta("schema") or "1"
+        if not version.isdigit():
+            raise FileFormatError(f"{self.path}: results store of unknown schema {version!r}")
+        if int(version) > SCHEMA_VERSION:
+            raise FileFormatError(
+                f"{self.path}: results store of schema {version}, written by a newer "
+                f"searchtrack (this one reads up to schema {SCHEMA_VERSION})"
+            )
+        return False
+
+    def _migrate(self) -> None:
+        """Bring a version-1 store up to :data:`SCHEMA_VERSION` (columns added, none lost)."""
+        have = {row[1] for row in self.db.execute("PRAGMA table_info(invocations)")}
+        if "ended" not in have:
+            with self._transaction():
+                self.db.execute("ALTER TABLE invocations ADD COLUMN ended TEXT")
+                self.db.execute(
+                    "INSERT INTO meta (key, value) VALUES ('schema', ?) "
+                    "ON CONFLICT(key) DO UPDATE SET value = excluded.value",
+                    (str(SCHEMA_VERSION),),
+                )
 
     # ------------------------------------------------------------------ meta
     def get_meta(self, key: str) -> str | None:
@@ -157,9 +309,9 @@ class ResultStore:
                     "key": key,
                     "kind": kind,
                     "status": status,
-                    "labels": json.loads(labels),
-                    "payload": json.loads(payload),
-                    "metrics": None if metrics is None else json.loads(metrics),
+                    "labels": self._decode(key, "labels", labels),
+                    "payload": self._decode(key, "payload", payload),
+                    "metrics": None if metrics is None else self._decode(key, "metrics", metrics),
                     "error": error,
                     "run_wall_time_s": wall,
                     "run_cpu_time_s": cpu,
@@ -169,6 +321,18 @@ class ResultStore:
                 }
             )
         return out
+
+    def _decode(self, key: str, column: str, text: Any) -> dict[str, Any]:
+        """A JSON object stored in ``column`` of run ``key`` (anything else: FileFormatError)."""
+        from searchtrack.errors import FileFormatError
+
+        try:
+            value = json.loads(text)
+        except (TypeError, ValueError):
+            value = None
+        if not isinstance(value, dict):
+            raise FileFormatError(f"{self.path}: run {key}: {column} is not a JSON object")
+        return value
 
     def frame(self):
         """The runs as a pandas DataFrame: one row per run, labels and metrics as columns."""
@@ -221,17 +385,27 @@ class ResultStore:
             )
         return int(cur.lastrowid or 0)
 
-    def finish_invocation(self, ident: int, **fields: Any) -> None:
-        """Record the end of an invocation."""
-        sets = ", ".join(f"{k} = ?" for k in ["finished_at", *fields])
+    def end_invocation(
+        self, ident: int, ended: str, ran: int, failed: int, wall_time_s: float
+    ) -> None:
+        """Record how an invocation ended (``completed``, ``interrupted (SIGTERM)``, ...), with
+        the runs it stored and failed and its wall time [s].
+
+        Safe to call while an interruption unwinds: a transaction the interruption left open
+        (no run of it was committed) is rolled back first.
+        """
+        if self.db.in_transaction:
+            self.db.execute("ROLLBACK")
         with self._transaction():
             self.db.execute(
-                f"UPDATE invocations SET {sets} WHERE id = ?",
-                (time.time(), *fields.values(), ident),
+                "UPDATE invocations SET finished_at = ?, ended = ?, ran = ?, failed = ?, "
+                "wall_time_s = ? WHERE id = ?",
+                (time.time(), ended, ran, failed, wall_time_s, ident),
             )
 
     def invocations(self) -> list[dict[str, Any]]:
-        """Every recorded invocation, oldest first (unfinished ones have no ``wall_time_s``)."""
+        """Every recorded invocation, oldest first (one killed by SIGKILL has no
+        ``finished_at``)."""
         cur = self.db.execute("SELECT * FROM invocations ORDER BY id")
         names = [d[0] for d in cur.description]
         return [dict(zip(names, row, strict=True)) for row in cur.fetchall()]

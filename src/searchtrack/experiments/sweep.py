@@ -30,7 +30,7 @@ from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from searchtrack.errors import ConfigError
+from searchtrack.errors import ConfigError, SearchtrackError
 from searchtrack.experiments.executors import check_backend
 from searchtrack.experiments.spec import (
     LstmVsKfSweep,
@@ -43,6 +43,8 @@ from searchtrack.experiments.spec import (
     nested,
     sweep_toml,
 )
+from searchtrack.files import check_output_dir
+from searchtrack.interrupts import signal_name, sigterm_as_interrupt
 from searchtrack.scenario import Scenario, deep_merge
 
 if TYPE_CHECKING:
@@ -293,6 +295,38 @@ def parse_filters(items: Iterable[str]) -> list[tuple[str, bool, set[str]]]:
     return out
 
 
+def _by_value(text: str) -> tuple[int, float, str]:
+    """Sort key of label values: numbers by value, then names alphabetically."""
+    try:
+        return (0, float(text), text)
+    except ValueError:
+        return (1, 0.0, text)
+
+
+def select_checked(runs: list[Run], filters: list[tuple[str, bool, set[str]]]) -> list[Run]:
+    """The runs every filter keeps; a filter value no run of the sweep has (a typo, say) and
+    filters that together keep nothing are errors that say so."""
+    for key, negate, values in filters:
+        present = {str(v) for r in runs if (v := r.labels.get(key)) is not None}
+        absent = sorted(values - present, key=_by_value)
+        if absent:
+            given = f"{key}{'!=' if negate else '='}{','.join(sorted(values, key=_by_value))}"
+            why = (
+                f"no run has {key} {', '.join(absent)} (its {key} values: "
+                f"{', '.join(sorted(present, key=_by_value))})"
+                if present
+                else f"its runs have no {key}"
+            )
+            raise ConfigError(f"--filter {given} matches no run of this sweep: {why}")
+    kept = select(runs, filters)
+    if not kept:
+        raise ConfigError(
+            "the --filter options select no run of this sweep (each matches some runs, but no "
+            "run matches them all)"
+        )
+    return kept
+
+
 def select(runs: list[Run], filters: list[tuple[str, bool, set[str]]]) -> list[Run]:
     """The runs every filter keeps."""
 
@@ -411,14 +445,7 @@ def _write_beside(out: Path, spec: SweepSpec, store, argv: list[str] | None) -> 
     import platform
 
     text = sweep_toml(spec)
-    spec_json = json.dumps(comparable(spec), sort_keys=True)
-    stored = store.get_meta("spec_json")
-    if stored is not None and stored != spec_json:
-        raise ConfigError(
-            f"{out} holds results of a different sweep configuration "
-            f"(see {out / 'sweep.toml'}); use another --out, or the same configuration "
-            "(only --reps and --filter may change)"
-        )
+    spec_json = check_same_sweep(out, spec, store)
     version = _version()
     old_version = store.get_meta("version")
     versions = sorted({version, *(old_version or version).split(",")})
@@ -444,6 +471,20 @@ def _write_beside(out: Path, spec: SweepSpec, store, argv: list[str] | None) -> 
         "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     (out / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
+
+
+def check_same_sweep(out: Path, spec: SweepSpec, store) -> str:
+    """The sweep's comparable configuration (JSON); refused when ``store`` holds results of
+    another one."""
+    spec_json = json.dumps(comparable(spec), sort_keys=True)
+    stored = store.get_meta("spec_json")
+    if stored is not None and stored != spec_json:
+        raise ConfigError(
+            f"{out} holds results of a different sweep configuration "
+            f"(see {out / 'sweep.toml'}); use another --out, or the same configuration "
+            "(only --reps and --filter may change)"
+        )
+    return spec_json
 
 
 def _factor_meta(spec: MissionSweep) -> list[dict[str, Any]]:
@@ -480,8 +521,79 @@ def preflight(spec: SweepSpec, runs: list[Run]) -> None:
     for name in sorted(names):
         try:
             load_predictor(name)
-        except (OSError, ValueError, KeyError) as exc:
+        except (OSError, ValueError, KeyError, SearchtrackError) as exc:
             raise ConfigError(f"predictor {name!r} cannot be loaded: {exc}") from None
+
+
+def check_options(
+    out: str | Path,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    run_timeout_s: float | None = RUN_TIMEOUT_S,
+) -> Path:
+    """Reject impossible options before anything runs or is written (a dry run makes the same
+    checks as a real run); returns the output folder.
+
+    Raises:
+        ConfigError: an unknown backend, fewer than one worker, a timeout that is not
+            positive, or an output folder that is a file or cannot be written.
+    """
+    check_backend(backend, workers, ray_address)
+    if run_timeout_s is not None and not run_timeout_s > 0:
+        raise ConfigError(f"the run timeout must be positive, got {run_timeout_s:g} s")
+    return check_output_dir(out, "--out")
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """What an invocation would do, as a dry run reports it."""
+
+    name: str
+    total: int  # runs of the whole sweep
+    selected: int  # of those, kept by the filters
+    stored: int  # of those, already stored (failed ones count unless retried)
+    todo: int  # of those, to run
+
+    def line(self) -> str:
+        """One-line summary."""
+        return (
+            f"{self.name}: {self.total} runs, {self.selected} selected, "
+            f"{self.stored} stored, {self.todo} to run"
+        )
+
+
+def plan_sweep(
+    spec: SweepSpec,
+    out: str | Path,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    filters: Iterable[str] = (),
+    retry_failed: bool = False,
+    run_timeout_s: float | None = RUN_TIMEOUT_S,
+) -> SweepPlan:
+    """Count what :func:`run_sweep` would run with these arguments, making every check it
+    makes before its first run (options, output folder, filters, the stored results and their
+    configuration, predictors) and writing nothing."""
+    import tempfile
+
+    from searchtrack.experiments.store import DB_NAME, ResultStore
+
+    out = check_options(out, workers, backend, ray_address, run_timeout_s)
+    parsed = parse_filters(filters)
+    with tempfile.TemporaryDirectory() as tmp:
+        inputs = out / INPUTS_DIR if (out / INPUTS_DIR).is_dir() else Path(tmp)
+        every = expand(spec, inputs)
+    runs = select_checked(every, parsed)
+    stored: set[str] = set()
+    if (out / DB_NAME).exists():
+        with ResultStore(out, create=False) as store:
+            check_same_sweep(out, spec, store)
+            stored = store.finished_keys(include_failed=not retry_failed)
+    todo = [r for r in runs if r.key not in stored]
+    preflight(spec, todo)
+    return SweepPlan(spec.name, len(every), len(runs), len(runs) - len(todo), len(todo))
 
 
 def run_sweep(
@@ -498,6 +610,11 @@ def run_sweep(
 ) -> SweepSummary:
     """Run every run of ``spec`` (after ``filters``) not yet stored in ``out``.
 
+    SIGINT and SIGTERM stop the workers and keep every finished run; the invocation log
+    records how the invocation ended (:mod:`searchtrack.experiments.store`), one line on
+    stderr says how to resume, and the interruption is raised again
+    (:class:`~searchtrack.interrupts.Terminated` for SIGTERM).
+
     Args:
         spec: the sweep.
         out: output folder (created); holds ``results.sqlite``, ``sweep.toml``, ``meta.json``.
@@ -511,28 +628,55 @@ def run_sweep(
         run_timeout_s: wall-clock limit of one run (``None``: no limit); a run past it is stored
             as failed and can be retried with ``retry_failed``.
     """
+    with sigterm_as_interrupt():
+        return _run_sweep(
+            spec,
+            out,
+            workers,
+            backend,
+            ray_address,
+            filters,
+            retry_failed,
+            progress,
+            argv,
+            run_timeout_s,
+        )
+
+
+def _run_sweep(
+    spec: SweepSpec,
+    out: str | Path,
+    workers: int | None,
+    backend: str,
+    ray_address: str | None,
+    filters: Iterable[str],
+    retry_failed: bool,
+    progress: bool,
+    argv: list[str] | None,
+    run_timeout_s: float | None,
+) -> SweepSummary:
     from searchtrack.experiments.executors import WorkerDied, make_executor
     from searchtrack.experiments.store import ResultStore
 
-    out = Path(out)
+    out = check_options(out, workers, backend, ray_address, run_timeout_s)
     parsed = parse_filters(filters)
-    check_backend(backend, workers, ray_address)
-    if run_timeout_s is not None and not run_timeout_s > 0:
-        raise ConfigError(f"the run timeout must be positive, got {run_timeout_s:g} s")
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} is a file, not a folder")
-    runs = select(expand(spec, out / INPUTS_DIR), parsed)
-    if not runs:
-        raise ConfigError("the --filter options select no run of this sweep")
+    runs = select_checked(expand(spec, out / INPUTS_DIR), parsed)
     out.mkdir(parents=True, exist_ok=True)
     lock = _Lock(out)
-    store = ResultStore(out)
+    try:
+        store = ResultStore(out)
+    except BaseException:
+        lock.release()
+        raise
     executor = None
+    summary = SweepSummary(out, spec.name, len(runs), 0, 0, 0, 0.0, "")
+    ident: int | None = None
+    t0 = time.perf_counter()
     try:
         _write_beside(out, spec, store, argv)
         stored = store.finished_keys(include_failed=not retry_failed)
         todo = [r for r in runs if r.key not in stored]
-        summary = SweepSummary(out, spec.name, len(runs), len(runs) - len(todo), 0, 0, 0.0, "")
+        summary.already = len(runs) - len(todo)
         if not todo:
             summary.backend = "nothing to run"
             return summary
@@ -585,18 +729,31 @@ def run_sweep(
                         estimate = statistics.median(walls)
                     bar.advance(len(rows), summary.failed)
         summary.wall_time_s = time.perf_counter() - t0
-        store.finish_invocation(
-            ident, ran=summary.ran, failed=summary.failed, wall_time_s=summary.wall_time_s
-        )
+        store.end_invocation(ident, "completed", summary.ran, summary.failed, summary.wall_time_s)
         return summary
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         if executor is not None:
             executor.close(cancel=True)
             executor = None
+        how = f"interrupted ({signal_name(exc)})"
+        if ident is not None:
+            store.end_invocation(ident, how, summary.ran, summary.failed, time.perf_counter() - t0)
         print(
-            f"interrupted: finished runs are stored in {out}; run the same command to resume",
+            f"{how}: {summary.already + summary.ran} of {summary.total} runs are stored in "
+            f"{out}; run the same command to resume",
             file=sys.stderr,
         )
+        raise
+    except Exception as exc:
+        if ident is not None:
+            first = (str(exc).splitlines() or [""])[0]
+            store.end_invocation(
+                ident,
+                f"failed: {type(exc).__name__}: {first}",
+                summary.ran,
+                summary.failed,
+                time.perf_counter() - t0,
+            )
         raise
     finally:
         if executor is not None:

@@ -115,7 +115,7 @@ def _lstm_vs_kf(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str
     import math
 
     from searchtrack.experiments import lstm_vs_kf as lk
-    from searchtrack.methods.ours import OursParams
+    from searchtrack.methods.hybrid import HybridParams
     from searchtrack.scenario import Scenario
     from searchtrack.sim.engine import Mission
     from searchtrack.targets.motion import ReplayMotion
@@ -134,7 +134,7 @@ def _lstm_vs_kf(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str
         }
     )
     agent, target, paths = lk._placement(payload["case"], seed, sc.targets.speed_mps)
-    method = lk.TrackOnlyMethod(OursParams(predictor=payload["predictor"], third_party=False))
+    method = lk.TrackOnlyMethod(HybridParams(predictor=payload["predictor"], third_party=False))
     planner = planner_for(load_env("open"), sc.agents.radius_m)
     motion = ReplayMotion(planner, paths, sc.targets.speed_mps * 1.001, sc.dt_s)
     mission = Mission(

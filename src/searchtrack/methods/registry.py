@@ -3,9 +3,9 @@
 from searchtrack.methods import (  # noqa: F401
     central_kf,
     exhaustive,
+    hybrid,
     independent,
     nearest_frontier,
-    ours,
     random_frontier,
     swarm,
 )

@@ -220,6 +220,19 @@ def _update(p: np.ndarray, r: float) -> None:
 
 
 @njit(cache=True, inline="always")
+def _noise_var(
+    p: np.ndarray, d: float, noise_at_1m: float, loc_var: float, det_prob: float, expected: bool
+) -> float:
+    """Effective measurement variance per axis [m²] of a sighting from ``d`` metres: the
+    sensor's (σ_o·d)² plus the agent's localisation variance, divided by the detection
+    probability (a miss is no update). With ``expected`` the squared range is its expectation
+    under the target's position uncertainty, |μ − a|² + tr Σ_pos: an agent 2 m from an estimate
+    that is itself uncertain by a metre or two is, on average, further from the target."""
+    d2 = d * d + (p[0, 0] + p[1, 1] if expected else 0.0)
+    return (noise_at_1m * noise_at_1m * max(d2, 0.25) + loc_var) / det_prob
+
+
+@njit(cache=True, inline="always")
 def _half_logdet_pos(p: np.ndarray) -> float:
     det = p[0, 0] * p[1, 1] - p[0, 1] * p[1, 0]
     return 0.5 * math.log(max(det, 1e-300))
@@ -245,6 +258,11 @@ def exploit_gains(
     res: float,
     occlusion: bool,
     tgt_clear: np.ndarray,
+    tail_steps: int = 0,
+    tail_dt: float = 0.0,
+    tail_closing_mps: float = 0.0,
+    tail_standoff_m: float = 0.0,
+    uncertain_range: bool = False,
 ) -> np.ndarray:
     """J_exploit of K candidates given as samples (position, time) grouped by ``cand_ptr``.
 
@@ -255,6 +273,19 @@ def exploit_gains(
     track). A track that would reach its threshold along the candidate is worth the whole
     reduction to that level, more the earlier it gets there (the rest of the samples are free
     for other work): ``(H_nominal − H_clear) · (1 + remaining / samples)``.
+
+    ``tail_steps`` > 0 adds a terminal value (the improved method's, not the paper's): a rollout
+    of a base policy past the candidate's last sample, for ``tail_steps`` more steps of
+    ``tail_dt`` [s], in which the agent closes in on the target's last predicted position at
+    ``tail_closing_mps`` (its speed: a target that wanders is as likely to come nearer as to
+    walk away) down to
+    ``tail_standoff_m``, measuring it whenever within range (the line of sight as at the last
+    sample while that was in range, assumed clear otherwise). Without it a 3 s horizon cannot
+    tell a candidate that ends 1 m from the target from one that ends 5 m away — the
+    measurement noise grows with distance, so only the first clears the track soon — and gives
+    every candidate zero when the prediction is beyond reach within the horizon, leaving the
+    explore term (or the first candidate) to decide. With it the value is the time to clear
+    under "this candidate, then close in".
     """
     k_count = cand_ptr.size - 1
     n_t = tgt_p0.shape[0]
@@ -284,11 +315,34 @@ def exploit_gains(
                     continue
                 if occlusion and not clear_line(grid, ox, oy, res, ax, ay, bx, by):
                     continue
-                sd = noise_at_1m * max(d, 0.5)
-                _update(p, (sd * sd + loc_var) / det_prob)
+                _update(p, _noise_var(p, d, noise_at_1m, loc_var, det_prob, uncertain_range))
                 seen = True
                 if cleared_at < 0 and p[0, 0] + p[1, 1] <= tgt_clear[tt]:
                     cleared_at = s - cand_ptr[k]
+            if tail_steps > 0:
+                last = cand_ptr[k + 1] - 1
+                bx, by = tgt_xy[last, tt, 0], tgt_xy[last, tt, 1]
+                ax, ay = samp_xy[last, 0], samp_xy[last, 1]
+                d_end = math.hypot(bx - ax, by - ay)
+                blocked = (
+                    d_end <= range_m
+                    and occlusion
+                    and not clear_line(grid, ox, oy, res, ax, ay, bx, by)
+                )
+                d = d_end
+                for s in range(tail_steps):
+                    _predict(pn, tail_dt, q)
+                    if cleared_at >= 0:
+                        continue
+                    _predict(p, tail_dt, q)
+                    d = max(d - tail_closing_mps * tail_dt, min(d, tail_standoff_m))
+                    if d <= range_m and not (blocked and d >= d_end - 1e-9):
+                        r = _noise_var(p, d, noise_at_1m, loc_var, det_prob, uncertain_range)
+                        _update(p, r)
+                        seen = True
+                        if p[0, 0] + p[1, 1] <= tgt_clear[tt]:
+                            cleared_at = n_s + s
+                n_s += tail_steps
             if cleared_at >= 0:
                 # Propagate the nominal covariance to the end, for a like-for-like comparison.
                 dt = samp_time[cand_ptr[k + 1] - 1] - t_prev

@@ -40,7 +40,10 @@ def train_predictor_cmd(
     seed: Annotated[int | None, typer.Option(help="Seed of subsampling, init and order.")] = None,
     output: Annotated[
         Path | None,
-        typer.Option(help="Path stem for <stem>.npz and <stem>.json [default: ./<preset>]."),
+        typer.Option(
+            help="Path stem for <stem>.npz and <stem>.json, checked before training; a folder "
+            "gets <name>.npz and <name>.json [default: ./<preset>]."
+        ),
     ] = None,
     train_set: Annotated[
         list[str] | None,
@@ -60,7 +63,7 @@ def train_predictor_cmd(
     if config is not None:
         try:
             fields.update(json.loads(config.read_text()))
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, ValueError) as exc:  # ValueError: not UTF-8, or not JSON
             _fail(f"{config}: cannot read JSON config: {exc}")
     overrides = {
         "epochs": epochs,

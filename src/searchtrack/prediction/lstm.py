@@ -171,15 +171,39 @@ class LSTMPredictor(Predictor):
     def from_file(cls, weights_path: str | Path, name: str | None = None) -> LSTMPredictor:
         """Load weights from ``<stem>.npz`` and architecture/metadata from ``<stem>.json``.
 
-        Only local files are read; nothing is fetched.
+        Only local files are read; nothing is fetched, nothing is unpickled.
+
+        Raises:
+            FileFormatError: either file is missing or unreadable, not what it should be, or
+                the weights do not fit the architecture (the message names the file).
         """
+        from searchtrack.errors import FileFormatError
+
         weights_path = Path(weights_path)
         meta_path = weights_path.with_suffix(".json")
-        metadata = json.loads(meta_path.read_text()) if meta_path.exists() else {}
-        arch = LSTMArchitecture.from_dict(metadata.get("architecture", {}))
-        with np.load(weights_path) as data:
-            weights = {k: data[k] for k in data.files}
-        return cls(weights, arch, name=name or metadata.get("name", "lstm"), metadata=metadata)
+        metadata: Any = {}
+        if meta_path.exists():
+            try:
+                metadata = json.loads(meta_path.read_bytes())
+            except (OSError, ValueError) as exc:
+                raise FileFormatError(
+                    f"{meta_path}: not a predictor metadata file ({exc})"
+                ) from None
+            if not isinstance(metadata, dict):
+                raise FileFormatError(f"{meta_path}: not a predictor metadata file (no object)")
+        try:
+            arch = LSTMArchitecture.from_dict(metadata.get("architecture", {}))
+        except (AttributeError, TypeError, ValueError):
+            raise FileFormatError(
+                f"{meta_path}: 'architecture' is not an LSTM architecture "
+                "(hidden_size, mlp_sizes = [a, b], ...)"
+            ) from None
+        weights = _read_weights(weights_path)
+        problem = weights_problem(weights, arch)
+        if problem:
+            raise FileFormatError(f"{weights_path}: {problem}")
+        label = name or metadata.get("name", "lstm")
+        return cls(weights, arch, name=str(label), metadata=metadata)
 
     def _predict(self, histories: np.ndarray) -> np.ndarray:
         local, origin = to_local(histories)
@@ -204,6 +228,66 @@ class LSTMPredictor(Predictor):
         if self._cv_basis is not None:
             out += self._cv_basis @ local  # (15, 10) @ (N, 10, 2) -> (N, 15, 2), in float64
         return out + origin
+
+
+def _read_weights(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of a weights ``.npz`` (pickled objects refused), as float64."""
+    import zipfile
+
+    from searchtrack.errors import FileFormatError
+
+    not_npz = f"{path}: not a predictor weights file (not an .npz archive)"
+    try:
+        with open(path, "rb") as fh:
+            if fh.read(2) != b"PK":  # every .npz is a zip archive
+                raise FileFormatError(not_npz)
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise FileFormatError(not_npz)
+        with data:
+            arrays = {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise FileFormatError(f"{path}: no such predictor weights file") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise FileFormatError(f"{path}: not a predictor weights file ({exc})") from None
+    out = {}
+    for key, value in arrays.items():
+        if value.dtype.kind not in "fiu":
+            raise FileFormatError(f"{path}: {key} holds {value.dtype} values, not numbers")
+        out[key] = value.astype(np.float64)
+    return out
+
+
+def weights_problem(weights: Mapping[str, np.ndarray], arch: LSTMArchitecture) -> str:
+    """What makes ``weights`` unusable with ``arch`` (empty when nothing): a missing array,
+    a shape that does not fit, a value that is not finite."""
+    missing = [k for k in WEIGHT_KEYS if k not in weights]
+    if missing:
+        more = f" and {len(missing) - 2} more" if len(missing) > 2 else ""
+        return f"weights lack {', '.join(missing[:2])}{more} (not LSTM predictor weights?)"
+    h, (m1, m2) = arch.hidden_size, arch.mlp_sizes
+    expected = {
+        "lstm.weight_ih_l0": (4 * h, arch.input_size),
+        "lstm.weight_hh_l0": (4 * h, h),
+        "lstm.bias_ih_l0": (4 * h,),
+        "lstm.bias_hh_l0": (4 * h,),
+        "mlp.0.weight": (m1, h),
+        "mlp.0.bias": (m1,),
+        "mlp.3.weight": (m2, m1),
+        "mlp.3.bias": (m2,),
+        "mlp.6.weight": (2 * FUTURE_STEPS, m2),
+        "mlp.6.bias": (2 * FUTURE_STEPS,),
+    }
+    for key, shape in expected.items():
+        got = np.shape(weights[key])
+        if got != shape:
+            return (
+                f"{key} is {got}, the architecture (hidden_size={h}, mlp_sizes=[{m1}, {m2}], "
+                f"{arch.input_size} inputs) needs {shape}"
+            )
+        if not np.isfinite(weights[key]).all():
+            return f"{key} holds values that are not finite"
+    return ""
 
 
 def shipped_weights_path(stem: str) -> Path:

@@ -178,10 +178,29 @@ def evaluate_on(predictor: Predictor, windows: np.ndarray) -> dict[str, float]:
     return summarise(predictor.predict(past), future)
 
 
+def output_paths(config: TrainConfig) -> tuple[Path, Path] | None:
+    """The weights and metadata files ``config.output`` names, checked before training (a
+    writable place, no folder in their way): ``<stem>.npz`` and ``<stem>.json``; a folder gets
+    ``<name>.npz`` and ``<name>.json`` inside it. None when nothing is to be written.
+
+    Raises:
+        ConfigError: either file cannot be written there.
+    """
+    from searchtrack.files import check_output_file
+
+    if config.output is None:
+        return None
+    out = Path(config.output)
+    stem = out / config.name if out.is_dir() else out
+    weights = check_output_file(stem.with_suffix(".npz"), "--output", (".npz",))
+    return weights, check_output_file(weights.with_suffix(".json"), "--output", (".json",))
+
+
 def train_predictor(
     config: TrainConfig, on_epoch: Callable[[int, float], None] | None = None
 ) -> TrainResult:
-    """Train an LSTM predictor; write weights and metadata if ``config.output`` is set.
+    """Train an LSTM predictor; write weights and metadata if ``config.output`` is set (see
+    :func:`output_paths`, checked before training starts).
 
     Args:
         config: the run.
@@ -192,6 +211,7 @@ def train_predictor(
 
     from searchtrack.prediction.lstm_net import LSTMNet, state_to_numpy
 
+    paths = output_paths(config)
     t0 = time.perf_counter()
     rng = np.random.default_rng(config.seed)
     windows, counts = training_windows(config, rng)
@@ -270,9 +290,8 @@ def train_predictor(
     }
     predictor.metadata = metadata
     weights_path = metadata_path = None
-    if config.output is not None:
-        weights_path = Path(config.output).with_suffix(".npz")
-        metadata_path = weights_path.with_suffix(".json")
+    if paths is not None:
+        weights_path, metadata_path = paths
         weights_path.parent.mkdir(parents=True, exist_ok=True)
         # allow_pickle spelled out (numpy's default) so mypy knows no ** key binds it.
         np.savez(weights_path, allow_pickle=True, **weights)

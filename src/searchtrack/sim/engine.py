@@ -39,7 +39,7 @@ from searchtrack.methods.base import (
     make_method,
     read_only,
 )
-from searchtrack.scenario import Scenario
+from searchtrack.scenario import Scenario, check_memory
 from searchtrack.sensing.reporters import Report, Reporters
 from searchtrack.sensing.sensor import Readings, make_sensor
 from searchtrack.sim.kinematics import Kinematics
@@ -158,6 +158,8 @@ class Mission:
             self.scenario = self.scenario.replace(seed=seed)
         sc = self.scenario
         self.map = scenario_map(sc)
+        # Sizes checked before the planner and the belief geometry allocate anything.
+        check_memory(sc, self.map.shape, self.map.size_m, "scenario")
         self.planner: GridPlanner = planner_for(self.map, sc.agents.radius_m)
         seed = sc.seed
         n, m = sc.agents.count, sc.targets.count

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from searchtrack.errors import ConfigError
+from searchtrack.errors import ConfigError, FileFormatError
 from searchtrack.registry import Registry
 from searchtrack.world.planner import GridPlanner
 
@@ -189,25 +189,53 @@ def load_trajectories(path: str | Path) -> list[np.ndarray]:
     if not path.exists():
         raise ConfigError(f"{path}: no such trajectory file")
     if path.suffix == ".npz":
-        with np.load(path) as data:
-            tracks = [np.asarray(data[k], dtype=float) for k in data.files]
+        tracks = _npz_tracks(path)
     elif path.suffix == ".csv":
+        import warnings
+
         try:
-            raw = np.genfromtxt(path, delimiter=",", names=None, comments="#")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # an empty file: refused below, in one line
+                raw = np.genfromtxt(path, delimiter=",", names=None, comments="#")
         except ValueError as exc:
-            raise ConfigError(f"{path}: cannot parse trajectories ({exc})") from None
+            why = " ".join(str(exc).split())  # numpy's message spans lines
+            raise ConfigError(f"{path}: cannot parse trajectories ({why})") from None
         if raw.ndim != 2 or raw.shape[1] != 4:
             raise ConfigError(f"{path}: expected 4 columns id, t, x, y")
         raw = raw[~np.isnan(raw).any(axis=1)]
         tracks = [raw[raw[:, 0] == k][:, 1:] for k in np.unique(raw[:, 0])]
     else:
         raise ConfigError(f"{path}: trajectories must be .npz or .csv")
+    if not tracks:
+        raise FileFormatError(f"{path}: holds no trajectories")
     for k, tr in enumerate(tracks):
         if tr.ndim != 2 or tr.shape[1] != 3 or len(tr) < 2 or np.any(np.diff(tr[:, 0]) <= 0):
             raise ConfigError(
                 f"{path}: trajectory {k} must be (T>=2, 3) rows of increasing t, x, y"
             )
+        if not np.isfinite(tr).all():
+            raise FileFormatError(f"{path}: trajectory {k} holds values that are not finite")
     return tracks
+
+
+def _npz_tracks(path: Path) -> list[np.ndarray]:
+    """The arrays of a replay ``.npz`` as float tracks (pickled objects refused)."""
+    import zipfile
+
+    try:
+        with open(path, "rb") as fh:
+            is_zip = fh.read(2) == b"PK"  # every .npz is a zip archive
+        data = np.load(path, allow_pickle=False) if is_zip else None
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise FileFormatError(f"{path}: not a trajectory file (not an .npz archive)")
+        with data:
+            arrays = [data[k] for k in data.files]
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise FileFormatError(f"{path}: not a trajectory file ({exc})") from None
+    for k, a in enumerate(arrays):
+        if a.dtype.kind not in "fiu":
+            raise FileFormatError(f"{path}: trajectory {k} holds {a.dtype} values, not numbers")
+    return [np.asarray(a, dtype=float) for a in arrays]
 
 
 #: A motion-model factory: (planner, target spec, dt_s) -> a fresh :class:`TargetMotion`.

@@ -7,11 +7,28 @@ from pathlib import Path
 import numpy as np
 
 from searchtrack.belief.search_grid import entropy
+from searchtrack.files import check_output_file
 from searchtrack.sim.engine import MissionResult
+
+RENDER_SUFFIXES = (".png", ".pdf", ".svg")
+"""Picture formats :func:`render_mission` writes, by file extension."""
+DEFAULT_RENDER_NAME = "mission.png"
+"""File name used when the picture's path is a folder."""
+
+
+def render_path(path: str | Path, flag: str = "--render") -> Path:
+    """The file a picture given as ``path`` is written to, checked before the mission runs: a
+    known extension (:data:`RENDER_SUFFIXES`), a writable place; a folder gets
+    :data:`DEFAULT_RENDER_NAME`."""
+    return check_output_file(path, flag, RENDER_SUFFIXES, DEFAULT_RENDER_NAME)
 
 
 def render_mission(result: MissionResult, path: str | Path, dpi: int = 130) -> Path:
-    """Draw ``result`` to an image file (format from the suffix: .png, .pdf, .svg).
+    """Draw ``result`` to an image file (format from the suffix: .png, .pdf, .svg; a folder
+    gets ``mission.png``) and return the file's path.
+
+    Raises:
+        ConfigError: the path is refused by :func:`render_path` (checked before drawing).
 
     The search belief is drawn as certainty, 1 − H(p)/log 2: cells seen recently (known empty)
     are light, unknown cells dark; cells believed occupied are tinted orange. Agent paths are
@@ -24,7 +41,7 @@ def render_mission(result: MissionResult, path: str | Path, dpi: int = 130) -> P
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
-    path = Path(path)
+    path = render_path(path, "picture")
     geo, grid_map = result.geometry, result.map
     x0, x1, y0, y1 = grid_map.extent_m
     fig, ax = plt.subplots(figsize=(7.2, 7.6))

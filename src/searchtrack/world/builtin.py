@@ -1,9 +1,11 @@
 """Built-in environments, shipped inside the package.
 
-The city maps are MovingAI benchmark maps (N. Sturtevant, "Benchmarks for Grid-Based
+The maps are MovingAI benchmark maps (N. Sturtevant, "Benchmarks for Grid-Based
 Pathfinding", IEEE TCIAIG 2012), made available under the Open Data Commons Attribution
-License; see ``searchtrack/data/maps/README.md`` for sources and checksums. Each 256x256 map is
-used whole at 0.4 m per cell (102.4 m square), the scale of the paper's ~100x100 m city areas.
+License; see ``searchtrack/data/maps/README.md`` for sources and checksums. Each map is used whole
+at 0.4 m per cell (a 256x256 city is 102.4 m square, the scale of the paper's ~100x100 m city
+areas). ``room``, ``warehouse``, ``den520d`` and ``chantry`` are maps of other kinds (indoor,
+warehouse, game levels) for the ``generalisation`` preset.
 """
 
 from __future__ import annotations
@@ -38,6 +40,26 @@ BUILTIN_ENVS: dict[str, EnvInfo] = {
         EnvInfo("open", "empty 50 x 50 m area (the paper's 'open')", None),
         EnvInfo("city1", "Boston_0_256 (MovingAI), the paper's 'city1'", "Boston_0_256.map"),
         EnvInfo("city2", "Shanghai_0_256 (MovingAI), the paper's 'city2'", "Shanghai_0_256.map"),
+        EnvInfo(
+            "room",
+            "room-64-64-8 (MovingAI MAPF), 25.6 m square of small rooms: generalisation",
+            "room-64-64-8.map",
+        ),
+        EnvInfo(
+            "warehouse",
+            "warehouse-20-40-10-2-1 (MovingAI MAPF), 128 x 49 m of shelf rows: generalisation",
+            "warehouse-20-40-10-2-1.map",
+        ),
+        EnvInfo(
+            "den520d",
+            "den520d (MovingAI, Dragon Age), 102 m square dungeon: generalisation",
+            "den520d.map",
+        ),
+        EnvInfo(
+            "chantry",
+            "ht_chantry (MovingAI, Dragon Age 2), 65 x 56 m castle: generalisation",
+            "ht_chantry.map",
+        ),
         EnvInfo(
             "berlin1",
             "Berlin_1_256 (MovingAI): predictor training data only",

@@ -1,7 +1,7 @@
-"""The proposed method (``ours``) and its ablations at mission level (SPEC 8–10).
+"""The paper's method (``hybrid``), its ablations and our ``hybrid-plus`` (SPEC 8–10).
 
-Missions use ``ours-no-lstm`` (constant-velocity predictor) so that they run without the shipped
-LSTM weights; ``ours`` itself is exercised too when :func:`load_predictor` can load them.
+Missions use ``hybrid-no-lstm`` (constant-velocity predictor) so that they run without the shipped
+LSTM weights; ``hybrid`` itself is exercised too when :func:`load_predictor` can load them.
 """
 
 import numpy as np
@@ -9,19 +9,19 @@ import pytest
 
 from searchtrack import Scenario, run_mission
 from searchtrack.methods import make_method, method_names
+from searchtrack.methods.hybrid import HybridMethod, HybridParams
 from searchtrack.methods.messages import GoalAssignment, PlanTable, TrackAssignment
-from searchtrack.methods.ours import OursMethod, OursParams
 from searchtrack.sim.engine import Mission
 from tests.helpers import record_messages
 
-NAMES = ["ours", "ours-no-tr", "ours-no-tv", "ours-lstm-only", "ours-no-lstm"]
+NAMES = ["hybrid", "hybrid-no-tr", "hybrid-no-tv", "hybrid-lstm-only", "hybrid-no-lstm"]
 #: What each ablation changes: parameter overrides and the class's ``time_varying``.
 ABLATIONS = {
-    "ours": ({}, None),
-    "ours-no-tr": ({"third_party": False}, None),
-    "ours-no-tv": ({}, False),
-    "ours-lstm-only": ({"third_party": False}, False),
-    "ours-no-lstm": ({"predictor": "cv"}, None),
+    "hybrid": ({}, None),
+    "hybrid-no-tr": ({"third_party": False}, None),
+    "hybrid-no-tv": ({}, False),
+    "hybrid-lstm-only": ({"third_party": False}, False),
+    "hybrid-no-lstm": ({"predictor": "cv"}, None),
 }
 
 
@@ -41,7 +41,7 @@ def open_scenario(**changes):
         "agents": {"count": 2},
         "targets": {"count": 2},
         "cap_s": 300.0,
-        "method": {"name": "ours-no-lstm"},
+        "method": {"name": "hybrid-no-lstm"},
     }
     return Scenario.build(base).replace(**changes) if changes else Scenario.build(base)
 
@@ -49,21 +49,21 @@ def open_scenario(**changes):
 # ---------------------------------------------------------------------------- registry
 
 
-def test_all_five_names_are_registered_as_ours():
+def test_all_five_names_are_registered_as_hybrid():
     names = method_names()
     for name in NAMES:
         assert name in names
         m = make_method(name)
-        assert isinstance(m, OursMethod)
+        assert isinstance(m, HybridMethod)
         assert m.name == name
-        assert isinstance(m.params, OursParams)
+        assert isinstance(m.params, HybridParams)
         assert type(m).sharing is True
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_ablations_differ_in_exactly_the_documented_mechanism(name):
     overrides, time_varying = ABLATIONS[name]
-    ref = OursParams().model_dump()
+    ref = HybridParams().model_dump()
     assert ref["third_party"] is True and ref["predictor"] == "lstm"
     got = make_method(name).params.model_dump()
     assert {k for k in ref if got[k] != ref[k]} == set(overrides)
@@ -73,7 +73,7 @@ def test_ablations_differ_in_exactly_the_documented_mechanism(name):
 
 
 def test_defaults_are_the_papers():
-    p = OursParams()
+    p = HybridParams()
     assert p.w_search == 0.3
     assert p.w_track == 0.2
     assert p.d_thre_m == 3.5
@@ -95,17 +95,17 @@ def test_time_varying_ablations_freeze_the_perception_grid(name):
 
 
 def test_parameters_are_validated():
-    m = make_method("ours-no-lstm", {"third_party": False, "d_thre_m": 2.0})
+    m = make_method("hybrid-no-lstm", {"third_party": False, "d_thre_m": 2.0})
     assert m.params.predictor == "cv" and m.params.third_party is False and m.params.d_thre_m == 2.0
     with pytest.raises(Exception, match="no_such_key"):
-        make_method("ours", {"no_such_key": 1})
+        make_method("hybrid", {"no_such_key": 1})
 
 
 # ---------------------------------------------------------------------------- the objective
 
 
 def test_spread_constraint_rules_out_close_candidates_when_some_are_far():
-    m = make_method("ours-no-lstm").agent()
+    m = make_method("hybrid-no-lstm").agent()
     je = np.array([1.0, 2.0, 4.0, 3.0])
     jx = np.zeros(4)
     spread = np.array([5.0, 1.0, 2.0, 4.0])  # D(τ) [m]; D_thre = 3.5
@@ -116,7 +116,7 @@ def test_spread_constraint_rules_out_close_candidates_when_some_are_far():
 
 
 def test_spread_constraint_relaxes_when_no_candidate_meets_it():
-    m = make_method("ours-no-lstm").agent()
+    m = make_method("hybrid-no-lstm").agent()
     je = np.array([1.0, 2.0, 4.0, 3.0])
     jx = np.array([0.0, 1.0, 0.0, 2.0])
     value = 0.3 * je / 4.0 + 0.7 * jx / 2.0
@@ -135,7 +135,7 @@ def test_spread_constraint_relaxes_when_no_candidate_meets_it():
 
 
 def test_objective_normalises_and_handles_all_zero_terms():
-    m = make_method("ours-no-lstm").agent()
+    m = make_method("hybrid-no-lstm").agent()
     far = np.full(3, 10.0)
     v = m._objective(0.2, np.zeros(3), np.array([1.0, 4.0, 2.0]), far)
     np.testing.assert_allclose(v, 0.8 * np.array([0.25, 1.0, 0.5]))
@@ -182,13 +182,13 @@ def test_lossless_open_missions_complete():
 
 
 @pytest.mark.skipif(not lstm_available(), reason="LSTM weights not shipped")
-@pytest.mark.parametrize("name", ["ours", "ours-no-tv", "ours-no-tr", "ours-lstm-only"])
+@pytest.mark.parametrize("name", ["hybrid", "hybrid-no-tv", "hybrid-no-tr", "hybrid-lstm-only"])
 def test_lstm_variants_complete_an_open_mission(name):
     r = run_mission(open_scenario(agents={"count": 4}, targets={"count": 3}), method=name, seed=0)
     assert r.metrics["tracked_ratio"] > 0
 
 
-@pytest.mark.parametrize("name", ["ours-no-tv", "ours-lstm-only", "ours-no-tr"])
+@pytest.mark.parametrize("name", ["hybrid-no-tv", "hybrid-lstm-only", "hybrid-no-tr"])
 def test_ablations_run_with_the_cv_predictor(name):
     sc = open_scenario(method={"name": name, "params": {"predictor": "cv"}}, cap_s=200.0, seed=2)
     mission = Mission(sc)
@@ -216,7 +216,7 @@ REPORT_SCENARIO = {
 
 def _start_distance(seed):
     m = Mission(
-        Scenario.build({**REPORT_SCENARIO, "seed": seed, "method": {"name": "ours-no-lstm"}})
+        Scenario.build({**REPORT_SCENARIO, "seed": seed, "method": {"name": "hybrid-no-lstm"}})
     )
     return float(np.hypot(*(m.agent_xy[0] - m.targets.positions[0])))
 
@@ -234,7 +234,7 @@ def _run_report_mission(seed, third_party, cap_s):
             **REPORT_SCENARIO,
             "seed": seed,
             "cap_s": cap_s,
-            "method": {"name": "ours-no-lstm", "params": {"third_party": third_party}},
+            "method": {"name": "hybrid-no-lstm", "params": {"third_party": third_party}},
         }
     )
     r = Mission(sc).run()
@@ -356,3 +356,101 @@ def test_hq_knows_agents_only_from_their_status():
     np.testing.assert_array_equal(mission.hq.pose[2], start[2])
     assert np.hypot(*(mission.agent_xy[2] - start[2])) > 1.0
     assert not np.array_equal(mission.hq.pose[0], start[0])
+
+
+# ---------------------------------------------------------------------------- names and hybrid-plus
+
+ALIASES = {
+    "ours": "hybrid",
+    "ours-no-tr": "hybrid-no-tr",
+    "ours-no-tv": "hybrid-no-tv",
+    "ours-lstm-only": "hybrid-lstm-only",
+    "ours-no-lstm": "hybrid-no-lstm",
+}
+
+
+@pytest.mark.parametrize("old", sorted(ALIASES))
+def test_old_names_are_aliases_of_the_new_ones(old):
+    new = make_method(ALIASES[old])
+    alias = make_method(old)
+    assert isinstance(alias, type(new))
+    assert alias.name == old  # results stay labelled as before the rename
+    assert alias.params == new.params
+    assert type(alias).time_varying is type(new).time_varying
+
+
+def test_an_alias_runs_the_same_mission_bit_for_bit():
+    sc = open_scenario(cap_s=120.0)
+    a = run_mission(sc, method="ours-no-lstm", seed=3).metrics
+    b = run_mission(sc, method="hybrid-no-lstm", seed=3).metrics
+    assert (a.pop("method"), b.pop("method")) == ("ours-no-lstm", "hybrid-no-lstm")
+    for k in ("wall_time_s", "real_time_factor"):
+        a.pop(k), b.pop(k)
+    assert a == b
+
+
+def test_hybrid_plus_defaults_and_its_no_tv_ablation():
+    m = make_method("hybrid-plus")
+    assert isinstance(m, HybridMethod)
+    assert m.params.track_policy == "close-in"
+    assert m.params.commit_s == 3.0
+    assert m.params.predictor == "cv"
+    assert m.params.third_party is True and type(m).time_varying is None
+    assert type(make_method("hybrid-plus-no-tv")).time_varying is False
+    # The paper's method keeps the paper's track mode and no J_exploit repairs.
+    h = make_method("hybrid").params
+    assert (h.track_policy, h.exploit_tail_s, h.uncertain_range) == ("exploit", 0.0, False)
+    with pytest.raises(Exception, match="track_policy"):
+        make_method("hybrid-plus", {"track_policy": "chase"})
+
+
+def _first_track_decision(method: str, seed: int = 0):
+    """Step a mission until some agent holds an uncleared track of its own; return the agent's
+    pose, the track and the command it gives."""
+    sc = open_scenario(agents={"count": 2}, targets={"count": 2}, method={"name": method})
+    m = Mission(sc)
+    views = m.reset(seed=seed)
+    while not m.done:
+        for a, view in enumerate(views):
+            own = [tr for tr in view.belief.tracks() if tr.label not in view.belief.cleared]
+            if own:
+                policy = m.agents[a]
+                cmd = policy.decide(view, [])
+                return view, policy, cmd
+        views = m.step()
+    raise AssertionError("no agent ever tracked a target")
+
+
+def test_close_in_heads_for_the_led_estimate_of_its_target():
+    view, policy, cmd = _first_track_decision("hybrid-plus")
+    assert policy.mode == "track"
+    tr = next(t for t in view.belief.tracks() if t.label == policy.target)
+    gap = float(np.hypot(*(tr.position - view.pose)))
+    lead = min(gap / policy.ctx.team.speed_mps, policy.params.lead_max_s)
+    np.testing.assert_allclose(policy.plan_xy, tr.position + tr.x[2:] * lead)
+    assert cmd is not None
+    if cmd.velocity is not None:
+        v = np.asarray(cmd.velocity)
+        to_aim = policy.plan_xy - view.pose
+        # Straight at the aim point, at full speed while far from it.
+        assert float(v @ to_aim) > 0.99 * np.linalg.norm(v) * np.linalg.norm(to_aim)
+        if np.linalg.norm(to_aim) > 2.0:
+            assert np.linalg.norm(v) == pytest.approx(policy.ctx.team.speed_mps)
+    else:
+        assert cmd.path is not None and len(cmd.path) >= 2
+
+
+def test_the_paper_track_mode_scores_candidates_instead():
+    view, policy, _cmd = _first_track_decision("hybrid-no-lstm")
+    assert policy.mode == "track"
+    assert policy.params.track_policy == "exploit"
+    # The chosen candidate's end point, not the led estimate, is what it plans toward.
+    tr = next(t for t in view.belief.tracks() if t.label == policy.target)
+    assert not np.allclose(policy.plan_xy, tr.position)
+
+
+def test_hybrid_plus_completes_open_missions():
+    sc = open_scenario(agents={"count": 4}, targets={"count": 3}, method={"name": "hybrid-plus"})
+    for s in (0, 2):
+        r = run_mission(sc, seed=s)
+        assert r.metrics["completed"], r.metrics

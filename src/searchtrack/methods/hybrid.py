@@ -1,4 +1,4 @@
-"""``ours``: information-driven search and track coordinated by HQ auctions (paper §4; SPEC 8–9).
+"""``hybrid``, the paper's method: information-driven search and track with HQ auctions (SPEC 8–9).
 
 Every agent chooses trajectories that maximise ``w·Ĵ_explore + (1 − w)·Ĵ_exploit`` (Ĵ normalised
 over the candidates), subject to keeping ``D_thre`` from the other agents' plans (relaxed step by
@@ -36,19 +36,20 @@ step when no candidate satisfies it), with w = 0.3 in search and 0.2 in track.
 HQ knows of the agents only what their status messages and bids said; an agent knows of the
 others only the last plan table it received (until then: the known start poses).
 
-Ablations (each a registered method name):
+Ablations (each a registered method name; ``ours`` and ``ours-*`` are aliases of ``hybrid`` and
+``hybrid-*``, so that sweep files written before the rename keep working):
 
-- ``ours-no-tr`` — no third-party reports in the decisions (the paper's "TV, LSTM" column);
-- ``ours-no-tv`` — no time-varying belief (cells never relax; "TR, LSTM");
-- ``ours-lstm-only`` — neither reports nor time-varying belief ("LSTM": only the predictor on);
-- ``ours-no-lstm`` — constant-velocity prediction instead of the LSTM ("TR, TV").
+- ``hybrid-no-tr`` — no third-party reports in the decisions (the paper's "TV, LSTM" column);
+- ``hybrid-no-tv`` — no time-varying belief (cells never relax; "TR, LSTM");
+- ``hybrid-lstm-only`` — neither reports nor time-varying belief ("LSTM": only the predictor on);
+- ``hybrid-no-lstm`` — constant-velocity prediction instead of the LSTM ("TR, TV").
 """
 
 from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
@@ -69,6 +70,7 @@ from searchtrack.methods.base import (
     Track,
     register,
 )
+from searchtrack.methods.common import close_in
 from searchtrack.methods.messages import (
     Bid,
     GoalAssignment,
@@ -97,7 +99,7 @@ HISTORY_STEPS = 10
 NO_TARGET = -(10**9)
 
 
-class OursParams(MethodParams):
+class HybridParams(MethodParams):
     """Parameters of the proposed method (defaults: the paper's Table 5 and SPEC §2)."""
 
     w_search: float = Field(0.3, ge=0.0, le=1.0)  # weight of J_explore in search mode
@@ -123,14 +125,23 @@ class OursParams(MethodParams):
     blacklist_s: float = Field(30.0, ge=0.0)  # skip a reached goal that stayed a frontier [s]
     standoff_m: float = Field(1.0, ge=0.0)  # pursuit stops this short of the target [m]
     cluster_extent_m: float = Field(8.0, gt=0.0)  # frontier clusters are cut into tiles this big
+    # Beyond the paper (0 = the paper's J_exploit): a terminal value, a rollout of "close in on
+    # the target" this long past the horizon [s] (see exploit_gains).
+    exploit_tail_s: float = Field(0.0, ge=0.0, le=60.0)
+    # ... and the measurement noise at the expected squared range under the track's uncertainty.
+    uncertain_range: bool = False
+    # Track mode: "exploit" (the paper's: velocity samples scored by J_exploit) or "close-in"
+    # (head for the target's led estimate; see HybridAgent._close_in).
+    track_policy: Literal["exploit", "close-in"] = "exploit"
+    lead_max_s: float = Field(3.0, ge=0.0)  # close-in: lead the estimate by at most this [s]
 
 
 class _Shared:
-    """What every part of one mission's ``ours`` team derives from the context alone: the
+    """What every part of one mission's ``hybrid`` team derives from the context alone: the
     road map, the predictor and the track-mode velocity samples. Built once per mission;
     read-only."""
 
-    def __init__(self, ctx: MissionContext, params: OursParams) -> None:
+    def __init__(self, ctx: MissionContext, params: HybridParams) -> None:
         from searchtrack.prediction import load_predictor
 
         geo = ctx.geometry
@@ -144,10 +155,10 @@ class _Shared:
         self.steps = np.arange(1, params.horizon_steps + 1) * ctx.dt_s
 
 
-class _OursPart:
+class _HybridPart:
     """What the agent and HQ parts share: set-up from the context, goals and their checks."""
 
-    def __init__(self, params: OursParams, shared: Callable[[MissionContext], _Shared]) -> None:
+    def __init__(self, params: HybridParams, shared: Callable[[MissionContext], _Shared]) -> None:
         self.params = params
         self._shared = shared
 
@@ -252,11 +263,16 @@ class _OursPart:
             m.resolution_m,
             self.occlusion,
             np.asarray(tgt_clear, dtype=float),
+            round(self.params.exploit_tail_s / self.ctx.dt_s),
+            self.ctx.dt_s,
+            self.ctx.team.speed_mps,
+            self.params.standoff_m,
+            self.params.uncertain_range,
         )
 
 
-class OursAgent(_OursPart, AgentPolicy):
-    """One agent of ``ours``: decides from its own belief, HQ's messages and its own memory."""
+class HybridAgent(_HybridPart, AgentPolicy):
+    """One agent of ``hybrid``: decides from its own belief, HQ's messages and its own memory."""
 
     def reset(self, ctx: MissionContext, index: int) -> None:
         self._setup(ctx)
@@ -271,6 +287,7 @@ class OursAgent(_OursPart, AgentPolicy):
         self.velocity: np.ndarray | None = None  # track-mode command held between decisions
         self.pursue: tuple[float, np.ndarray] | None = None  # (decision time, predictions)
         self.next_track_decision = 0.0
+        self.close_in_replan = 0.0  # close-in: when its grid path is planned again
         self.next_search_decision = 0.0
         self.history: dict[int, deque[np.ndarray]] = {}  # label -> recent positions
         # Other agents' planned positions and targets, as in the last plan table from HQ.
@@ -467,6 +484,8 @@ class OursAgent(_OursPart, AgentPolicy):
         return self.graph.path(start, pred, dst)
 
     def _track(self, view: AgentView, target: Track) -> Command | None:
+        if self.params.track_policy == "close-in":
+            return self._close_in(view, target)
         a, belief = self.index, view.belief
         if view.t + 1e-9 < self.next_track_decision:
             if self.velocity is not None:
@@ -523,6 +542,22 @@ class OursAgent(_OursPart, AgentPolicy):
             self.pursue = (view.t, value)
             return Command(velocity=self._pursuit_velocity(pose, value, 0))
         return Command(path=value)
+
+    def _close_in(self, view: AgentView, target: Track) -> Command | None:
+        """Track mode of ``track_policy = "close-in"``: head for where the target will be when
+        the agent gets there — its Kalman estimate led by its velocity over the travel time, at
+        most ``lead_max_s`` — straight when the line is clear, else along the grid path, and
+        stop ``standoff_m`` short. A target is cleared by a close sighting (the measurement
+        noise grows with the range), so getting close is the fastest way to clear it."""
+        ctx, p = self.ctx, self.params
+        self.velocity = self.pursue = None
+        gap = float(np.hypot(*(target.position - view.pose)))
+        aim = target.position + target.x[2:] * min(gap / ctx.team.speed_mps, p.lead_max_s)
+        if not ctx.planner.is_free(aim[None])[0]:
+            aim = target.position
+        self.plan_xy = aim
+        cmd, self.close_in_replan = close_in(ctx, view, aim, p.standoff_m, self.close_in_replan)
+        return cmd
 
     def _exploit_targets(
         self,
@@ -735,8 +770,8 @@ class OursAgent(_OursPart, AgentPolicy):
         return float(gains.max())
 
 
-class OursHQ(_OursPart, HQPolicy):
-    """HQ of ``ours``: auctions tracks and search goals among the agents it hears from."""
+class HybridHQ(_HybridPart, HQPolicy):
+    """HQ of ``hybrid``: auctions tracks and search goals among the agents it hears from."""
 
     def reset(self, ctx: MissionContext) -> None:
         self._setup(ctx)
@@ -874,13 +909,13 @@ class OursHQ(_OursPart, HQPolicy):
 
 
 @register
-class OursMethod(Method[OursParams]):
-    """The proposed method: information-driven search and track with HQ auctions."""
+class HybridMethod(Method[HybridParams]):
+    """The paper's method (Jeong et al.): information-driven search and track with HQ auctions."""
 
-    name = "ours"
-    Params = OursParams
+    name = "hybrid"
+    Params = HybridParams
 
-    def __init__(self, params: OursParams | None = None) -> None:
+    def __init__(self, params: HybridParams | None = None) -> None:
         super().__init__(params)
         self._cache: tuple[tuple[int, bytes], _Shared] | None = None
 
@@ -891,46 +926,113 @@ class OursMethod(Method[OursParams]):
         return self._cache[1]
 
     def agent(self) -> AgentPolicy:
-        return OursAgent(self.params, self._shared)
+        return HybridAgent(self.params, self._shared)
 
     def hq(self) -> HQPolicy | None:
-        return OursHQ(self.params, self._shared)
+        return HybridHQ(self.params, self._shared)
 
 
 @register
-class OursNoThirdParty(OursMethod):
+class HybridNoThirdParty(HybridMethod):
     """Ablation: no third-party reports in the decisions (the paper's "TV, LSTM")."""
 
-    name = "ours-no-tr"
+    name = "hybrid-no-tr"
 
-    class Params(OursParams):
+    class Params(HybridParams):
         third_party: bool = False
 
 
 @register
-class OursNoTimeVarying(OursMethod):
+class HybridNoTimeVarying(HybridMethod):
     """Ablation: the search belief never relaxes (the paper's "TR, LSTM")."""
 
-    name = "ours-no-tv"
+    name = "hybrid-no-tv"
     time_varying = False
 
 
 @register
-class OursLSTMOnly(OursMethod):
+class HybridLSTMOnly(HybridMethod):
     """Ablation: neither reports nor time-varying belief (the paper's "LSTM")."""
 
-    name = "ours-lstm-only"
+    name = "hybrid-lstm-only"
     time_varying = False
 
-    class Params(OursParams):
+    class Params(HybridParams):
         third_party: bool = False
 
 
 @register
-class OursNoLSTM(OursMethod):
+class HybridNoLSTM(HybridMethod):
     """Ablation: constant-velocity prediction instead of the LSTM (the paper's "TR, TV")."""
 
-    name = "ours-no-lstm"
+    name = "hybrid-no-lstm"
 
-    class Params(OursParams):
+    class Params(HybridParams):
         predictor: str = "cv"
+
+
+@register
+class HybridPlus(HybridMethod):
+    """Our improved hybrid: the paper's search, HQ and reports, with a track mode that closes in.
+
+    What it changes relative to ``hybrid``, and why (each change has its row in the ``ablation``
+    preset; ``results/ablation`` says what each one is worth):
+
+    - **Track mode closes in** (``track_policy = "close-in"``): on its target the agent heads
+      for the Kalman estimate led by the target's velocity over the travel time, straight or
+      along the grid path, stopping ``standoff_m`` short; the paper's velocity samples scored
+      by J_exploit are not used. A target is cleared by a close sighting — the measurement noise
+      grows linearly with range, so from 4–5 m the track's covariance settles above the clear
+      threshold and never clears, from 1–2 m it clears within a few steps — and the time from
+      first detection to cleared is almost all approach time (under 0.3 s of it is spent within
+      2.5 m). J_exploit over the 3 s horizon sees little of this: a first sighting from 6–8 m
+      puts the estimate metres off, so the prediction is often beyond every candidate's reach
+      and J_exploit is zero for all of them (the choice then falls to the explore term, or with
+      w = 0 to the first candidate, heading east — hence the slower tracking the issue probed);
+      within reach, candidates differ by about 1 % because clearing is judged at the estimated
+      range, which is off by metres.
+    - **Shorter commitment to search goals** (``commit_s`` 3 s instead of 8 s): a goal that
+      stopped being a frontier is dropped sooner, so agents turn to where the belief says a
+      target may be instead of finishing a trip to a place already seen.
+    - **Constant-velocity prediction** (``predictor = "cv"``): with the close-in track mode the
+      predictor only enters HQ's track bids, where it rarely changes an assignment (17 of 18
+      development missions came out identical with the LSTM and with CV); CV is cheaper. The
+      paper's time-varying belief and third-party reports are kept.
+
+    ``exploit_tail_s`` and ``uncertain_range`` (parameters of ``hybrid``, off there) are the
+    repair of J_exploit itself, for users who keep the paper's track mode: a terminal value
+    that rolls "close in" past the horizon, and the measurement noise at the expected range
+    under the track's uncertainty.
+    """
+
+    name = "hybrid-plus"
+
+    class Params(HybridParams):
+        track_policy: Literal["exploit", "close-in"] = "close-in"
+        commit_s: float = Field(3.0, ge=0.0)
+        predictor: str = "cv"
+
+
+@register
+class HybridPlusNoTimeVarying(HybridPlus):
+    """Ablation of ``hybrid-plus``: the search belief never relaxes."""
+
+    name = "hybrid-plus-no-tv"
+    time_varying = False
+
+
+def _alias(old: str, cls: type[HybridMethod]) -> None:
+    """Register ``cls`` under its former name ``old`` too (same behaviour, results labelled
+    ``old``, as before the rename)."""
+    doc = f"Alias of ``{cls.name}`` (its name before the rename)."
+    register(type(cls.__name__ + "Alias", (cls,), {"name": old, "__doc__": doc}))
+
+
+for _old, _cls in (
+    ("ours", HybridMethod),
+    ("ours-no-tr", HybridNoThirdParty),
+    ("ours-no-tv", HybridNoTimeVarying),
+    ("ours-lstm-only", HybridLSTMOnly),
+    ("ours-no-lstm", HybridNoLSTM),
+):
+    _alias(_old, _cls)
