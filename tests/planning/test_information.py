@@ -622,3 +622,15 @@ def test_uncertain_range_adds_the_track_variance_to_the_squared_range():
     expected = run_exploit([on_top, at3], [tgt], [p0(8.0)], range_m=8.0, uncertain_range=True)
     assert (expected < plain).all()
     assert expected[0] > expected[1] > 0.0
+
+
+def test_the_tail_adds_nothing_when_the_target_ends_behind_a_wall():
+    wall = np.zeros((50, 50), dtype=bool)
+    wall[:, 25] = True  # x in [10.0, 10.4) m
+    agent = np.tile([8.0, 10.0], (len(TIMES), 1))
+    tgt = np.tile([12.0, 10.0], (len(TIMES), 1))
+    args = dict(range_m=8.0, grid=wall, occlusion=True, clear=[2.0])
+    assert run_exploit([agent], [tgt], [p0()], tail_s=20.0, **args)[0] == 0.0
+    # Without the wall the same tail clears it.
+    free = dict(args, occlusion=False)
+    assert run_exploit([agent], [tgt], [p0()], tail_s=20.0, **free)[0] > 0.0

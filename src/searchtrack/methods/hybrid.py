@@ -43,6 +43,12 @@ Ablations (each a registered method name; ``ours`` and ``ours-*`` are aliases of
 - ``hybrid-no-tv`` — no time-varying belief (cells never relax; "TR, LSTM");
 - ``hybrid-lstm-only`` — neither reports nor time-varying belief ("LSTM": only the predictor on);
 - ``hybrid-no-lstm`` — constant-velocity prediction instead of the LSTM ("TR, TV").
+
+Beyond the paper, as parameters that default to the paper's behaviour: ``track_policy =
+"close-in"`` (track mode heads for the led Kalman estimate instead of scoring candidates),
+``exploit_tail_s`` and ``uncertain_range`` (two repairs of J_exploit, see
+:func:`~searchtrack.planning.information.exploit_gains`). ``hybrid-plus`` (:class:`HybridPlus`)
+is the project's improved method built from them; its docstring says what it changes and why.
 """
 
 from __future__ import annotations
@@ -100,7 +106,8 @@ NO_TARGET = -(10**9)
 
 
 class HybridParams(MethodParams):
-    """Parameters of the proposed method (defaults: the paper's Table 5 and SPEC §2)."""
+    """Parameters of ``hybrid`` (defaults: the paper's Table 5 and SPEC §2; the ones marked
+    "beyond the paper" default to the paper's behaviour)."""
 
     w_search: float = Field(0.3, ge=0.0, le=1.0)  # weight of J_explore in search mode
     w_track: float = Field(0.2, ge=0.0, le=1.0)  # weight of J_explore in track mode
@@ -125,13 +132,13 @@ class HybridParams(MethodParams):
     blacklist_s: float = Field(30.0, ge=0.0)  # skip a reached goal that stayed a frontier [s]
     standoff_m: float = Field(1.0, ge=0.0)  # pursuit stops this short of the target [m]
     cluster_extent_m: float = Field(8.0, gt=0.0)  # frontier clusters are cut into tiles this big
-    # Beyond the paper (0 = the paper's J_exploit): a terminal value, a rollout of "close in on
-    # the target" this long past the horizon [s] (see exploit_gains).
+    # Beyond the paper (the defaults are the paper's behaviour). Repairs of J_exploit: a
+    # terminal value, a rollout of "close in on the target" this long past the horizon [s] ...
     exploit_tail_s: float = Field(0.0, ge=0.0, le=60.0)
-    # ... and the measurement noise at the expected squared range under the track's uncertainty.
+    # ... and the measurement noise at the expected squared range under the track's uncertainty
+    # (see exploit_gains). Track mode: "exploit" (the paper's: velocity samples scored by
+    # J_exploit) or "close-in" (head for the target's led estimate; HybridAgent._close_in).
     uncertain_range: bool = False
-    # Track mode: "exploit" (the paper's: velocity samples scored by J_exploit) or "close-in"
-    # (head for the target's led estimate; see HybridAgent._close_in).
     track_policy: Literal["exploit", "close-in"] = "exploit"
     lead_max_s: float = Field(3.0, ge=0.0)  # close-in: lead the estimate by at most this [s]
 

@@ -279,8 +279,10 @@ def exploit_gains(
     ``tail_dt`` [s], in which the agent closes in on the target's last predicted position at
     ``tail_closing_mps`` (its speed: a target that wanders is as likely to come nearer as to
     walk away) down to
-    ``tail_standoff_m``, measuring it whenever within range (the line of sight as at the last
-    sample while that was in range, assumed clear otherwise). Without it a 3 s horizon cannot
+    ``tail_standoff_m``, measuring it whenever within range — unless the last sample has the
+    target in range but behind an obstacle, in which case the straight approach is blocked and
+    the tail adds nothing (beyond the range, the line of sight is assumed clear). Without it a
+    3 s horizon cannot
     tell a candidate that ends 1 m from the target from one that ends 5 m away — the
     measurement noise grows with distance, so only the first clears the track soon — and gives
     every candidate zero when the prediction is beyond reach within the horizon, leaving the
@@ -336,7 +338,7 @@ def exploit_gains(
                         continue
                     _predict(p, tail_dt, q)
                     d = max(d - tail_closing_mps * tail_dt, min(d, tail_standoff_m))
-                    if d <= range_m and not (blocked and d >= d_end - 1e-9):
+                    if d <= range_m and not blocked:
                         r = _noise_var(p, d, noise_at_1m, loc_var, det_prob, uncertain_range)
                         _update(p, r)
                         seen = True
