@@ -389,25 +389,35 @@ def test_an_alias_runs_the_same_mission_bit_for_bit():
     assert a == b
 
 
-def test_hybrid_plus_defaults_and_its_no_tv_ablation():
+def test_hybrid_plus_defaults_and_its_tv_ablation():
     m = make_method("hybrid-plus")
     assert isinstance(m, HybridMethod)
-    assert m.params.track_policy == "close-in"
+    assert type(m).time_varying is False  # the belief does not relax
     assert m.params.commit_s == 3.0
     assert m.params.predictor == "cv"
-    assert m.params.third_party is True and type(m).time_varying is None
-    assert type(make_method("hybrid-plus-no-tv")).time_varying is False
-    # The paper's method keeps the paper's track mode and no J_exploit repairs.
+    assert m.params.third_party is True and m.params.track_policy == "exploit"
+    tv = make_method("hybrid-plus-tv")
+    assert type(tv).time_varying is None and tv.params == m.params
+    # The paper's method keeps the paper's settings and no J_exploit repairs.
     h = make_method("hybrid").params
+    assert (h.commit_s, h.predictor) == (8.0, "lstm")
     assert (h.track_policy, h.exploit_tail_s, h.uncertain_range) == ("exploit", 0.0, False)
     with pytest.raises(Exception, match="track_policy"):
         make_method("hybrid-plus", {"track_policy": "chase"})
 
 
-def _first_track_decision(method: str, seed: int = 0):
+def test_hybrid_plus_belief_never_relaxes_and_its_tv_ablation_does():
+    assert Mission(open_scenario(method={"name": "hybrid-plus"})).perception.grid.rate_per_s == 0
+    tv = Mission(open_scenario(method={"name": "hybrid-plus-tv"}))
+    assert tv.perception.grid.rate_per_s == pytest.approx(1.0 / 90.0)
+
+
+def _first_track_decision(method: str, seed: int = 0, **params):
     """Step a mission until some agent holds an uncleared track of its own; return the agent's
     pose, the track and the command it gives."""
-    sc = open_scenario(agents={"count": 2}, targets={"count": 2}, method={"name": method})
+    sc = open_scenario(
+        agents={"count": 2}, targets={"count": 2}, method={"name": method, "params": params}
+    )
     m = Mission(sc)
     views = m.reset(seed=seed)
     while not m.done:
@@ -422,7 +432,7 @@ def _first_track_decision(method: str, seed: int = 0):
 
 
 def test_close_in_heads_for_the_led_estimate_of_its_target():
-    view, policy, cmd = _first_track_decision("hybrid-plus")
+    view, policy, cmd = _first_track_decision("hybrid-plus", track_policy="close-in")
     assert policy.mode == "track"
     tr = next(t for t in view.belief.tracks() if t.label == policy.target)
     gap = float(np.hypot(*(tr.position - view.pose)))

@@ -175,8 +175,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "ablation": {
         "name": "ablation",
-        "description": "What each mechanism of hybrid-plus is worth: it against itself with one "
-        "mechanism taken out (or, for the LSTM, put back), and the paper's hybrid.",
+        "description": "What each change of hybrid-plus is worth: it against itself with one "
+        "change undone (or a mechanism it dropped put back), and the paper's hybrid.",
         "envs": ["open", "city1", "city2"],
         "agents": [2, 4, 8],
         "targets": [2, 5, 10],
@@ -184,15 +184,15 @@ PRESETS: dict[str, dict[str, Any]] = {
         "reps": 5,
         "methods": [
             {"name": "hybrid-plus", "label": "hybrid-plus"},
-            {
-                "name": "hybrid-plus",
-                "label": "J_exploit track",
-                "params": {"track_policy": "exploit"},
-            },
+            {"name": "hybrid-plus-tv", "label": "with TV"},
             {"name": "hybrid-plus", "label": "commit 8 s", "params": {"commit_s": 8.0}},
-            {"name": "hybrid-plus-no-tv", "label": "no TV"},
             {"name": "hybrid-plus", "label": "no TR", "params": {"third_party": False}},
             {"name": "hybrid-plus", "label": "LSTM", "params": {"predictor": "lstm"}},
+            {
+                "name": "hybrid-plus",
+                "label": "close-in track",
+                "params": {"track_policy": "close-in"},
+            },
             {"name": "hybrid", "label": "hybrid"},
         ],
         "reference": "hybrid-plus",

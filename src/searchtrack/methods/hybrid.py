@@ -980,52 +980,49 @@ class HybridNoLSTM(HybridMethod):
 
 @register
 class HybridPlus(HybridMethod):
-    """Our improved hybrid: the paper's search, HQ and reports, with a track mode that closes in.
+    """Our hybrid: the paper's method with what the ablation preset says pays, and nothing else.
 
-    What it changes relative to ``hybrid``, and why (each change has its row in the ``ablation``
-    preset; ``results/ablation`` says what each one is worth):
+    What it changes relative to ``hybrid``, each change backed by the ``ablation`` preset
+    (``results/ablation``: 15 paired runs per cell, pooled paired t-test per environment):
 
-    - **Track mode closes in** (``track_policy = "close-in"``): on its target the agent heads
-      for the Kalman estimate led by the target's velocity over the travel time, straight or
-      along the grid path, stopping ``standoff_m`` short; the paper's velocity samples scored
-      by J_exploit are not used. A target is cleared by a close sighting — the measurement noise
-      grows linearly with range, so from 4–5 m the track's covariance settles above the clear
-      threshold and never clears, from 1–2 m it clears within a few steps — and the time from
-      first detection to cleared is almost all approach time (under 0.3 s of it is spent within
-      2.5 m). J_exploit over the 3 s horizon sees little of this: a first sighting from 6–8 m
-      puts the estimate metres off, so the prediction is often beyond every candidate's reach
-      and J_exploit is zero for all of them (the choice then falls to the explore term, or with
-      w = 0 to the first candidate, heading east — hence the slower tracking the issue probed);
-      within reach, candidates differ by about 1 % because clearing is judged at the estimated
-      range, which is off by metres.
-    - **Shorter commitment to search goals** (``commit_s`` 3 s instead of 8 s): a goal that
-      stopped being a frontier is dropped sooner, so agents turn to where the belief says a
-      target may be instead of finishing a trip to a place already seen.
-    - **Constant-velocity prediction** (``predictor = "cv"``): with the close-in track mode the
-      predictor only enters HQ's track bids, where it rarely changes an assignment (17 of 18
-      development missions came out identical with the LSTM and with CV); CV is cheaper. The
-      paper's time-varying belief and third-party reports are kept.
+    - **No time-varying belief** (``time_varying = False``): explored cells keep their value
+      instead of relaxing back to 0.5 at r = 1/90 s⁻¹. Relaxation makes every explored cell
+      look unknown again after about two minutes, wherever it is, so agents are sent back over
+      ground they covered while the targets' real spread is only 0.2 m/s from where they were
+      last possible; with the report hypotheses and the frontiers of the static belief the
+      team searches new ground instead. With relaxation on, ``hybrid-plus`` was significantly
+      slower on city2 (mission time +14.3 s, p = 0.003; mean clear time +10.3 s, p < 1e-4) and
+      in mean clear time on open (+4.0 s, p = 0.006). The paper's own ablation (``hybrid-no-tv``,
+      ``results/ablation-paper``) points the same way.
+    - **Shorter commitment to search goals** (``commit_s`` 3 s instead of 8 s): a goal that is
+      no longer a frontier is dropped sooner, so agents turn to where the belief says a target
+      may be instead of finishing a trip to a place already seen (city2: −11.2 s, p = 0.03).
+    - **Constant-velocity prediction** (``predictor = "cv"``): as in the paper's ``TR, TV``
+      column the LSTM buys nothing measurable here (``results/lstm-vs-kf``, issue 16), and CV is
+      cheaper.
 
-    ``exploit_tail_s`` and ``uncertain_range`` (parameters of ``hybrid``, off there) are the
-    repair of J_exploit itself, for users who keep the paper's track mode: a terminal value
-    that rolls "close in" past the horizon, and the measurement noise at the expected range
-    under the track's uncertainty.
+    Kept from the paper: third-party reports (without them missions take 35 s longer on every
+    map, p < 1e-4) and the paper's track mode. ``track_policy = "close-in"`` (head for the
+    target's led Kalman estimate) shortened tracking by about 1 s but missions not
+    significantly, so it is an option, not a default; ``exploit_tail_s`` and
+    ``uncertain_range`` are the repairs of J_exploit itself (see
+    :func:`~searchtrack.planning.information.exploit_gains` for what they fix).
     """
 
     name = "hybrid-plus"
+    time_varying = False
 
     class Params(HybridParams):
-        track_policy: Literal["exploit", "close-in"] = "close-in"
         commit_s: float = Field(3.0, ge=0.0)
         predictor: str = "cv"
 
 
 @register
-class HybridPlusNoTimeVarying(HybridPlus):
-    """Ablation of ``hybrid-plus``: the search belief never relaxes."""
+class HybridPlusTimeVarying(HybridPlus):
+    """Ablation of ``hybrid-plus``: with the paper's time-varying belief put back."""
 
-    name = "hybrid-plus-no-tv"
-    time_varying = False
+    name = "hybrid-plus-tv"
+    time_varying = None  # the scenario's (relaxing by default)
 
 
 def _alias(old: str, cls: type[HybridMethod]) -> None:
