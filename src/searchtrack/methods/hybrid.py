@@ -55,7 +55,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -1010,7 +1010,7 @@ class HybridPlus(HybridMethod):
     """
 
     name = "hybrid-plus"
-    time_varying = False
+    time_varying: ClassVar[bool | None] = False
 
     class Params(HybridParams):
         commit_s: float = Field(3.0, ge=0.0)
