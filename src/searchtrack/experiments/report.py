@@ -366,14 +366,19 @@ def _ttest_table(
     )
 
 
+def _p_text(p: float) -> str:
+    """``p=0.012`` or ``p<1e-4``."""
+    text = format_p(p)
+    return f"p{text}" if text.startswith("<") else f"p={text}"
+
+
 def _test_cell(r) -> Cell:
     if r is None:
         return Cell("–")
     mark = ""
     if r.p < SIGNIFICANCE:
         mark = "best" if r.mean_diff < 0 else "second"
-    p = format_p(r.p)
-    return Cell(f"{r.mean_diff:+.1f} (p{'' if p.startswith('<') else '='}{p})", mark)
+    return Cell(f"{r.mean_diff:+.1f} ({_p_text(r.p)})", mark)
 
 
 def _missions_report(results: Results) -> Report:
@@ -490,7 +495,7 @@ def _losses_summary(env: str, ref: str, losses: list[tuple[str, float, float]]) 
     if significant:
         lines.append(
             f"{env}: {ref} is significantly slower (paired t-test, p < {SIGNIFICANCE}) in "
-            + "; ".join(f"{w} by {gap:.1f} s (p={format_p(p)})" for w, gap, p in significant)
+            + "; ".join(f"{w} by {gap:.1f} s ({_p_text(p)})" for w, gap, p in significant)
             + "."
         )
     else:

@@ -190,8 +190,8 @@ PRESETS: dict[str, dict[str, Any]] = {
             {"name": "hybrid-plus", "label": "LSTM", "params": {"predictor": "lstm"}},
             {
                 "name": "hybrid-plus",
-                "label": "close-in track",
-                "params": {"track_policy": "close-in"},
+                "label": "J_exploit track",
+                "params": {"track_policy": "exploit"},
             },
             {"name": "hybrid", "label": "hybrid"},
         ],

@@ -980,39 +980,41 @@ class HybridNoLSTM(HybridMethod):
 
 @register
 class HybridPlus(HybridMethod):
-    """Our hybrid: the paper's method with what the ablation preset says pays, and nothing else.
+    """Our hybrid: the paper's method with the changes the ablation preset says pay.
 
-    What it changes relative to ``hybrid``, each change backed by the ``ablation`` preset
-    (``results/ablation``: 15 paired runs per cell, pooled paired t-test per environment):
+    What it changes relative to ``hybrid`` (each change undone in a column of the ``ablation``
+    preset, ``results/ablation``: 15 paired runs per cell, pooled paired t-test per env):
 
+    - **Track mode closes in** (``track_policy = "close-in"``): on its target the agent heads
+      for the Kalman estimate led by the target's velocity over the travel time, straight or
+      along the grid path, stopping ``standoff_m`` short, instead of scoring velocity samples
+      with J_exploit. A target is cleared by a close sighting — the measurement noise grows
+      linearly with range, so from 4–5 m the track's covariance settles above the clear
+      threshold, from 1–2 m it clears in a few steps — and J_exploit's 3 s horizon cannot see
+      that: after a first sighting from 6–8 m the prediction is often out of every candidate's
+      reach and J_exploit is zero for all of them; within reach, candidates differ by about
+      1 %, because clearing is judged at the estimated range, itself off by metres.
     - **No time-varying belief** (``time_varying = False``): explored cells keep their value
-      instead of relaxing back to 0.5 at r = 1/90 s⁻¹. Relaxation makes every explored cell
-      look unknown again after about two minutes, wherever it is, so agents are sent back over
-      ground they covered while the targets' real spread is only 0.2 m/s from where they were
-      last possible; with the report hypotheses and the frontiers of the static belief the
-      team searches new ground instead. With relaxation on, ``hybrid-plus`` was significantly
-      slower on city2 (mission time +14.3 s, p = 0.003; mean clear time +10.3 s, p < 1e-4) and
-      in mean clear time on open (+4.0 s, p = 0.006). The paper's own ablation (``hybrid-no-tv``,
-      ``results/ablation-paper``) points the same way.
+      instead of relaxing back to 0.5 at r = 1/90 s⁻¹, which makes every explored cell look
+      unknown again about two minutes after it was seen, wherever it lies, and sends agents back
+      over covered ground although a target spreads at only 0.2 m/s.
     - **Shorter commitment to search goals** (``commit_s`` 3 s instead of 8 s): a goal that is
-      no longer a frontier is dropped sooner, so agents turn to where the belief says a target
-      may be instead of finishing a trip to a place already seen (city2: −11.2 s, p = 0.03).
-    - **Constant-velocity prediction** (``predictor = "cv"``): as in the paper's ``TR, TV``
-      column the LSTM buys nothing measurable here (``results/lstm-vs-kf``, issue 16), and CV is
+      no longer a frontier is dropped sooner.
+    - **Constant-velocity prediction** (``predictor = "cv"``): with the close-in track mode the
+      predictor only enters HQ's track bids, where it rarely changes an assignment; CV is
       cheaper.
 
-    Kept from the paper: third-party reports (without them missions take 35 s longer on every
-    map, p < 1e-4) and the paper's track mode. ``track_policy = "close-in"`` (head for the
-    target's led Kalman estimate) shortened tracking by about 1 s but missions not
-    significantly, so it is an option, not a default; ``exploit_tail_s`` and
-    ``uncertain_range`` are the repairs of J_exploit itself (see
-    :func:`~searchtrack.planning.information.exploit_gains` for what they fix).
+    Kept from the paper: HQ's auctions and the third-party reports (without them missions take
+    25–37 s longer on every map). ``exploit_tail_s`` and ``uncertain_range`` are repairs of
+    J_exploit itself, for the paper's track mode (see
+    :func:`~searchtrack.planning.information.exploit_gains`).
     """
 
     name = "hybrid-plus"
     time_varying: ClassVar[bool | None] = False
 
     class Params(HybridParams):
+        track_policy: Literal["exploit", "close-in"] = "close-in"
         commit_s: float = Field(3.0, ge=0.0)
         predictor: str = "cv"
 
