@@ -1005,7 +1005,7 @@ class HybridPlus(HybridMethod):
       cheaper.
 
     Kept from the paper: HQ's auctions and the third-party reports (without them missions take
-    25–37 s longer on every map). ``exploit_tail_s`` and ``uncertain_range`` are repairs of
+    28–38 s longer on every map). ``exploit_tail_s`` and ``uncertain_range`` are repairs of
     J_exploit itself, for the paper's track mode (see
     :func:`~searchtrack.planning.information.exploit_gains`).
     """
