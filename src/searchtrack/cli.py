@@ -475,7 +475,18 @@ def main(argv: list[str] | None = None) -> None:
 
     try:
         with sigterm_as_interrupt() as caught:
-            rc = app(args=argv, standalone_mode=False, prog_name="searchtrack")
+            try:
+                rc = app(args=argv, standalone_mode=False, prog_name="searchtrack")
+            except SystemError as exc:
+                # A signal that arrives while compiled (numba) code runs surfaces, when that
+                # code returns, as a SystemError ("returned a result with an exception set")
+                # instead of the interruption itself: treat it as the interruption.
+                inner = exc.__cause__ or exc.__context__
+                if isinstance(inner, KeyboardInterrupt):
+                    raise inner from None
+                if caught.terminated:
+                    raise Terminated() from None
+                raise
         if caught.terminated:
             # Typer turns any interruption inside a command into exit code 130.
             rc = Terminated.exit_code
