@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -83,31 +83,24 @@ def sweep_cmd(
 
     spec = load_sweep(source, reps)
     filters = filter_ or []
+    options: dict[str, Any] = {
+        "workers": workers,
+        "backend": backend,
+        "ray_address": ray_address,
+        "filters": filters,
+        "retry_failed": retry_failed,
+        "run_timeout_s": run_timeout or None,
+    }
     if dry_run:
-        plan = plan_sweep(
-            spec,
-            out,
-            workers=workers,
-            backend=backend,
-            ray_address=ray_address,
-            filters=filters,
-            retry_failed=retry_failed,
-            run_timeout_s=run_timeout or None,
-        )
-        typer.echo(plan.line())
+        typer.echo(plan_sweep(spec, out, **options).line())
         return
     argv = ["searchtrack", *sys.argv[1:]] if sys.argv and "searchtrack" in sys.argv[0] else None
     summary = run_sweep(
         spec,
         out,
-        workers=workers,
-        backend=backend,
-        ray_address=ray_address,
-        filters=filters,
-        retry_failed=retry_failed,
         progress=not no_progress,
         argv=argv,
-        run_timeout_s=run_timeout or None,
+        **options,
     )
     typer.echo(summary.line())
     for err in summary.errors:

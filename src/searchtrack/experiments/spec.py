@@ -160,15 +160,21 @@ _BASELINES: list[Any] = [
     {"name": "swarm", "envs": ["open"]},
 ]
 
+#: The paper's grid of cells (SPEC §12): its three environments × 2/4/8 agents × 2/5/10
+#: targets, three start-position sets per cell.
+_PAPER_GRID: dict[str, Any] = {
+    "envs": ["open", "city1", "city2"],
+    "agents": [2, 4, 8],
+    "targets": [2, 5, 10],
+    "position_sets": 3,
+}
+
 PRESETS: dict[str, dict[str, Any]] = {
     "comparative": {
         "name": "comparative",
         "description": "Paper Table 2: hybrid-plus (ours) and hybrid (the paper's method) against "
         "five baselines (swarm on open only).",
-        "envs": ["open", "city1", "city2"],
-        "agents": [2, 4, 8],
-        "targets": [2, 5, 10],
-        "position_sets": 3,
+        **_PAPER_GRID,
         "reps": 10,
         "methods": ["hybrid-plus", "hybrid", *_BASELINES],
         "reference": "hybrid-plus",
@@ -177,10 +183,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "name": "ablation",
         "description": "What each change of hybrid-plus is worth: it against itself with one "
         "change undone (or a mechanism it dropped put back), and the paper's hybrid.",
-        "envs": ["open", "city1", "city2"],
-        "agents": [2, 4, 8],
-        "targets": [2, 5, 10],
-        "position_sets": 3,
+        **_PAPER_GRID,
         "reps": 5,
         "methods": [
             {"name": "hybrid-plus", "label": "hybrid-plus"},
@@ -200,10 +203,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "ablation-paper": {
         "name": "ablation-paper",
         "description": "Paper Table 3: hybrid against its ablations (columns as in the paper).",
-        "envs": ["open", "city1", "city2"],
-        "agents": [2, 4, 8],
-        "targets": [2, 5, 10],
-        "position_sets": 3,
+        **_PAPER_GRID,
         "reps": 5,
         "methods": [
             {"name": "hybrid", "label": "hybrid"},

@@ -85,7 +85,12 @@ from searchtrack.methods.messages import (
     TrackAssignment,
     TrackBidRequest,
 )
-from searchtrack.planning.evaluation import ExploreEvaluator, is_frontier, pick_track
+from searchtrack.planning.evaluation import (
+    ExploreEvaluator,
+    is_frontier,
+    lead_point,
+    pick_track,
+)
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
 from searchtrack.planning.information import exploit_gains, path_samples
 from searchtrack.planning.trajectories import (
@@ -559,9 +564,7 @@ class HybridAgent(_HybridPart, AgentPolicy):
         ctx, p = self.ctx, self.params
         self.velocity = self.pursue = None
         gap = float(np.hypot(*(target.position - view.pose)))
-        aim = target.position + target.x[2:] * min(gap / ctx.team.speed_mps, p.lead_max_s)
-        if not ctx.planner.is_free(aim[None])[0]:
-            aim = target.position
+        aim = lead_point(ctx.planner, target, min(gap / ctx.team.speed_mps, p.lead_max_s))
         self.plan_xy = aim
         cmd, self.close_in_replan = close_in(ctx, view, aim, p.standoff_m, self.close_in_replan)
         return cmd
