@@ -10,6 +10,7 @@ Quick start::
 __version__ = "0.1.0"
 
 from searchtrack.errors import ConfigError, MapError, SearchtrackError, UnknownNameError
+from searchtrack.replay import Replay
 from searchtrack.scenario import Scenario
 from searchtrack.sim.engine import Mission, MissionResult, run_mission
 
@@ -18,6 +19,7 @@ __all__ = [
     "MapError",
     "Mission",
     "MissionResult",
+    "Replay",
     "Scenario",
     "SearchtrackError",
     "UnknownNameError",

@@ -188,6 +188,24 @@ def run(
             "mission.png); checked before the mission runs."
         ),
     ] = None,
+    record: Annotated[
+        Path | None,
+        typer.Option(
+            help="Record the whole mission to FILE.replay (a folder gets mission.replay); "
+            "see 'searchtrack replay'."
+        ),
+    ] = None,
+    video: Annotated[
+        Path | None,
+        typer.Option(
+            help="Record the mission and render it as a video: FILE.mp4 or FILE.gif "
+            "(10 fps, 10 simulated seconds per second; 'searchtrack replay' has more options)."
+        ),
+    ] = None,
+    html: Annotated[
+        Path | None,
+        typer.Option(help="Record the mission and write the HTML viewer: FILE.html."),
+    ] = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the metrics as one JSON object.")
     ] = False,
@@ -202,6 +220,19 @@ def run(
 
         # Checked before the mission: a bad path must not throw a finished mission away.
         picture = render_path(render)
+    replay_file = video_file = html_file = None
+    if record is not None:
+        from searchtrack.replay.cli import replay_path
+
+        replay_file = replay_path(record)
+    if video is not None:
+        from searchtrack.viz.video import video_path
+
+        video_file = video_path(video)
+    if html is not None:
+        from searchtrack.viz.html import html_path
+
+        html_file = html_path(html)
     changes: dict[str, Any] = {}
     if env is not None and map_file is not None:
         raise ConfigError("give either --env or --map, not both")
@@ -262,16 +293,31 @@ def run(
     except ConfigError as exc:
         raise ConfigError(_name_flags(str(exc), given)) from None
 
-    result = run_mission(sc)
+    recording = replay_file is not None or video_file is not None or html_file is not None
+    result = run_mission(sc, replay=recording)
     if as_json:
         typer.echo(json.dumps(result.metrics))
     else:
         _print_metrics(result.metrics)
+    # Outputs in order of cost, the replay first: a failing video loses nothing else.
+    if replay_file is not None and result.replay is not None:
+        written = result.replay.save(replay_file)
+        typer.echo(f"replay written to {written}", err=as_json)
     if picture is not None:
         from searchtrack.viz.render import render_mission
 
         picture = render_mission(result, picture)
         typer.echo(f"picture written to {picture}", err=as_json)
+    if html_file is not None and result.replay is not None:
+        from searchtrack.viz.html import write_html
+
+        typer.echo(f"viewer written to {write_html(result.replay, html_file)}", err=as_json)
+    if video_file is not None and result.replay is not None:
+        from searchtrack.replay.cli import encode_video
+        from searchtrack.viz.video import DEFAULT_FPS, DEFAULT_SPEED
+
+        written = encode_video(result.replay, video_file, DEFAULT_FPS, DEFAULT_SPEED)
+        typer.echo(f"video written to {written}", err=as_json)
 
 
 def _agent_pairs(items: list[str], sep: str, flag: str) -> list[tuple[int, float]]:
@@ -451,6 +497,13 @@ def _mount_prediction_commands() -> None:
     app.registered_commands.extend(prediction_app.registered_commands)
 
 
+def _mount_replay_commands() -> None:
+    # replay lives with the replay format; it is a top-level command.
+    from searchtrack.replay.cli import app as replay_app
+
+    app.registered_commands.extend(replay_app.registered_commands)
+
+
 def _mount_experiment_commands() -> None:
     # sweep and report live with the experiments; they are top-level commands.
     from searchtrack.experiments.cli import app as experiments_app
@@ -460,6 +513,7 @@ def _mount_experiment_commands() -> None:
 
 _mount_prediction_commands()
 _mount_experiment_commands()
+_mount_replay_commands()
 
 
 def _is_usage_error(exc: BaseException) -> bool:

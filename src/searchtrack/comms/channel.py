@@ -161,6 +161,8 @@ class Radio:
         self.delivered = np.zeros(n_agents + 1, dtype=np.int64)
         self.bytes = np.zeros(n_agents + 1, dtype=np.int64)
         self.by_kind: dict[str, list[int]] = {}  # kind -> [sent, delivered, bytes]
+        # Engine-side listener of every batch (a replay recorder), called after delivery.
+        self.tap: Callable[[Sequence[Message], np.ndarray, float], None] | None = None
 
     def _xy(self, who: np.ndarray) -> np.ndarray:
         out = np.empty((len(who), 2))
@@ -197,6 +199,8 @@ class Radio:
             rec[0] += 1
             rec[1] += int(good)
             rec[2] += b
+        if self.tap is not None:
+            self.tap(messages, ok, t)
         return ok
 
     @property

@@ -39,6 +39,8 @@ from searchtrack.methods.base import (
     make_method,
     read_only,
 )
+from searchtrack.replay.format import Replay
+from searchtrack.replay.recorder import Recorder
 from searchtrack.scenario import Scenario, check_memory
 from searchtrack.sensing.reporters import Report, Reporters
 from searchtrack.sensing.sensor import Readings, make_sensor
@@ -79,6 +81,9 @@ class MissionResult:
         comm: per sender (rows 0..n−1 agents, row n HQ) messages sent and delivered and bytes
             sent, and the same per message kind.
         scenario, method: what ran.
+        agent_range_m: (n,) each agent's sensor range [m].
+        replay: the whole mission step by step when it was recorded (``replay=True``), else
+            None (:class:`~searchtrack.replay.format.Replay`).
     """
 
     metrics: dict[str, Any]
@@ -95,6 +100,8 @@ class MissionResult:
     scenario: Scenario = field(repr=False)
     method: str = ""
     comm: dict[str, Any] = field(default_factory=dict, repr=False)
+    replay: Replay | None = field(default=None, repr=False)
+    agent_range_m: np.ndarray | None = field(default=None, repr=False)
 
     def __getattr__(self, name: str) -> Any:
         metrics = self.__dict__.get("metrics", {})
@@ -123,6 +130,9 @@ class Mission:
         agent_start, target_start: (n, 2) / (m, 2) start positions for controlled experiments
             (default: drawn from the position seed).
         target_motion: a motion model instance to use instead of the scenario's.
+        replay: record the whole mission (poses, tracks, messages, belief frames) for
+            :attr:`MissionResult.replay`; the recorder is engine side and never reaches the
+            method.
 
     The constructor builds the world and resets the mission (:meth:`reset`).
     """
@@ -134,6 +144,7 @@ class Mission:
         agent_start: np.ndarray | None = None,
         target_start: np.ndarray | None = None,
         target_motion: TargetMotion | None = None,
+        replay: bool = False,
     ) -> None:
         if isinstance(method, str):
             params = scenario.method.params if scenario.method.name == method else {}
@@ -148,6 +159,7 @@ class Mission:
         self._agent_start = agent_start
         self._target_start = target_start
         self._target_motion = target_motion
+        self._replay = replay
         self.reset()
 
     # ------------------------------------------------------------------ building
@@ -271,6 +283,10 @@ class Mission:
         self._wall_s = 0.0
         self._record = True  # keep per-step trajectories (run(record=False) turns it off)
         self._external: dict[int, Command] = {}  # agents driven from outside this step
+        self.recorder: Recorder | None = None
+        if self._replay:
+            self.recorder = Recorder(self)
+            self.radio.tap = self.recorder.on_messages
         self._sense()
         return self.views
 
@@ -463,6 +479,8 @@ class Mission:
             )
             for a in range(n)
         ]
+        if self.recorder is not None:
+            self.recorder.on_step(readings)
 
     def _record_detections(self, t: float, readings: Readings) -> None:
         labels = readings.det_label
@@ -546,6 +564,8 @@ class Mission:
             scenario=sc,
             method=self.method.name,
             comm=comm,
+            replay=self.recorder.finish(metrics) if self.recorder is not None else None,
+            agent_range_m=np.array(self.team.range_m, dtype=float),
         )
 
 
@@ -554,6 +574,7 @@ def run_mission(
     method: str | Method[Any] | None = None,
     seed: int | None = None,
     record: bool = True,
+    replay: bool = False,
     **overrides: Any,
 ) -> MissionResult:
     """Run one mission and return its :class:`MissionResult`.
@@ -563,6 +584,7 @@ def run_mission(
         method: a registered method name or a :class:`Method`; default the scenario's.
         seed: overrides the scenario's seed.
         record: keep per-step trajectories (turn off in sweeps to save memory).
+        replay: record the whole mission for ``result.replay`` (:mod:`searchtrack.replay`).
         overrides: nested scenario changes, e.g. ``agents={"count": 8}``.
     """
     sc = scenario if scenario is not None else Scenario()
@@ -577,4 +599,4 @@ def run_mission(
     if changes:
         sc = sc.replace(**changes)
     meth = method if isinstance(method, Method) else None
-    return Mission(sc, meth).run(record=record)
+    return Mission(sc, meth, replay=replay).run(record=record)

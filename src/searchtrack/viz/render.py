@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 
-from searchtrack.belief.search_grid import entropy
 from searchtrack.files import check_output_file
 from searchtrack.sim.engine import MissionResult
 
@@ -30,118 +29,68 @@ def render_mission(result: MissionResult, path: str | Path, dpi: int = 130) -> P
     Raises:
         ConfigError: the path is refused by :func:`render_path` (checked before drawing).
 
-    The search belief is drawn as certainty, 1 − H(p)/log 2: cells seen recently (known empty)
-    are light, unknown cells dark; cells believed occupied are tinted orange. Agent paths are
-    blue, target paths red, cleared targets magenta stars, third-party reports grey crosses
-    (hollow when the report was lost on the way).
+    The look and the legend are those of the video frames and the HTML viewer
+    (:mod:`searchtrack.viz.style`): the final search belief on the shared colour scale, each
+    agent's whole path in its colour (a ring where it started, a disc and its sensor footprint
+    where it ended), target paths in red, cleared targets as magenta stars, third-party reports
+    as grey crosses (faded when lost on the way).
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.colors import ListedColormap
+
+    from searchtrack.viz import style
+    from searchtrack.viz.frames import add_legend
 
     path = render_path(path, "picture")
     geo, grid_map = result.geometry, result.map
     x0, x1, y0, y1 = grid_map.extent_m
-    fig, ax = plt.subplots(figsize=(7.2, 7.6))
-    ax.set_facecolor("black")
+    fig = plt.figure(figsize=(10.4, 8.0))
+    side = 0.90 * 8.0 / 10.4
+    ax = fig.add_axes((0.06, 0.06, side, 0.86))
+    ax.set_facecolor(style.OBSTACLE_COLOUR)
 
-    p = result.final_belief
-    certainty = 1.0 - entropy(p) / np.log(2.0)
-    occupied_like = np.where(p > 0.5, certainty, np.nan)
-    empty_like = np.where(p <= 0.5, certainty, np.nan)
+    belief = geo.grid_of(result.final_belief)
     gx0, gy0 = grid_map.origin_m
     bext = (gx0, gx0 + geo.shape[1] * geo.resolution_m, gy0, gy0 + geo.shape[0] * geo.resolution_m)
-    ax.imshow(
-        geo.grid_of(empty_like),
-        origin="lower",
-        extent=bext,
-        cmap="Greys_r",
-        vmin=0,
-        vmax=1,
-        interpolation="nearest",
-        alpha=0.9,
-    )
-    ax.imshow(
-        geo.grid_of(occupied_like),
-        origin="lower",
-        extent=bext,
-        cmap="Oranges",
-        vmin=0,
-        vmax=1,
-        interpolation="nearest",
-        alpha=0.9,
-    )
-    obstacles = np.where(grid_map.occupied, 1.0, np.nan)
-    ax.imshow(
-        obstacles,
-        origin="lower",
-        extent=(x0, x1, y0, y1),
-        cmap=ListedColormap(["#3b4a5a"]),
-        interpolation="nearest",
-    )
+    ax.imshow(style.belief_rgb(belief), origin="lower", extent=bext, interpolation="nearest")
+    obstacles = np.zeros((*grid_map.shape, 4), dtype=np.uint8)
+    obstacles[grid_map.occupied] = (*style.hex_rgb(style.OBSTACLE_COLOUR), 255)
+    ax.imshow(obstacles, origin="lower", extent=(x0, x1, y0, y1), interpolation="nearest")
 
+    occlusion = result.scenario.sensor.occlusion
+    ranges = result.agent_range_m
     for a in range(result.agent_xy.shape[1]):
-        xy = result.agent_xy[:, a]
-        ax.plot(
-            xy[:, 0],
-            xy[:, 1],
-            color="#1f6fff",
-            lw=1.2,
-            alpha=0.9,
-            label="agent paths" if a == 0 else None,
-        )
-        ax.plot(*xy[0], marker="o", color="#1f6fff", ms=5, mec="white", mew=0.6)
-        ax.plot(*xy[-1], marker="^", color="#1f6fff", ms=6, mec="white", mew=0.6)
+        xy, colour = result.agent_xy[:, a], style.agent_colour(a)
+        ax.plot(xy[:, 0], xy[:, 1], color=colour, lw=1.2, alpha=0.9)
+        ax.plot(*xy[0], marker="o", mfc="none", mec=colour, ms=7, mew=1.4)
+        if ranges is not None:
+            fp = style.footprint_polygon(
+                grid_map.occupied, grid_map.origin_m, grid_map.resolution_m, xy[-1],
+                float(ranges[a]), occlusion,
+            )  # fmt: skip
+            ax.fill(fp[:, 0], fp[:, 1], facecolor=colour + "40", edgecolor=colour, lw=0.6)
+        ax.plot(*xy[-1], marker="o", color=colour, ms=8, mec="white", mew=1.0)
     for k in range(result.target_xy.shape[1]):
         xy = result.target_xy[:, k]
-        ax.plot(
-            xy[:, 0],
-            xy[:, 1],
-            color="#e8262a",
-            lw=1.0,
-            alpha=0.9,
-            label="target paths" if k == 0 else None,
-        )
-        ax.plot(*xy[0], marker="o", color="#e8262a", ms=4)
+        ax.plot(xy[:, 0], xy[:, 1], color=style.TARGET_COLOUR, lw=1.0, alpha=0.9)
+        seen = xy[np.isfinite(xy[:, 0])]
+        if not seen.size:
+            continue
         if np.isfinite(result.clear_s[k]):
-            last = xy[np.isfinite(xy[:, 0])][-1]
-            ax.plot(
-                *last,
-                marker="*",
-                color="magenta",
-                ms=13,
-                mec="white",
-                mew=0.6,
-                ls="none",
-                label="cleared" if not np.isfinite(result.clear_s[:k]).any() else None,
-            )
+            ax.plot(*seen[-1], marker="*", color=style.CLEARED_COLOUR, ms=13, mec="white",
+                    mew=0.6, ls="none")  # fmt: skip
+        else:
+            ax.plot(*seen[-1], marker="D", color=style.TARGET_COLOUR, ms=6, mec="white",
+                    mew=0.8, ls="none")  # fmt: skip
     if result.reports:
         z = np.array([r.z for r in result.reports])
         lost = np.array([r.lost for r in result.reports])
-        if (~lost).any():
-            ax.plot(
-                z[~lost, 0],
-                z[~lost, 1],
-                "x",
-                color="#bbbbbb",
-                ms=6,
-                mew=1.5,
-                ls="none",
-                label="third-party reports",
-            )
-        if lost.any():
-            ax.plot(
-                z[lost, 0],
-                z[lost, 1],
-                "x",
-                color="#777777",
-                ms=5,
-                mew=0.8,
-                ls="none",
-                label="lost reports",
-            )
+        ax.plot(z[~lost, 0], z[~lost, 1], "x", color=style.REPORT_COLOUR, ms=6, mew=1.5,
+                ls="none")  # fmt: skip
+        ax.plot(z[lost, 0], z[lost, 1], "x", color=style.LOST_REPORT_COLOUR, ms=5, mew=0.8,
+                alpha=0.6, ls="none")  # fmt: skip
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
@@ -158,14 +107,7 @@ def render_mission(result: MissionResult, path: str | Path, dpi: int = 130) -> P
         f"distance {m['mean_distance_m']:.1f} m",
         fontsize=9.5,
     )
-    from matplotlib.patches import Patch
-
-    handles, _ = ax.get_legend_handles_labels()
-    handles.append(Patch(color="#d9d9d9", label="belief: seen empty (light) to unknown (dark)"))
-    if (p > 0.5).any():
-        handles.append(Patch(color="#f08c3c", label="belief: target likely"))
-    ax.legend(handles=handles, loc="upper right", fontsize=7.5, framealpha=0.85)
-    fig.tight_layout()
+    add_legend(fig, ax, bbox_to_anchor=(0.06 + side + 0.01, 0.92))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
