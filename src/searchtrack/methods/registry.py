@@ -7,5 +7,6 @@ from searchtrack.methods import (  # noqa: F401
     independent,
     nearest_frontier,
     random_frontier,
+    rl_policy,
     swarm,
 )
