@@ -86,3 +86,17 @@ def test_shipped_weights_are_small_and_documented(name):
     assert meta["epochs_run"] == meta["training"]["epochs"]
     assert len(meta["loss_history"]) == meta["epochs_run"]
     assert meta["test_metrics"]
+
+
+def test_cv_variants_fit_their_own_window():
+    """cv-last uses the last step only, cv-k3/cv-k6 the last 3/6 points, cv all 10: on a
+    history that turns, each continues its own stretch of it."""
+    t = np.arange(10) * 0.2
+    hist = np.stack([t, t**2], axis=1)[None]  # ever steeper
+    last = {}
+    for name, k in [("cv-last", 2), ("cv-k3", 3), ("cv-k6", 6), ("cv", 10)]:
+        p = load_predictor(name)
+        assert type(p) is ConstantVelocityPredictor and p.name == name and p.fit_steps == k
+        last[name] = p.predict(hist)[0, -1, 1]
+    # The shorter the window, the steeper the slope it fits.
+    assert last["cv-last"] > last["cv-k3"] > last["cv-k6"] > last["cv"]

@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 
 from searchtrack.prediction.datasets import DRIFT_TEST_SETS, PEDESTRIAN_TEST_SETS
 from searchtrack.prediction.gaussian_process import KERNELS
-from searchtrack.prediction.registry import load_predictor
+from searchtrack.prediction.registry import CV_VARIANTS, load_predictor
 from searchtrack.prediction.training import evaluate_on, held_out_windows
 
 DEFAULT_MAX_WINDOWS = 500
@@ -23,10 +23,11 @@ DEFAULT_MAX_WINDOWS = 500
 GP_NAMES = tuple(f"gp-{k}" for k in KERNELS)
 
 DEFAULT_PLAN: dict[str, tuple[str, ...]] = {
-    **{name: ("lstm", "cv", *GP_NAMES) for name in PEDESTRIAN_TEST_SETS},
+    **{name: ("lstm", "cv", *CV_VARIANTS, *GP_NAMES) for name in PEDESTRIAN_TEST_SETS},
     **{name: ("lstm-drift", "cv", *GP_NAMES) for name in DRIFT_TEST_SETS},
 }
-"""Test set → predictors scored on it: each LSTM on the test sets of its own domain."""
+"""Test set → predictors scored on it: each LSTM on the test sets of its own domain; on
+pedestrians also the constant-velocity variants (last step, last 3 and 6 points)."""
 
 
 def evaluate_predictors(

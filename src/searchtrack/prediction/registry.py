@@ -32,8 +32,22 @@ def _gp(kernel: str) -> Callable[[], Predictor]:
     return make
 
 
+def _cv(fit_steps: int, name: str) -> Callable[[], Predictor]:
+    def make() -> Predictor:
+        cv = ConstantVelocityPredictor(fit_steps)
+        cv.name = name
+        return cv
+
+    return make
+
+
+CV_VARIANTS = {"cv-last": 2, "cv-k3": 3, "cv-k6": 6}
+"""Constant-velocity baselines besides ``cv`` (least squares over the whole 10-point window):
+registry name → points the velocity is fitted to (2: the last step's velocity)."""
+
 PREDICTORS: dict[str, Callable[[], Predictor]] = {
     "cv": ConstantVelocityPredictor,
+    **{name: _cv(k, name) for name, k in CV_VARIANTS.items()},
     "lstm": _lstm("lstm"),
     "lstm-drift": _lstm("lstm-drift"),
     **{f"gp-{k}": _gp(k) for k in GP_KERNELS},

@@ -182,6 +182,143 @@ class ReplayMotion(TargetMotion):
             self.positions[i] = path[min(self.step_index, len(path) - 1)]
 
 
+class StreetWalkerMotion(RandomWaypointMotion):
+    """Walkers that keep their direction: each leg goes to a waypoint 8–25 m away within ±60°
+    of the way the target was heading, along the shortest path; only when no such waypoint is
+    reachable does it pick one anywhere (a dead end, where it turns back).
+
+    On a city map this walks down streets and turns where a street turns or at a crossing,
+    instead of the random waypoint model's to-and-fro across the whole map.
+    """
+
+    #: Distances of the next waypoint [m] and the half-angle of the cone ahead [rad].
+    LEG_M = (8.0, 25.0)
+    CONE_RAD = np.pi / 3
+
+    def reset(self, start: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        self.heading = np.full(len(start), np.nan)
+        self._xy = self.planner.node_xy[self.planner.main_nodes]
+        super().reset(start, rngs)
+
+    def _new_leg(self, i: int) -> PathFollower:
+        here = self.positions[i]
+        d = self._xy - here
+        dist = np.hypot(d[:, 0], d[:, 1])
+        near = (dist >= self.LEG_M[0]) & (dist <= self.LEG_M[1])
+        if np.isfinite(self.heading[i]):
+            off = np.angle(np.exp(1j * (np.arctan2(d[:, 1], d[:, 0]) - self.heading[i])))
+            near &= np.abs(off) <= self.CONE_RAD
+        rng = self.rngs[i]
+        for pool in (np.flatnonzero(near), np.arange(len(self._xy))):
+            for _ in range(10 if pool.size else 0):
+                goal = self._xy[pool[rng.integers(pool.size)]]
+                path = self.planner.shortest_path(here, goal)
+                if len(path) >= 2:
+                    tail = path[-1] - path[max(0, len(path) - 6)]
+                    self.heading[i] = np.arctan2(tail[1], tail[0])
+                    return PathFollower(path)
+        return PathFollower(np.array([here, here]))
+
+
+class PedestrianMotion(TargetMotion):
+    """Targets that walk like people: recorded pedestrian walks chained one after another.
+
+    The walks are ETH/UCY tracks (by default the ``hotel`` scene, which no shipped predictor is
+    trained on) of at least 6 s in which the person moves. Each walk is slowed down in time so
+    that its mean speed is ``speed_mps`` (its shape stays at the real scale: a turn a person
+    took over 3 m is taken over 3 m, only more slowly), capped so that its fastest second
+    stays under 1.5 ``speed_mps`` and its fastest step under 1.9 ``speed_mps``; it is rotated
+    to continue the target's heading (± 30°, more when that way is blocked) and starts where
+    the target is. A walk ends at its last
+    point or before the first point that is not free space, and the next one begins there.
+
+    Args:
+        planner: grid planner (free-space tests).
+        tracks: (T_i, 2) walks sampled every ``track_dt_s`` [m].
+        speed_mps: mean target speed s_o [m/s].
+        dt_s: simulation step [s].
+        track_dt_s: sampling period of ``tracks`` [s].
+    """
+
+    MIN_WALK_S = 6.0
+    MIN_SPEED_MPS = 0.3  # a recorded walk's mean speed at least this (people standing: out)
+
+    def __init__(
+        self,
+        planner: GridPlanner,
+        tracks: list[np.ndarray],
+        speed_mps: float,
+        dt_s: float,
+        track_dt_s: float,
+    ) -> None:
+        keep = []
+        for tr in tracks:
+            tr = np.asarray(tr, dtype=float)
+            if len(tr) * track_dt_s < self.MIN_WALK_S:
+                continue
+            step = np.hypot(*np.diff(tr, axis=0).T)
+            if step.mean() / track_dt_s >= self.MIN_SPEED_MPS:
+                keep.append(tr)
+        if not keep:
+            raise ConfigError("pedestrian motion: no recorded walk is long and fast enough")
+        self.planner = planner
+        self.walks = keep
+        self.speed_mps = float(speed_mps)
+        self.dt_s = float(dt_s)
+        self.track_dt_s = float(track_dt_s)
+
+    def reset(self, start: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        self.positions = np.array(start, dtype=float)
+        self.active = np.ones(len(start), dtype=bool)
+        self.rngs = rngs
+        self.heading = np.array([r.uniform(-np.pi, np.pi) for r in rngs])
+        self.paths = [self._new_walk(i) for i in range(len(start))]
+        self.cursor = np.zeros(len(start), dtype=np.int64)
+
+    def _slowed(self, walk: np.ndarray) -> np.ndarray:
+        """``walk`` resampled at the simulation step, slowed to the mean speed s_o."""
+        step = np.hypot(*np.diff(walk, axis=0).T) / self.track_dt_s
+        per_s = max(1, round(1.0 / self.track_dt_s))
+        fastest = max(float(np.convolve(step, np.ones(per_s) / per_s, "valid").max()), 1e-9)
+        rate = min(
+            self.speed_mps / step.mean(),
+            1.5 * self.speed_mps / fastest,
+            1.9 * self.speed_mps / max(float(step.max()), 1e-9),
+        )
+        t_rec = np.arange(len(walk)) * self.track_dt_s
+        t_new = np.arange(0.0, t_rec[-1] / rate, self.dt_s) * rate
+        return np.stack([np.interp(t_new, t_rec, walk[:, d]) for d in range(2)], axis=1)
+
+    def _new_walk(self, i: int) -> np.ndarray:
+        rng, here = self.rngs[i], self.positions[i]
+        for attempt in range(24):
+            walk = self._slowed(self.walks[int(rng.integers(len(self.walks)))])
+            rel = walk - walk[0]
+            lead = rel[min(len(rel) - 1, max(1, round(1.0 / self.dt_s)))]
+            spread = np.pi / 6 if attempt < 8 else np.pi
+            turn = self.heading[i] + rng.uniform(-spread, spread) - np.arctan2(lead[1], lead[0])
+            c, s = np.cos(turn), np.sin(turn)
+            path = here + rel @ np.array([[c, s], [-s, c]])
+            free = self.planner.is_free(path)
+            stop = int(np.argmin(free)) if not free.all() else len(path)
+            if stop * self.dt_s >= 2.0:  # at least 2 s of it can be walked
+                return path[:stop]
+        return np.array([here])
+
+    def step(self, dt_s: float) -> None:
+        for i in np.flatnonzero(self.active):
+            self.cursor[i] += 1
+            if self.cursor[i] >= len(self.paths[i]):
+                path = self.paths[i]
+                if len(path) >= 2:
+                    d = path[-1] - path[max(0, len(path) - 6)]
+                    if np.hypot(*d) > 1e-9:
+                        self.heading[i] = np.arctan2(d[1], d[0])
+                self.paths[i] = self._new_walk(int(i))
+                self.cursor[i] = min(1, len(self.paths[i]) - 1)
+            self.positions[i] = self.paths[i][self.cursor[i]]
+
+
 def load_trajectories(path: str | Path) -> list[np.ndarray]:
     """Read recorded trajectories for replay: ``.npz`` (arrays of (T, 3) t, x, y) or ``.csv``
     with columns ``id, t, x, y`` (header optional)."""
@@ -262,6 +399,19 @@ def _random_waypoint(planner: GridPlanner, spec: Any, dt_s: float) -> TargetMoti
 @register_motion("stationary")
 def _stationary(planner: GridPlanner, spec: Any, dt_s: float) -> TargetMotion:
     return StationaryMotion()
+
+
+@register_motion("street_walker")
+def _street_walker(planner: GridPlanner, spec: Any, dt_s: float) -> TargetMotion:
+    return StreetWalkerMotion(planner, spec.speed_mps)
+
+
+@register_motion("pedestrians")
+def _pedestrians(planner: GridPlanner, spec: Any, dt_s: float) -> TargetMotion:
+    from searchtrack.prediction.base import DT_S
+    from searchtrack.prediction.datasets import load_tracks
+
+    return PedestrianMotion(planner, load_tracks("hotel"), spec.speed_mps, dt_s, DT_S)
 
 
 @register_motion("replay")
