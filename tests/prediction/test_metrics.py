@@ -35,3 +35,21 @@ def test_ade_is_mean_distance_not_squared():
 def test_shape_mismatch_is_an_error():
     with pytest.raises(ValueError, match="both be"):
         ade(np.zeros((1, 15, 2)), np.zeros((1, 14, 2)))
+
+
+def test_tracked_windows_are_kalman_estimates():
+    """Track histories: the future is untouched, the past is a filter's estimate — close to
+    the truth for small noise, further for large, the same for the same seed."""
+    from searchtrack.prediction.datasets import dataset_windows
+    from searchtrack.prediction.evaluation import tracked_windows
+
+    w = dataset_windows("hotel")[:300]
+    small = tracked_windows(w, noise_m=0.01, miss_prob=0.0, seed=1)
+    big = tracked_windows(w, noise_m=0.5, miss_prob=0.3, seed=1)
+    np.testing.assert_array_equal(small[:, 10:], w[:, 10:])
+    np.testing.assert_array_equal(big, tracked_windows(w, noise_m=0.5, miss_prob=0.3, seed=1))
+    err_small = np.abs(small[:, :10] - w[:, :10]).max(axis=-1).mean()
+    err_big = np.abs(big[:, :10] - w[:, :10]).max(axis=-1).mean()
+    assert err_small < 0.05 < err_big
+    with pytest.raises(ValueError):
+        tracked_windows(w, noise_m=0.0, miss_prob=0.1)

@@ -109,6 +109,16 @@ def eval_predictors_cmd(
         list[str] | None,
         typer.Option("--predictor", "-p", help="Predictors to score (default: per test set)."),
     ] = None,
+    track_noise_m: Annotated[
+        float | None,
+        typer.Option(
+            help="Score on Kalman-track histories (as in missions) from measurements with this "
+            "noise std [m] instead of on true positions."
+        ),
+    ] = None,
+    track_miss_prob: Annotated[
+        float, typer.Option(help="With --track-noise-m: probability a point is not measured.")
+    ] = 0.2,
 ) -> None:
     """ADE and FDE (mean, std, metres) of every predictor on the held-out test sets."""
     from searchtrack.prediction.datasets import DATASETS
@@ -125,8 +135,12 @@ def eval_predictors_cmd(
     plan: dict[str, tuple[str, ...]] = {
         s: tuple(predictor) if predictor else DEFAULT_PLAN.get(s, ("cv",)) for s in sets
     }
+    if track_noise_m is not None and not (track_noise_m > 0 and 0 <= track_miss_prob < 1):
+        _fail("--track-noise-m must be positive and --track-miss-prob in [0, 1)")
     try:
-        results = evaluate_predictors(plan, max_windows or None, seed)
+        results = evaluate_predictors(
+            plan, max_windows or None, seed, track_noise_m, track_miss_prob
+        )
     except SearchtrackError as exc:
         _fail(str(exc))
     if as_json:

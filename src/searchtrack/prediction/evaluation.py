@@ -13,6 +13,9 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
+import numpy as np
+
+from searchtrack.prediction.base import DT_S, PAST_STEPS
 from searchtrack.prediction.datasets import DRIFT_TEST_SETS, PEDESTRIAN_TEST_SETS
 from searchtrack.prediction.gaussian_process import KERNELS
 from searchtrack.prediction.registry import CV_VARIANTS, load_predictor
@@ -30,23 +33,79 @@ DEFAULT_PLAN: dict[str, tuple[str, ...]] = {
 pedestrians also the constant-velocity variants (last step, last 3 and 6 points)."""
 
 
+def tracked_windows(
+    windows: np.ndarray,
+    noise_m: float,
+    miss_prob: float,
+    seed: int = 0,
+    process_noise: float = 0.5,
+    speed_sigma_mps: float = 1.5,
+) -> np.ndarray:
+    """``windows`` with each observed part replaced by what a Kalman track of it holds.
+
+    As in a mission, the predictor then sees track estimates, not true positions: each observed
+    point is measured with Gaussian noise of ``noise_m`` [m] per axis, or missed with
+    probability ``miss_prob`` (never the first: it starts the track); a constant-velocity
+    Kalman filter (:mod:`searchtrack.belief.tracks`, white-acceleration density
+    ``process_noise`` [m²/s³], initial speed std ``speed_sigma_mps``) runs over them, and its
+    position estimate at every step is the history. The future part is left as it was.
+    """
+    from searchtrack.belief.tracks import cv_matrices, kalman_update
+
+    if not (noise_m > 0 and 0 <= miss_prob < 1):
+        raise ValueError("noise_m must be positive and miss_prob in [0, 1)")
+    rng = np.random.default_rng(seed)
+    past = windows[:, :PAST_STEPS]
+    n = len(windows)
+    z = past + rng.normal(0.0, noise_m, past.shape)
+    seen = rng.random((n, PAST_STEPS)) >= miss_prob
+    seen[:, 0] = True
+    f, q = cv_matrices(DT_S, process_noise)
+    x = np.zeros((n, 4))
+    x[:, :2] = z[:, 0]
+    p = np.zeros((n, 4, 4))
+    p[:, 0, 0] = p[:, 1, 1] = noise_m**2
+    p[:, 2, 2] = p[:, 3, 3] = speed_sigma_mps**2
+    r_var = np.full(n, noise_m**2)
+    out = windows.copy()
+    out[:, 0] = x[:, :2]
+    for k in range(1, PAST_STEPS):
+        x = x @ f.T
+        p = f @ p @ f.T + q
+        m = seen[:, k]
+        if m.any():
+            x[m], p[m] = kalman_update(x[m], p[m], z[m, k], r_var[m])
+        out[:, k] = x[:, :2]
+    return out
+
+
 def evaluate_predictors(
     plan: Mapping[str, Sequence[str]] | None = None,
     max_windows: int | None = DEFAULT_MAX_WINDOWS,
     seed: int = 0,
+    track_noise_m: float | None = None,
+    track_miss_prob: float = 0.2,
 ) -> dict[str, dict[str, dict[str, float]]]:
     """ADE/FDE mean and std [m] of each predictor on each test set.
 
     Args:
         plan: test set → predictor names (default :data:`DEFAULT_PLAN`).
         max_windows: windows per test set (seeded subsample), None for all.
-        seed: seed of the subsample.
+        seed: seed of the subsample (and of the measurement noise).
+        track_noise_m: if given, the histories are Kalman track estimates from measurements
+            with this noise [m] and ``track_miss_prob`` misses (:func:`tracked_windows`);
+            errors are still against the true future.
 
     Returns:
         ``{test_set: {predictor: {"ade_mean", "ade_std", "fde_mean", "fde_std"}}}``.
     """
     plan = dict(DEFAULT_PLAN if plan is None else plan)
     windows = held_out_windows(tuple(plan), max_windows, seed)
+    if track_noise_m is not None:
+        windows = {
+            name: tracked_windows(w, track_noise_m, track_miss_prob, seed + k)
+            for k, (name, w) in enumerate(windows.items())
+        }
     return {
         test_set: {name: evaluate_on(load_predictor(name), windows[test_set]) for name in names}
         for test_set, names in plan.items()
