@@ -284,3 +284,14 @@ def test_no_arguments_prints_help(capsys):
     code, out, _ = cli([], capsys)
     assert code == 0
     assert "run" in out and "maps" in out
+
+
+def test_env_flag_replaces_a_generated_map(tmp_path, capsys):
+    scenario = tmp_path / "gen.toml"
+    scenario.write_text('[map]\ngenerator = "office"\ngenerator_seed = 3\n')
+    base = ["run", "--scenario", scenario, "--agents", "2", "--targets", "1", "--cap-s", "5"]
+    generated = run_json(base, capsys)
+    assert generated["env"] == "office-3"
+    opened = run_json([*base, "--env", "open"], capsys)
+    assert opened["env"] == "open"
+    assert opened["map_fingerprint"] != generated["map_fingerprint"]

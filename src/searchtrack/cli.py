@@ -13,7 +13,7 @@ import math
 import re
 import sys
 from pathlib import Path
-from typing import Annotated, Any, TypedDict
+from typing import Annotated, Any
 
 import typer
 
@@ -100,6 +100,10 @@ def _parse_set(items: list[str]) -> dict[str, Any]:
             raise ConfigError(f"--set {item!r}: '{key.strip()}' is a table, not a value")
         node[parts[-1]] = value
     return out
+
+
+#: --env and --map replace a scenario file's generated map, if it has one.
+_NO_GENERATOR: dict[str, Any] = {"generator": None, "generator_seed": None, "params": None}
 
 
 @app.command()
@@ -209,6 +213,14 @@ def run(
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the metrics as one JSON object.")
     ] = False,
+    physics: Annotated[
+        str | None,
+        typer.Option(
+            "--physics",
+            help="Run the mission in a 3D physics engine, headless: 'mujoco' (needs "
+            "pip install -e '.[physics]'; agents move as unicycle robots).",
+        ),
+    ] = None,
 ) -> None:
     """Run one mission and print its metrics."""
     from searchtrack.scenario import Scenario, deep_merge
@@ -237,10 +249,15 @@ def run(
     if env is not None and map_file is not None:
         raise ConfigError("give either --env or --map, not both")
     if env is not None:
-        changes["map"] = {"env": env, "file": None}
+        changes["map"] = {**_NO_GENERATOR, "env": env, "file": None}
     if map_file is not None:
         # Paths on the command line are relative to the working directory.
-        changes["map"] = {"file": str(map_file.resolve()), "env": None, "resolution_m": resolution}
+        changes["map"] = {
+            **_NO_GENERATOR,
+            "file": str(map_file.resolve()),
+            "env": None,
+            "resolution_m": resolution,
+        }
     elif resolution is not None:
         raise ConfigError("--resolution applies to --map files only")
     if agents is not None:
@@ -294,7 +311,16 @@ def run(
         raise ConfigError(_name_flags(str(exc), given)) from None
 
     recording = replay_file is not None or video_file is not None or html_file is not None
-    result = run_mission(sc, replay=recording)
+    if physics is not None:
+        from searchtrack.physics import PHYSICS_ENGINES
+
+        if physics not in PHYSICS_ENGINES:
+            raise ConfigError(f"--physics: unknown engine {physics!r} (known: mujoco)")
+        from searchtrack.physics.mujoco_sim import PhysicsMission
+
+        result = PhysicsMission(sc, replay=recording).run()
+    else:
+        result = run_mission(sc, replay=recording)
     if as_json:
         typer.echo(json.dumps(result.metrics))
     else:
@@ -379,59 +405,14 @@ def _print_metrics(metrics: dict[str, Any]) -> None:
     Console().print(table)
 
 
-class _EnvRow(TypedDict):
-    """One built-in environment as listed by ``searchtrack maps``."""
+def _mount_map_commands() -> None:
+    # maps (list, generate, show) lives with the maps; mounted as the `maps` group.
+    from searchtrack.world.cli import app as maps_app
 
-    name: str
-    width_m: float
-    height_m: float
-    cells: str
-    resolution_m: float
-    obstacle_share: float
-    in_experiments: bool
-    description: str
+    app.add_typer(maps_app, name="maps")
 
 
-@app.command()
-def maps(as_json: Annotated[bool, typer.Option("--json", help="Print as JSON.")] = False) -> None:
-    """List the built-in environments with their size and obstacle share."""
-    from searchtrack.world.builtin import BUILTIN_ENVS, load_env
-
-    rows: list[_EnvRow] = []
-    for name, info in BUILTIN_ENVS.items():
-        m = load_env(name)
-        w, h = m.size_m
-        rows.append(
-            {
-                "name": name,
-                "width_m": w,
-                "height_m": h,
-                "cells": f"{m.shape[1]}x{m.shape[0]}",
-                "resolution_m": m.resolution_m,
-                "obstacle_share": round(m.obstacle_fraction, 4),
-                "in_experiments": info.in_experiments,
-                "description": info.description,
-            }
-        )
-    if as_json:
-        typer.echo(json.dumps(rows))
-        return
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(title="built-in environments")
-    for col in ("name", "size", "cells", "m/cell", "obstacles", "description"):
-        table.add_column(col)
-    for r in rows:
-        table.add_row(
-            r["name"],
-            f"{r['width_m']:.1f} x {r['height_m']:.1f} m",
-            r["cells"],
-            f"{r['resolution_m']}",
-            f"{100 * r['obstacle_share']:.1f} %",
-            r["description"],
-        )
-    Console().print(table)
+_mount_map_commands()
 
 
 @app.command()

@@ -32,12 +32,14 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    SerializerFunctionWrapHandler,
     ValidationError,
     field_validator,
+    model_serializer,
     model_validator,
 )
 
-from searchtrack.errors import ConfigError
+from searchtrack.errors import ConfigError, SearchtrackError
 from searchtrack.registry import Registry
 
 
@@ -97,30 +99,117 @@ RangeSpec = Annotated[tuple[float, float], BeforeValidator(_as_range)]
 
 
 class MapSpec(_Spec):
-    """Which map: a built-in environment name, or a map file with its resolution."""
+    """Which map: a built-in environment name, a map file with its resolution, or a generated
+    map.
 
-    env: str | None = None  # built-in environment; default "city2" when no file is given
+    A generated map is rebuilt from its generator, seed and parameters each time (the same
+    grid, bit for bit)::
+
+        [map]
+        generator = "office"          # office | warehouse | city | cave
+        generator_seed = 7
+        params = { rooms = 8, clutter = 0.2, width_m = 40.0, height_m = 30.0 }
+
+    ``params`` takes the generator's parameters (``searchtrack maps generate --help``; sizes in
+    metres, the cell side as ``resolution_m``); missing ones take their defaults, and the
+    scenario keeps the full set, so the TOML written beside a result names every value.
+    """
+
+    env: str | None = None  # built-in environment; default "city2" when nothing else is given
     file: Path | None = None
     resolution_m: Positive | None = None  # [m/cell] for MovingAI and image files
+    generator: str | None = None  # a map generator (searchtrack.world.generators)
+    generator_seed: Annotated[Count, Field(ge=0)] | None = None  # default 0 with a generator
+    params: dict[str, Any] | None = None  # the generator's parameters (all of them once built)
 
     @model_validator(mode="before")
     @classmethod
     def _one_source(cls, data: Any) -> Any:
-        if isinstance(data, dict):
-            if data.get("file") is not None and data.get("env") is not None:
-                raise ValueError("give either map.env or map.file, not both")
-            if data.get("file") is None and data.get("env") is None:
-                data = {**data, "env": "city2"}
+        if not isinstance(data, dict):
+            return data
+        given = [k for k in ("env", "file", "generator") if data.get(k) is not None]
+        if len(given) > 1:
+            raise ValueError(f"give one of map.env, map.file or map.generator, not {given}")
+        if "generator" not in given:
+            for key in ("generator_seed", "params"):
+                if data.get(key) is not None:
+                    raise ValueError(f"map.{key} applies to generated maps (set map.generator)")
+        if not given:
+            return {**data, "env": "city2"}
+        if given == ["generator"]:
+            return _generated_map_data(data)
         return data
 
     @property
     def label(self) -> str:
-        """Short name for reports: the env name or the file stem."""
+        """Short name for reports: the env name, the file stem, or for a generated map
+        ``<generator>-<seed>`` (with a hash of the parameters when they are not the
+        defaults)."""
+        if self.generator is not None:
+            from searchtrack.world.generators import generated_label
+
+            return generated_label(self.generator, int(self.generator_seed or 0), self.params)
         return self.file.stem if self.file is not None else str(self.env)
 
 
+def _generated_map_data(data: dict[str, Any]) -> dict[str, Any]:
+    """A generated map's section with the generator checked and its parameters validated and
+    completed (so that two spellings of one map are one scenario)."""
+    from searchtrack.world.generators import generator_params
+
+    if data.get("resolution_m") is not None:
+        raise ValueError(
+            "map.resolution_m applies to map files; a generated map's cell side is "
+            "map.params.resolution_m"
+        )
+    generator, params = data["generator"], data.get("params")
+    if not isinstance(generator, str) or not (params is None or isinstance(params, dict)):
+        return data  # the field types report it
+    try:
+        full = generator_params(generator, params, where="params")
+    except SearchtrackError as exc:
+        raise ValueError(str(exc)) from None
+    seed = data.get("generator_seed")
+    return {**data, "params": full, "generator_seed": 0 if seed is None else seed}
+
+
+def _drop_defaults(data: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
+    """``data`` without the keys in ``defaults`` whose value is their default.
+
+    Options added after results were stored are left out of a dump while they keep their
+    defaults, so that the configuration (and the run key hashed from it) of every scenario that
+    does not use them stays what it was.
+    """
+    return {k: v for k, v in data.items() if k not in defaults or v != defaults[k]}
+
+
+class UnicycleSpec(_Spec):
+    """Differential-drive limits, local controller and odometry of ``dynamics = "unicycle"``.
+
+    Defaults are TurtleBot3-like (Waffle: 0.26 m/s, 1.82 rad/s; navigation-stack acceleration
+    limits scaled down to what the motors deliver under load); the top linear speed is
+    ``agents.speed_mps`` so that missions stay comparable with holonomic ones. The localisation
+    error is a random walk driven by the distance travelled (odometry), reset by a position fix
+    every ``correction_period_s`` (see :mod:`searchtrack.sim.dynamics`).
+    """
+
+    max_turn_rate_rps: Positive = 1.82  # |omega| <= this [rad/s]
+    max_accel_mps2: Positive = 0.5  # |dv/dt| <= this [m/s^2]
+    max_turn_accel_rps2: Positive = 3.2  # |d omega/dt| <= this [rad/s^2]
+    lookahead_m: Positive = 0.4  # pure-pursuit lookahead distance [m]
+    goal_tolerance_m: Positive = 0.15  # a path is done within this of its end [m]
+    odometry_drift: NonNegative = 0.05  # random-walk std per sqrt(metre) travelled [m/sqrt(m)]
+    correction_period_s: Positive = 10.0  # a position fix (error reset) this often [s]
+
+
 class AgentSpec(_Spec):
-    """The team: size and (heterogeneous) capabilities."""
+    """The team: size and (heterogeneous) capabilities.
+
+    ``dynamics`` picks how agents move: ``"holonomic"`` (point robots gliding along their paths
+    at ``speed_mps``, turning instantly, with independent localisation noise each step: the
+    paper's model) or ``"unicycle"`` (differential-drive robots, limits and controller in
+    ``unicycle``; :mod:`searchtrack.sim.dynamics`).
+    """
 
     count: Annotated[Count, Field(ge=1, le=256)] = 4
     speed_mps: Positive = 0.4
@@ -130,6 +219,15 @@ class AgentSpec(_Spec):
     localization_sigma_m: NonNegative = 0.05  # pose noise std [m]
     radius_m: NonNegative = 0.2  # obstacles are inflated by this for planning [m]
     min_separation_m: NonNegative = 0.5  # agents keep at least this apart [m]
+    dynamics: Literal["holonomic", "unicycle"] = "holonomic"
+    unicycle: UnicycleSpec = Field(default_factory=UnicycleSpec)
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        data = handler(self)
+        if self.dynamics == "holonomic" and self.unicycle == UnicycleSpec():
+            data.pop("unicycle", None)
+        return _drop_defaults(data, {"dynamics": "holonomic"})
 
     @field_validator("range_m")
     @classmethod
@@ -175,11 +273,28 @@ class TargetSpec(_Spec):
 
 
 class SensorSpec(_Spec):
-    """Sensor effects shared by the team."""
+    """Sensor effects shared by the team.
+
+    ``fov_deg`` below 360 makes the sensor a forward-facing camera: detections and belief
+    updates only within ±fov/2 of the agent's heading (a unicycle's own heading; a holonomic
+    agent's direction of travel, east until it first moves).
+    """
 
     model: str = "camera"  # a registered sensor model (searchtrack.sensing.sensor)
     false_positive_prob: Probability = 0.0  # beta, per agent and step
     occlusion: bool = True  # obstacles block the sensor's line of sight
+    fov_deg: Annotated[float, NoBool] = 360.0  # field of view centred on the heading [deg]
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _drop_defaults(handler(self), {"fov_deg": 360.0})
+
+    @field_validator("fov_deg")
+    @classmethod
+    def _fov(cls, v: float) -> float:
+        if not (math.isfinite(v) and 0.0 < v <= 360.0):
+            raise ValueError(f"fov_deg must lie in (0, 360], got {v:g}")
+        return v
 
     @field_validator("model")
     @classmethod
@@ -376,6 +491,13 @@ class Scenario(_Spec):
             )
         if self.agents.speed_mps * self.dt_s > 2.0:
             raise ValueError("agents.speed_mps * dt_s must be at most 2 m per step")
+        params = self.map.params
+        if params is not None and self.agents.radius_m > params["robot_radius_m"]:
+            raise ValueError(
+                f"agents.radius_m ({self.agents.radius_m:g} m) is above "
+                f"map.params.robot_radius_m ({params['robot_radius_m']:g} m): the generated map "
+                "only lets robots up to that radius through; raise map.params.robot_radius_m"
+            )
         n = self.agents.count
         if self.faults.broken_agents >= n:
             raise ValueError(

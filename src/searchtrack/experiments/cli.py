@@ -21,8 +21,8 @@ def sweep_cmd(
     source: Annotated[
         str,
         typer.Argument(
-            help="A preset (comparative, ablation, robustness, aquatic, predictors, lstm-vs-kf, "
-            "smoke) or a sweep file (.toml).",
+            help="A preset (comparative, ablation, ablation-paper, generalisation, robustness, "
+            "aquatic, predictors, lstm-vs-kf, smoke) or a sweep file (.toml).",
             metavar="PRESET|FILE.toml",
         ),
     ],
@@ -47,7 +47,7 @@ def sweep_cmd(
             "--filter",
             help="Run only part of the grid: KEY=V1,V2 or KEY!=V (repeatable, all apply). Keys: "
             "env, agents, targets, position_set, rep, method, factor, level, case, arm, "
-            "test_set, predictor.",
+            "test_set, predictor, map_kind (a generated map's generator).",
         ),
     ] = None,
     retry_failed: Annotated[

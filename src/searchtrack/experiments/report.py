@@ -239,6 +239,43 @@ def _nominal(df: pd.DataFrame) -> pd.DataFrame:
     return df[df["factor"].isna() | (df["factor"] == "nominal")]
 
 
+def _with_map_groups(df: pd.DataFrame) -> pd.DataFrame:
+    """Runs on generated maps (a ``map_kind`` label) pooled by kind: their ``env`` becomes the
+    kind's group, ``office (4 maps)``, and a column ``map`` keeps the map they ran on; with
+    several kinds, all of them once more as ``generated (N maps)``. Other runs are left as
+    they are."""
+    if "map_kind" not in df or df["map_kind"].isna().all():
+        return df
+    fixed = df[df["map_kind"].isna()]
+    made = df[df["map_kind"].notna()]
+    parts = [fixed]
+    kinds = list(dict.fromkeys(made["map_kind"]))
+    for kind in kinds:
+        sub = made[made["map_kind"] == kind]
+        parts.append(sub.assign(map=sub["env"], env=f"{kind} ({_maps(sub)})"))
+    if len(kinds) > 1:
+        parts.append(made.assign(map=made["env"], env=f"generated ({_maps(made)})"))
+    return pd.concat(parts, ignore_index=True)
+
+
+def _maps(sub: pd.DataFrame) -> str:
+    n = int(sub["env"].nunique())
+    return f"{n} map{'s' if n != 1 else ''}"
+
+
+def _pairing(sub: pd.DataFrame) -> tuple[str, ...]:
+    """What pairs runs of two methods in ``sub``: their seeds, and the map where a group
+    pools several."""
+    if "map" in sub and sub["map"].notna().any():
+        return ("map", *PAIR)
+    return PAIR
+
+
+def _pooled_maps(sub: pd.DataFrame) -> int:
+    """How many maps a group pools (0 for an env that is one map)."""
+    return int(sub["map"].nunique()) if "map" in sub and sub["map"].notna().any() else 0
+
+
 def _metric_table(df: pd.DataFrame, env: str, methods: list[str], key: str) -> Table:
     metric = METRICS[key]
     sub = df[df["env"] == env]
@@ -304,6 +341,8 @@ def _metric_table(df: pd.DataFrame, env: str, methods: list[str], key: str) -> T
     unit = f" [{metric.unit}]"
     better = {True: "lower is better", False: "higher is better", None: ""}[metric.lower_is_better]
     note = f"mean ± std over {n_text} runs per cell"
+    if _pooled_maps(sub):
+        note += f" (the runs of {_maps(sub.assign(env=sub['map']))} pooled)"
     if better:
         note += f"; {better}; best in bold, second best in {{second}}"
     return Table(
@@ -328,9 +367,10 @@ def _ttest_table(
     sub = df[df["env"] == env]
     if reference not in set(sub["method"]) or key not in sub:
         return None
-    tests = paired_tests(sub, reference, metric=key)
+    pair = _pairing(sub)
+    tests = paired_tests(sub, reference, metric=key, pair_on=pair)
     pooled = paired_tests(
-        sub, reference, metric=key, by=("env",), pair_on=("agents", "targets", *PAIR)
+        sub, reference, metric=key, by=("env",), pair_on=("agents", "targets", *pair)
     )
     others = [m for m in methods if m in set(tests["method"])]
     if not others:
@@ -361,7 +401,8 @@ def _ttest_table(
         rows,
         raw,
         f"mean difference {reference} − method [s] and two-sided p-value of the paired t-test "
-        f"(pairs share seeds and positions); negative: {reference} is faster; bold: "
+        f"(pairs share {'map, ' if len(pair) > len(PAIR) else ''}seeds and positions); "
+        f"negative: {reference} is faster; bold: "
         f"{reference} significantly faster (p < {SIGNIFICANCE}), {{second}}: significantly slower",
     )
 
@@ -387,9 +428,9 @@ def _missions_report(results: Results) -> Report:
         return Report("", ["no successful runs yet"], [])
     meta = results.meta
     methods = _order(list(dict.fromkeys(df["method"])), meta.get("methods"))
-    envs = _order(list(dict.fromkeys(df["env"])), meta.get("envs"))
     reference = meta.get("reference") or methods[0]
-    nominal = _nominal(df)
+    nominal = _with_map_groups(_nominal(df))
+    envs = _order(list(dict.fromkeys(nominal["env"])), meta.get("envs"))
     sections: list[tuple[str, list[Table]]] = []
     for key in METRICS:
         if key not in nominal:
@@ -409,6 +450,9 @@ def _missions_report(results: Results) -> Report:
         ]
         if ttests:
             sections.append(("Paired t-tests", ttests))
+    per_map = [t for key in TESTED for t in _map_tables(_nominal(df), methods, key)]
+    if per_map:
+        sections.append(("Generated maps, map by map", per_map))
     summary = _missions_summary(nominal, envs, methods, reference)
     if "mean_clear_time_s" in nominal:
         summary += _missions_summary(nominal, envs, methods, reference, "mean_clear_time_s")
@@ -418,6 +462,61 @@ def _missions_report(results: Results) -> Report:
         report.sections.append(("Robustness", _robustness_tables(df, factors)))
         report.summary += _robustness_summary(df, factors)
     return report
+
+
+def _map_tables(df: pd.DataFrame, methods: list[str], key: str) -> list[Table]:
+    """Per kind of generated map, ``key`` on each of its maps: mean ± std over every run on the
+    map (all cells), one row per map with the fingerprint of its grid."""
+    if "map_kind" not in df or key not in df or df["map_kind"].isna().all():
+        return []
+    metric = METRICS[key]
+    made = df[df["map_kind"].notna()]
+    tables = []
+    for kind in dict.fromkeys(made["map_kind"]):
+        sub = made[made["map_kind"] == kind]
+        cols = [m for m in methods if m in set(sub["method"])]
+        rows, raw = [], []
+        for name in dict.fromkeys(sub["env"]):
+            part = sub[sub["env"] == name]
+            prints = part["map_fingerprint"].dropna().tolist() if "map_fingerprint" in part else []
+            fingerprint = str(prints[0]) if prints else "–"
+            values = {
+                m: pd.to_numeric(part[part["method"] == m][key], errors="coerce").dropna()
+                for m in cols
+            }
+            means = {m: float(v.mean()) if len(v) else math.nan for m, v in values.items()}
+            marks = rank_marks(means, metric.lower_is_better)
+            cells = []
+            for m in cols:
+                v = values[m]
+                std = float(v.std()) if len(v) > 1 else math.nan
+                cells.append(Cell(_fmt(means[m], std, metric), marks[m]))
+                raw.append(
+                    {
+                        "kind": kind,
+                        "map": name,
+                        "map_fingerprint": fingerprint,
+                        "method": m,
+                        "mean": means[m],
+                        "std": std,
+                        "n": len(v),
+                        "mark": marks[m],
+                    }
+                )
+            rows.append(([str(name), fingerprint], cells))
+        better = "lower is better; best in bold, second best in {second}"
+        tables.append(
+            Table(
+                _slug(f"{key.removesuffix('_s')}_per_map_{kind}"),
+                f"{metric.title} [{metric.unit}] on each {kind} map",
+                ["map", "fingerprint"],
+                cols,
+                rows,
+                pd.DataFrame(raw),
+                f"mean ± std over every run on the map (all agents × targets cells); {better}",
+            )
+        )
+    return tables
 
 
 def _missions_summary(
@@ -439,7 +538,7 @@ def _missions_summary(
         if len(present) < 2:
             continue
         stats = cell_summary(sub, key)
-        tests = paired_tests(sub, ref, metric=key)
+        tests = paired_tests(sub, ref, metric=key, pair_on=_pairing(sub))
         cells = sorted(
             {(int(a), int(t)) for a, t in zip(stats["agents"], stats["targets"], strict=True)}
         )
@@ -762,7 +861,7 @@ def draw_figures(results: Results, folder: Path) -> list[Path]:
 
     if kind == "missions":
         meta = results.meta
-        nominal = _nominal(df)
+        nominal = _with_map_groups(_nominal(df))
         methods = _order(list(dict.fromkeys(df["method"])), meta.get("methods"))
         for env in _order(list(dict.fromkeys(nominal["env"])), meta.get("envs")):
             sub = nominal[nominal["env"] == env]
@@ -774,14 +873,14 @@ def draw_figures(results: Results, folder: Path) -> list[Path]:
             _grouped_bars(ax, sub, cells, cols, "mission_time_s")
             ax.set_ylabel("mission time [s]")
             ax.set_title(f"Mission time per cell, {env} (mean ± std)")
-            save(fig, f"mission_time_{env}")
+            save(fig, f"mission_time_{_slug(env)}")
             fig, ax = plt.subplots(figsize=(max(5, 0.9 * len(cols)), 4))
             data = [pd.to_numeric(sub[sub["method"] == m]["mission_time_s"]).dropna() for m in cols]
             ax.boxplot(data, tick_labels=cols)
             ax.set_ylabel("mission time [s]")
             ax.set_title(f"Mission time over all cells, {env}")
             ax.tick_params(axis="x", rotation=30)
-            save(fig, f"mission_time_box_{env}")
+            save(fig, f"mission_time_box_{_slug(env)}")
             fig, axes = plt.subplots(1, 3, figsize=(15, 4))
             for ax, key in zip(
                 axes, ("tracked_ratio", "mean_tracking_time_s", "mean_distance_m"), strict=True
@@ -789,7 +888,7 @@ def draw_figures(results: Results, folder: Path) -> list[Path]:
                 _grouped_bars(ax, sub, cells, cols, key)
                 m = METRICS[key]
                 ax.set_title(f"{m.title} [{m.unit}], {env}")
-            save(fig, f"metrics_{env}")
+            save(fig, f"metrics_{_slug(env)}")
         if "factor" in df and df["factor"].notna().any():
             fig = _robustness_figure(df, meta.get("factors") or [], plt)
             if fig is not None:

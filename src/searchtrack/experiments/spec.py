@@ -12,7 +12,9 @@ A sweep file is TOML; unknown keys are rejected with the key and the file named.
 
     name = "my-study"
     seed = 0                       # root of every derived seed
-    envs = ["open", "city1"]       # built-in names, or map files (relative to this file)
+    envs = ["open", "city1",       # built-in names, or map files (relative to this file),
+            {generator = "office", seeds = [0, 1, 2], params = {rooms = 10}}]
+                                   # or generated maps: one env per seed (office-0, ...)
     agents = [2, 4]
     targets = [2, 5]
     position_sets = 3              # initial-position draws per cell, shared by methods and reps
@@ -37,12 +39,23 @@ from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+)
 
 from searchtrack.errors import ConfigError, UnknownNameError
 from searchtrack.scenario import Scenario, deep_merge, describe_validation_error, dump_toml
+
+if TYPE_CHECKING:
+    from searchtrack.world.grid import OccupancyMap
 
 MAP_SUFFIXES = (".map", ".yaml", ".yml", ".png", ".pgm")
 """File endings accepted as map files in ``envs``."""
@@ -52,6 +65,9 @@ GRID_KEYS = (
     "positions_seed",
     "map.env",
     "map.file",
+    "map.generator",
+    "map.generator_seed",
+    "map.params",
     "agents.count",
     "targets.count",
     "method",
@@ -93,6 +109,32 @@ class Factor(_Spec):
     values: list[float | int | bool | str] = Field(min_length=1)
 
 
+class GeneratedEnvs(_Spec):
+    """Generated maps in ``envs``: one env per seed, e.g.
+    ``{generator = "office", seeds = [0, 1, 2], params = {rooms = 10}}`` (``params``: the
+    generator's parameters, as in a scenario's ``[map]``; missing ones take their defaults).
+    Each env is named as its map is (``office-0``, ...)."""
+
+    generator: str
+    seeds: list[Annotated[int, Field(strict=True, ge=0)]] = Field(min_length=1)
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+def _env_kind(value: Any) -> str:
+    return "generated" if isinstance(value, dict | GeneratedEnvs) else "name"
+
+
+EnvEntry = Annotated[
+    Annotated[str, Tag("name")] | Annotated[GeneratedEnvs, Tag("generated")],
+    Discriminator(_env_kind),
+]
+"""An ``envs`` entry: a built-in name, a map file, or generated maps."""
+
+
+def _open_only() -> list[str | GeneratedEnvs]:
+    return ["open"]
+
+
 class MissionSweep(_Spec):
     """A grid of missions (SPEC §12 comparative, ablation, robustness, aquatic)."""
 
@@ -100,7 +142,7 @@ class MissionSweep(_Spec):
     name: str = "sweep"
     description: str = ""
     seed: Annotated[int, Field(strict=True, ge=0)] = 0  # root of all derived seeds
-    envs: list[str] = Field(default_factory=lambda: ["open"], min_length=1)
+    envs: list[EnvEntry] = Field(default_factory=lambda: _open_only(), min_length=1)
     agents: list[PositiveInt] = Field(default_factory=lambda: [4], min_length=1)
     targets: list[PositiveInt] = Field(default_factory=lambda: [5], min_length=1)
     position_sets: PositiveInt = 3
@@ -169,6 +211,11 @@ _PAPER_GRID: dict[str, Any] = {
     "position_sets": 3,
 }
 
+#: Seeds of the generated maps of the ``generalisation`` preset: apart from every map seed used
+#: in development (0–10) and in the tests (0–999). Four maps of each kind keep the preset
+#: within about 25 minutes on two cores.
+GENERALISATION_MAP_SEEDS = [1001, 1002, 1003, 1004]
+
 PRESETS: dict[str, dict[str, Any]] = {
     "comparative": {
         "name": "comparative",
@@ -178,6 +225,20 @@ PRESETS: dict[str, dict[str, Any]] = {
         "reps": 10,
         "methods": ["hybrid-plus", "hybrid", *_BASELINES],
         "reference": "hybrid-plus",
+    },
+    "unicycle": {
+        "name": "unicycle",
+        "description": "Issue 18: the comparative grid on open and city2 with differential-drive "
+        "robots (agents.dynamics = unicycle) and a forward 120 deg sensor; one position set and "
+        "5 reps, the seeds of the comparative preset's position set 0, reps 0-4 (paired).",
+        "envs": ["open", "city2"],
+        "agents": [2, 4, 8],
+        "targets": [2, 5, 10],
+        "position_sets": 1,
+        "reps": 5,
+        "methods": ["hybrid-plus", "hybrid", *_BASELINES],
+        "reference": "hybrid-plus",
+        "scenario": {"agents": {"dynamics": "unicycle"}, "sensor": {"fov_deg": 120.0}},
     },
     "ablation": {
         "name": "ablation",
@@ -216,8 +277,18 @@ PRESETS: dict[str, dict[str, Any]] = {
     "generalisation": {
         "name": "generalisation",
         "description": "Maps of other kinds than the paper's (rooms, a warehouse, two game "
-        "levels): hybrid-plus and hybrid against the baselines.",
-        "envs": ["room", "warehouse", "den520d", "chantry"],
+        "levels, and four generated maps of each kind: office, warehouse, city, cave): "
+        "hybrid-plus and hybrid against the baselines.",
+        "envs": [
+            "room",
+            "warehouse",
+            "den520d",
+            "chantry",
+            *(
+                {"generator": kind, "seeds": GENERALISATION_MAP_SEEDS}
+                for kind in ("office", "warehouse", "city", "cave")
+            ),
+        ],
         "agents": [4, 8],
         "targets": [5, 10],
         "position_sets": 3,
@@ -378,24 +449,64 @@ def _resolve(path: str, base_dir: Path | None) -> str:
     return str(p.resolve())
 
 
-def env_is_file(env: str) -> bool:
+def env_is_file(env: str | GeneratedEnvs) -> bool:
     """Whether an ``envs`` entry names a map file rather than a built-in environment."""
-    return Path(env).suffix.lower() in MAP_SUFFIXES
+    return isinstance(env, str) and Path(env).suffix.lower() in MAP_SUFFIXES
 
 
-def env_label(env: str) -> str:
-    """The name an env goes by in results: the built-in name or the map file's stem."""
+def env_label(env: str | GeneratedEnvs) -> str:
+    """The name an env goes by in results: the built-in name, the map file's stem, or a
+    generated map's label (``office-7``; of its first seed, for an entry not yet expanded)."""
+    if isinstance(env, GeneratedEnvs):
+        from searchtrack.world.generators import generated_label
+
+        return generated_label(env.generator, env.seeds[0], env.params)
     return Path(env).stem if env_is_file(env) else env
+
+
+def env_map_change(env: str | GeneratedEnvs) -> dict[str, Any]:
+    """The scenario's ``map`` section for an (expanded) ``envs`` entry."""
+    none = {"env": None, "file": None, "generator": None, "generator_seed": None, "params": None}
+    if isinstance(env, GeneratedEnvs):
+        return {
+            **none,
+            "generator": env.generator,
+            "generator_seed": env.seeds[0],
+            "params": env.params,
+        }
+    if env_is_file(env):
+        return {**none, "file": env}
+    return {**none, "env": env}
+
+
+def env_map(env: str | GeneratedEnvs, resolution_m: float | None = None) -> OccupancyMap:
+    """The map of an (expanded) ``envs`` entry (``resolution_m``: for map files)."""
+    from searchtrack.world.builtin import load_env
+    from searchtrack.world.generators import generated_map
+    from searchtrack.world.loaders import load_map
+
+    if isinstance(env, GeneratedEnvs):
+        return generated_map(env.generator, env.seeds[0], env.params)
+    if env_is_file(env):
+        return load_map(env, resolution_m)
+    return load_env(env)
+
+
+def env_kind(env: str | GeneratedEnvs) -> str | None:
+    """The generator of a generated env (its kind in reports), else None."""
+    return env.generator if isinstance(env, GeneratedEnvs) else None
 
 
 def _check_missions(spec: MissionSweep, source: str, base_dir: Path | None) -> MissionSweep:
     from searchtrack.methods.base import _REGISTRY, method_names
     from searchtrack.world.builtin import BUILTIN_ENVS
 
-    # Envs: built-in names or map files.
-    envs = []
-    for env in spec.envs:
-        if env_is_file(env):
+    # Envs: built-in names, map files, or generated maps (one env per seed).
+    envs: list[str | GeneratedEnvs] = []
+    for i, env in enumerate(spec.envs):
+        if isinstance(env, GeneratedEnvs):
+            envs += _expand_generated(env, f"{source}: envs.{i}")
+        elif env_is_file(env):
             resolved = _resolve(env, base_dir)
             if not Path(resolved).is_file():
                 raise ConfigError(f"{source}: envs: no such map file {env!r}")
@@ -406,7 +517,8 @@ def _check_missions(spec: MissionSweep, source: str, base_dir: Path | None) -> M
             raise ConfigError(
                 f"{source}: envs: unknown environment {env!r}; known: "
                 f"{', '.join(sorted(BUILTIN_ENVS))} "
-                f"(or a map file ending {', '.join(MAP_SUFFIXES)})"
+                f"(or a map file ending {', '.join(MAP_SUFFIXES)}, or generated maps "
+                "{generator = ..., seeds = [...]})"
             )
     labels = [env_label(e) for e in envs]
     if len(set(labels)) != len(labels):
@@ -499,31 +611,49 @@ def _check_missions(spec: MissionSweep, source: str, base_dir: Path | None) -> M
     return spec.model_copy(update={"envs": envs, "methods": entries, "scenario": override})
 
 
+def _expand_generated(entry: GeneratedEnvs, where: str) -> list[GeneratedEnvs]:
+    """One entry per seed, with the generator's parameters validated and completed."""
+    from searchtrack.errors import SearchtrackError
+    from searchtrack.world.generators import generator_params
+
+    try:
+        params = generator_params(entry.generator, entry.params, where="params")
+    except SearchtrackError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    if len(set(entry.seeds)) != len(entry.seeds):
+        raise ConfigError(f"{where}: seeds: {_dup(entry.seeds)} is listed twice")
+    return [GeneratedEnvs(generator=entry.generator, seeds=[s], params=params) for s in entry.seeds]
+
+
 def _check_envs(
-    envs: list[str], levels: list[Scenario], agents: int, targets: int, source: str
+    envs: list[str | GeneratedEnvs],
+    levels: list[Scenario],
+    agents: int,
+    targets: int,
+    source: str,
 ) -> None:
-    """Load every env's map (a malformed map file fails here, not in each of its runs) and
-    check the largest team of every variant against the memory budget."""
+    """Load (or generate) every env's map (a malformed map file fails here, not in each of its
+    runs) and check the largest team of every variant against the memory budget."""
     from searchtrack.errors import MapError
     from searchtrack.scenario import check_memory
-    from searchtrack.world.builtin import load_env
-    from searchtrack.world.loaders import load_map
 
     for env in envs:
-        if env_is_file(env):
-            try:
-                grid_map = load_map(env, levels[0].map.resolution_m)
-            except MapError as exc:
-                raise MapError(f"{source}: envs: {exc}") from None
-            map_change: dict[str, Any] = {"file": env, "env": None}
-        else:
-            grid_map = load_env(env)
-            map_change = {"env": env, "file": None}
+        try:
+            grid_map = env_map(env, levels[0].map.resolution_m)
+        except MapError as exc:
+            raise MapError(f"{source}: envs: {exc}") from None
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: envs: {env_label(env)}: {exc}") from None
+        map_change = env_map_change(env)
+        where = f"{source}: envs: {env if isinstance(env, str) else env_label(env)}"
         for sc in levels:
-            largest = sc.replace(
-                map=map_change, agents={"count": agents}, targets={"count": targets}
-            )
-            check_memory(largest, grid_map.shape, grid_map.size_m, f"{source}: envs: {env}")
+            try:
+                largest = sc.replace(
+                    map=map_change, agents={"count": agents}, targets={"count": targets}
+                )
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: {_strip_source(exc)}") from None
+            check_memory(largest, grid_map.shape, grid_map.size_m, where)
 
 
 def _check_lstm_vs_kf(spec: LstmVsKfSweep, source: str) -> LstmVsKfSweep:
@@ -558,7 +688,13 @@ def _describe(exc: ValidationError) -> str:
     """The most telling problem first: an unknown key (a typo) explains a missing one."""
     errors = exc.errors()
     first = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
-    where = ".".join(str(p) for p in first["loc"])
+    # An envs entry's union tag ('name', 'generated') is not a key of the file.
+    loc = [
+        p
+        for i, p in enumerate(first["loc"])
+        if not (p in ("name", "generated") and i and isinstance(first["loc"][i - 1], int))
+    ]
+    where = ".".join(str(p) for p in loc)
     if first["type"] == "extra_forbidden":
         return f"unknown key '{where}'"
     msg = first["msg"].removeprefix("Value error, ")

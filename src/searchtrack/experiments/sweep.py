@@ -10,9 +10,9 @@ Seeding (common random numbers, SPEC §11). From the sweep's root ``seed`` and a
   are the same draws, so methods can be compared pair by pair (paired t-tests).
 
 ``H`` is SHA-256 of the parts, cut to 32 bits. A run's *key* is SHA-256 of its full
-configuration (the scenario as TOML, with files named by the hash of their contents, which
-includes the method and both seeds), so the same run has the same key in any folder and any
-sweep; the store skips keys it already holds.
+configuration (the scenario as TOML, with files named by the hash of their contents and a
+generated map also by the hash of its grid, which includes the method and both seeds), so the
+same run has the same key in any folder and any sweep; the store skips keys it already holds.
 """
 
 from __future__ import annotations
@@ -38,8 +38,10 @@ from searchtrack.experiments.spec import (
     PredictorSweep,
     SweepSpec,
     comparable,
-    env_is_file,
+    env_kind,
     env_label,
+    env_map,
+    env_map_change,
     nested,
     sweep_toml,
 )
@@ -73,6 +75,7 @@ FILTER_KEYS = (
     "arm",
     "test_set",
     "predictor",
+    "map_kind",
 )
 """Labels ``--filter`` can select on."""
 
@@ -125,6 +128,12 @@ def _scenario_key(scenario: Scenario, digests: dict[str, str]) -> str:
         data["map"]["file"] = _digest_file(str(scenario.map.file), digests)
     if scenario.targets.replay_file is not None:
         data["targets"]["replay_file"] = _digest_file(str(scenario.targets.replay_file), digests)
+    if scenario.map.generator is not None:
+        # A generated map is named by its recipe and by its grid: should the generator's code
+        # change what a seed makes, the runs on the old grid no longer count.
+        from searchtrack.sim.world import scenario_map
+
+        data["map"]["grid"] = scenario_map(scenario).fingerprint()
     return run_key("missions", {"scenario": data})
 
 
@@ -195,7 +204,13 @@ def _expand_missions(spec: MissionSweep, inputs_dir: Path | None) -> list[Run]:
     runs = []
     for env in spec.envs:
         label = env_label(env)
-        map_change = {"file": env, "env": None} if env_is_file(env) else {"env": env, "file": None}
+        map_change = env_map_change(env)
+        # Which map ran, whatever it is called: the hash of its grid (and a generated map's kind).
+        map_labels: dict[str, Any] = {
+            "map_fingerprint": env_map(env, base.map.resolution_m).fingerprint()
+        }
+        if env_kind(env) is not None:
+            map_labels["map_kind"] = env_kind(env)
         methods = [m for m in spec.methods if m.envs is None or label in m.envs]
         for n_agents in spec.agents:
             for n_targets in spec.targets:
@@ -222,6 +237,7 @@ def _expand_missions(spec: MissionSweep, inputs_dir: Path | None) -> list[Run]:
                                     "method_name": m.name,
                                     "seed": seed,
                                     "positions_seed": pos_seed,
+                                    **map_labels,
                                 }
                                 if factor:
                                     labels["factor"] = factor

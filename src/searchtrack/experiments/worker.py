@@ -107,7 +107,11 @@ def _mission(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str, A
     from searchtrack.sim.engine import Mission
 
     scenario = Scenario.build(tomllib.loads(payload["scenario"]), "run")
-    return dict(Mission(scenario).run(record=False, wall_limit_s=wall_limit_s).metrics)
+    result = Mission(scenario).run(record=False, wall_limit_s=wall_limit_s)
+    metrics = dict(result.metrics)
+    # Which map ran, beside its name: the hash of the grid.
+    metrics.setdefault("map_fingerprint", result.map.fingerprint())
+    return metrics
 
 
 def _lstm_vs_kf(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str, Any]:

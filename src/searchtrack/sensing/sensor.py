@@ -113,11 +113,19 @@ class Sensor:
         target_xy: np.ndarray,
         target_active: np.ndarray,
         rng: np.random.Generator,
+        loc_err: np.ndarray | None = None,
     ) -> Readings:
-        """One step of sensing from the true agent and target positions."""
+        """One step of sensing from the true agent and target positions.
+
+        ``loc_err`` (n, 2) is the agents' localisation error [m] when the dynamics model keeps
+        one (odometry drift); by default each step draws a fresh N(0, σ_loc²) error.
+        """
         p = self.params
         n = len(agent_xy)
-        loc_err = rng.normal(0.0, p.localization_sigma_m, size=(n, 2))
+        if loc_err is None:
+            loc_err = rng.normal(0.0, p.localization_sigma_m, size=(n, 2))
+        else:
+            loc_err = np.asarray(loc_err, dtype=float)
         pose = agent_xy + loc_err
         view_agent, view_cell = self.view(pose)
 
@@ -169,6 +177,46 @@ class Sensor:
         )
         var = p.measurement_var(ai, d_all)
         return Readings(pose, view_agent, view_cell, ai, labels, z, var)
+
+
+def within_fov(
+    readings: Readings,
+    geometry: BeliefGeometry,
+    agent_xy: np.ndarray,
+    heading: np.ndarray,
+    target_xy: np.ndarray,
+    fov_deg: float,
+) -> Readings:
+    """``readings`` cut to a forward field of view of ``fov_deg`` centred on each heading.
+
+    Belief cells stay in view when the bearing of their centre from the agent's *estimated*
+    pose lies within ±fov/2 of its heading (the belief update uses what the agent believes);
+    a true detection stays when the target's bearing from the *true* pose does, a false
+    positive when its apparent position's bearing from the estimated pose does. Headings are
+    taken as known [rad]. The readings are drawn first and cut after, so a narrower view never
+    shifts the sensing stream.
+    """
+    if fov_deg >= 360.0:
+        return readings
+    half = np.radians(fov_deg) / 2.0
+
+    def inside(dx: np.ndarray, dy: np.ndarray, th: np.ndarray) -> np.ndarray:
+        rel = np.arctan2(dy, dx) - th
+        return np.abs((rel + np.pi) % (2.0 * np.pi) - np.pi) <= half
+
+    pose = readings.pose
+    va, vc = readings.view_agent, readings.view_cell
+    cxy = geometry.cell_xy[vc]
+    keep_v = inside(cxy[:, 0] - pose[va, 0], cxy[:, 1] - pose[va, 1], heading[va])
+    da, lab = readings.det_agent, readings.det_label
+    true = lab >= 0
+    seen = np.where(true[:, None], target_xy[np.maximum(lab, 0)], readings.det_z)
+    origin = np.where(true[:, None], agent_xy[da], pose[da])
+    keep_d = inside(seen[:, 0] - origin[:, 0], seen[:, 1] - origin[:, 1], heading[da])
+    return Readings(
+        pose, va[keep_v], vc[keep_v], da[keep_d], lab[keep_d], readings.det_z[keep_d],
+        readings.det_var[keep_d],
+    )  # fmt: skip
 
 
 #: A sensor-model factory: (map, belief geometry, team parameters, occlusion) -> a sensor with

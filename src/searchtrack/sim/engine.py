@@ -43,7 +43,8 @@ from searchtrack.replay.format import Replay
 from searchtrack.replay.recorder import Recorder
 from searchtrack.scenario import Scenario, check_memory
 from searchtrack.sensing.reporters import Report, Reporters
-from searchtrack.sensing.sensor import Readings, make_sensor
+from searchtrack.sensing.sensor import Readings, make_sensor, within_fov
+from searchtrack.sim.dynamics import UnicycleKinematics, UnicycleLimits
 from searchtrack.sim.kinematics import Kinematics
 from searchtrack.sim.metrics import mission_metrics
 from searchtrack.sim.rng import stream
@@ -189,7 +190,25 @@ class Mission:
         target_start = (
             drawn if self._target_start is None else self._placed(self._target_start, m, "target")
         )
-        self.kin = Kinematics(self.planner, agent_xy, a.speed_mps, a.min_separation_m)
+        self.kin: Kinematics | UnicycleKinematics
+        if a.dynamics == "unicycle":
+            u = a.unicycle
+            self.kin = UnicycleKinematics(
+                self.planner,
+                agent_xy,
+                UnicycleLimits.from_spec(a.speed_mps, u),
+                a.min_separation_m,
+                stream(seed, "dynamics"),
+                a.localization_sigma_m,
+                u.odometry_drift,
+                u.correction_period_s,
+            )
+        else:
+            self.kin = Kinematics(self.planner, agent_xy, a.speed_mps, a.min_separation_m)
+        # Headings for a forward field of view: the unicycle's own, or a holonomic agent's
+        # direction of travel (kept while it stands still).
+        self._fov_deg = float(sc.sensor.fov_deg)
+        self._heading = np.zeros(n)
 
         self.targets = (
             self._target_motion
@@ -419,7 +438,14 @@ class Mission:
             self.radio.silent[a] = True
             self.kin.stop_agent(a)
         self.targets.step(sc.dt_s)
-        self.kin.move(sc.dt_s)
+        if self._fov_deg < 360.0 and isinstance(self.kin, Kinematics):
+            before = self.kin.xy.copy()
+            self.kin.move(sc.dt_s)
+            d = self.kin.xy - before
+            moved = np.hypot(d[:, 0], d[:, 1]) > 1e-12
+            self._heading[moved] = np.arctan2(d[moved, 1], d[moved, 0])
+        else:
+            self.kin.move(sc.dt_s)
         self.radio.agent_xy = self.kin.xy
         if self._record:
             self._times.append(t)
@@ -431,9 +457,20 @@ class Mission:
     def _sense(self) -> None:
         """Readings at the current time, the belief layer's step, reports and HQ fusion."""
         t, step = self.t, self.step_index
-        readings = self.sensor.sense(
-            self.kin.xy, self.targets.positions, self.targets.active, self.sense_rng
-        )
+        kin = self.kin
+        if isinstance(kin, UnicycleKinematics):
+            readings = self.sensor.sense(
+                kin.xy, self.targets.positions, self.targets.active, self.sense_rng, kin.error
+            )
+        else:
+            readings = self.sensor.sense(
+                kin.xy, self.targets.positions, self.targets.active, self.sense_rng
+            )
+        if self._fov_deg < 360.0:
+            heading = kin.heading if isinstance(kin, UnicycleKinematics) else self._heading
+            readings = within_fov(
+                readings, self.geometry, kin.xy, heading, self.targets.positions, self._fov_deg
+            )
         if self.broken.any():
             readings = _masked(readings, self.broken)
         events = self.perception.step(t, readings, step)
@@ -533,6 +570,7 @@ class Mission:
             steps=self.step_index,
             method=self.method.name,
             env=sc.map.label,
+            map_fingerprint=self.map.fingerprint(),
             seed=sc.seed,
             agents=n,
             targets=len(self.clear_time),

@@ -20,6 +20,7 @@ STREAMS: dict[str, int] = {
     "comm": 6,  # message losses
     "method": 7,  # the method's own randomness
     "faults": 8,  # agents' failing radios (publisher loss)
+    "dynamics": 9,  # unicycle dynamics: start headings, odometry drift, position fixes
 }
 
 

@@ -13,6 +13,7 @@ from searchtrack.scenario import Scenario
 from searchtrack.sensing.sensor import TeamParams
 from searchtrack.sim.rng import stream
 from searchtrack.world.builtin import load_env
+from searchtrack.world.generators import generated_map
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.loaders import load_map
 from searchtrack.world.planner import GridPlanner
@@ -22,10 +23,13 @@ SPAWN_SEPARATION_M = 1.0
 
 
 def scenario_map(scenario: Scenario) -> OccupancyMap:
-    """The map a scenario names (built-in environment or file)."""
+    """The map a scenario names (built-in environment, file or generated map; a generated map
+    is built once per process and named by its label)."""
     spec = scenario.map
     if spec.file is not None:
         return load_map(spec.file, spec.resolution_m)
+    if spec.generator is not None:
+        return generated_map(spec.generator, int(spec.generator_seed or 0), spec.params)
     return load_env(str(spec.env))
 
 

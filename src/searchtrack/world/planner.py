@@ -22,6 +22,7 @@ from searchtrack.world.dijkstra import ShortestPaths
 from searchtrack.world.grid import OccupancyMap
 
 _NEIGHBOUR_STEPS = ((0, 1), (1, 0), (1, 1), (1, -1))
+_FOUR_NEIGHBOURS = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
 
 
 class GridPlanner:
@@ -62,32 +63,8 @@ class GridPlanner:
     @staticmethod
     def _build_arrays(grid_map: OccupancyMap, blocked: np.ndarray) -> dict[str, np.ndarray]:
         """The graph of the free cells of ``blocked``, as arrays (see :meth:`__init__`)."""
-        free = ~blocked
-        h, w = free.shape
-        node_of = np.full(free.shape, -1, dtype=np.int64)
-        rows, cols = np.nonzero(free)
-        node_of[rows, cols] = np.arange(rows.size)
-        n_nodes = int(rows.size)
-        if n_nodes == 0:
-            raise ConfigError(f"{grid_map.name}: no free space left after inflating obstacles")
-
-        src, dst, weight = [], [], []
-        res = grid_map.resolution_m
-        for dr, dc in _NEIGHBOUR_STEPS:
-            r2, c2 = rows + dr, cols + dc
-            ok = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
-            r1, c1, r2, c2 = rows[ok], cols[ok], r2[ok], c2[ok]
-            ok = free[r2, c2]
-            if dr and dc:
-                ok &= free[r1, c2] & free[r2, c1]
-            a, b = node_of[r1[ok], c1[ok]], node_of[r2[ok], c2[ok]]
-            src += [a, b]
-            dst += [b, a]
-            weight += [np.full(2 * a.size, np.hypot(dr, dc) * res)]
-        graph = sp.csr_matrix(
-            (np.concatenate(weight), (np.concatenate(src), np.concatenate(dst))),
-            shape=(n_nodes, n_nodes),
-        )
+        node_of, graph = free_space_graph(grid_map, blocked)
+        rows, cols = np.nonzero(~blocked)
         # For every blocked cell, the nearest free cell: snaps points that fall in an inflated
         # obstacle (localisation noise, a target replay) back onto the graph.
         _, nearest = ndimage.distance_transform_edt(blocked, return_indices=True)
@@ -219,6 +196,72 @@ class GridPlanner:
             keep = np.concatenate([[True], turn, [True]])
             pts = pts[keep]
         return np.vstack([np.asarray(start_xy, dtype=float)[None], pts])
+
+
+def free_space_graph(
+    grid_map: OccupancyMap, blocked: np.ndarray
+) -> tuple[np.ndarray, sp.csr_matrix]:
+    """The planner's graph of the free cells of ``blocked`` (an inflated grid of ``grid_map``).
+
+    Returns ``node_of`` ((H, W) node id of each free cell, -1 where blocked; nodes numbered in
+    row-major order) and the symmetric (N, N) graph of metric edge lengths [m]: one cell side to
+    each free 4-neighbour, √2 sides to a free diagonal neighbour when both cells it passes
+    between are free.
+
+    Raises:
+        ConfigError: no cell of ``blocked`` is free.
+    """
+    free = ~blocked
+    h, w = free.shape
+    node_of = np.full(free.shape, -1, dtype=np.int64)
+    rows, cols = np.nonzero(free)
+    node_of[rows, cols] = np.arange(rows.size)
+    n_nodes = int(rows.size)
+    if n_nodes == 0:
+        raise ConfigError(f"{grid_map.name}: no free space left after inflating obstacles")
+
+    src, dst, weight = [], [], []
+    res = grid_map.resolution_m
+    for dr, dc in _NEIGHBOUR_STEPS:
+        r2, c2 = rows + dr, cols + dc
+        ok = (r2 >= 0) & (r2 < h) & (c2 >= 0) & (c2 < w)
+        r1, c1, r2, c2 = rows[ok], cols[ok], r2[ok], c2[ok]
+        ok = free[r2, c2]
+        if dr and dc:
+            ok &= free[r1, c2] & free[r2, c1]
+        a, b = node_of[r1[ok], c1[ok]], node_of[r2[ok], c2[ok]]
+        src += [a, b]
+        dst += [b, a]
+        weight += [np.full(2 * a.size, np.hypot(dr, dc) * res)]
+    graph = sp.csr_matrix(
+        (np.concatenate(weight), (np.concatenate(src), np.concatenate(dst))),
+        shape=(n_nodes, n_nodes),
+    )
+    return node_of, graph
+
+
+def free_components(grid_map: OccupancyMap, radius_m: float) -> np.ndarray:
+    """Which connected part of the free space each cell is in, for a robot of ``radius_m``.
+
+    The parts are the connected components of the planner's graph over the map inflated by
+    ``radius_m`` (:func:`free_space_graph`): the places a robot of that radius can travel
+    between. That graph joins every pair of free 4-neighbours and adds a diagonal only where
+    both cells it passes between are free, so its components are the 4-connected components of
+    the inflated free space; they are labelled as such (the tests check that the two agree).
+    Returns an (H, W) int array: -1 on blocked cells, else the component's rank by size (0 the
+    largest; ties in the order their first cell comes in row-major order, as the planner's
+    main component). A map whose free space is connected for that robot has no label above 0.
+    """
+    free = ~grid_map.inflated(radius_m)
+    raw, n = ndimage.label(free, structure=_FOUR_NEIGHBOURS)
+    labels = np.full(free.shape, -1, dtype=np.int64)
+    if n == 0:
+        return labels
+    sizes = np.bincount(raw.ravel())[1:]
+    rank = np.empty(n, dtype=np.int64)
+    rank[np.argsort(-sizes, kind="stable")] = np.arange(n)
+    labels[free] = rank[raw[free] - 1]
+    return labels
 
 
 def planner_for(grid_map: OccupancyMap, radius_m: float = 0.2) -> GridPlanner:
