@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from searchtrack.scenario import UnicycleSpec
+from searchtrack.sim.kinematics import joined_path
 from searchtrack.world.planner import GridPlanner
 
 #: Turn on the spot when the goal lies further than this from the heading [rad].
@@ -212,15 +213,7 @@ class UnicycleKinematics:
         for a in stop:
             self.paths[a] = None
         for a, path in paths.items():
-            path = np.asarray(path, dtype=float)
-            if path.ndim != 2 or path.shape[1] != 2 or len(path) == 0:
-                raise ValueError(f"agent {a} got a malformed path {path.shape}")
-            here = self.xy[a][None]
-            if len(path) > 1 and self.planner.segment_free(here, path[1:2])[0]:
-                path = np.vstack([here, path[1:]])
-            else:
-                path = np.vstack([here, path])
-            self.paths[a] = PurePursuitPath(path)
+            self.paths[a] = PurePursuitPath(joined_path(self.planner, a, self.xy[a], path))
         self.velocity = {a: np.asarray(v, dtype=float) for a, v in velocities.items()}
 
     def stop_agent(self, a: int) -> None:

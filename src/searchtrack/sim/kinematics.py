@@ -9,6 +9,24 @@ from searchtrack.targets.motion import PathFollower
 from searchtrack.world.planner import GridPlanner
 
 
+def joined_path(planner: GridPlanner, a: int, here: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Agent ``a``'s commanded ``path`` (K, 2) [m], made to start at its true position ``here``.
+
+    A path starts where the agent believes it is; it is joined from where the agent really is,
+    straight to its second point when that segment is clear, else through the believed start.
+
+    Raises:
+        ValueError: the path is not a non-empty (K, 2) array.
+    """
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[1] != 2 or len(path) == 0:
+        raise ValueError(f"agent {a} got a malformed path {path.shape}")
+    start = here[None]
+    if len(path) > 1 and planner.segment_free(start, path[1:2])[0]:
+        return np.vstack([start, path[1:]])
+    return np.vstack([start, path])
+
+
 class Kinematics:
     """The true motion of the team: positions, paths being followed, distance travelled.
 
@@ -47,17 +65,7 @@ class Kinematics:
         for a in stop:
             self.followers[a] = None
         for a, path in paths.items():
-            path = np.asarray(path, dtype=float)
-            if path.ndim != 2 or path.shape[1] != 2 or len(path) == 0:
-                raise ValueError(f"agent {a} got a malformed path {path.shape}")
-            # A path starts where the agent believes it is; join it from where it really is
-            # (through the believed start when the direct join is not clear).
-            here = self.xy[a][None]
-            if len(path) > 1 and self.planner.segment_free(here, path[1:2])[0]:
-                path = np.vstack([here, path[1:]])
-            else:
-                path = np.vstack([here, path])
-            self.followers[a] = PathFollower(path)
+            self.followers[a] = PathFollower(joined_path(self.planner, a, self.xy[a], path))
         self.velocity = {a: np.asarray(v, dtype=float) for a, v in velocities.items()}
 
     def stop_agent(self, a: int) -> None:
