@@ -186,3 +186,15 @@ def test_single_agent_env_samples_offered_goals_and_refuses_others():
     assert env.action_space.contains(masked)
     with pytest.raises(ValueError, match="masked out"):
         env.step(masked)
+
+
+def test_state_is_the_agents_own_state_vectors():
+    env = parallel_env(EASY)
+    with pytest.raises(RuntimeError):
+        env.state()
+    obs, _ = env.reset(seed=3)
+    for _ in range(3):
+        s = env.state()
+        assert env.state_space.contains(s)
+        np.testing.assert_array_equal(s, np.concatenate([obs[a]["state"] for a in env.agents]))
+        obs, *_ = env.step({a: _first_offered(obs[a]) for a in env.agents})

@@ -5,7 +5,9 @@ rewards and ends are described in :mod:`searchtrack.envs.observation` and
 :mod:`searchtrack.envs.core`. ``infos[agent]["action_mask"]`` repeats the observation's mask.
 ``reset(seed=s)`` runs the mission of seed ``s`` (the same mission as
 ``run_mission(scenario, seed=s)``); a later ``reset()`` without a seed draws the next mission
-seed from a generator seeded by the last one given.
+seed from a generator seeded by the last one given. :meth:`SearchTrackParallelEnv.state` is the
+team's joint state for centralised critics: every agent's own state vector, stacked — what the
+agents know between them, never the engine's truth.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from searchtrack.envs.core import EnvSpec, MissionDriver
+from searchtrack.envs.observation import STATE_DIM
 from searchtrack.envs.spaces import action_space, observation_space
 from searchtrack.errors import ConfigError
 from searchtrack.scenario import Scenario
@@ -76,6 +79,8 @@ class SearchTrackParallelEnv(ParallelEnv):  # type: ignore[misc]
         self._obs_space = observation_space(self.driver.spec.options)
         self._act_space = action_space(self.driver.spec.options)
         self._seeds = MissionSeeds(sc.seed)
+        self.state_space = spaces.Box(0.0, 1.0, (n * STATE_DIM,), dtype=np.float32)
+        self._last_obs: dict[str, Any] = {}
 
     def observation_space(self, agent: str) -> spaces.Space:  # type: ignore[override]
         """The observation space of ``agent`` (the same for all)."""
@@ -94,7 +99,8 @@ class SearchTrackParallelEnv(ParallelEnv):  # type: ignore[misc]
         """Start a mission; the agents' first observations and infos."""
         obs = self.driver.reset(self._seeds.next(seed))
         self.agents = list(self.possible_agents)
-        return {f"agent_{a}": o for a, o in obs.items()}, self._infos()
+        self._last_obs = {f"agent_{a}": o for a, o in obs.items()}
+        return dict(self._last_obs), self._infos()
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         """One decision of every agent, then one decision period of the mission."""
@@ -108,6 +114,7 @@ class SearchTrackParallelEnv(ParallelEnv):  # type: ignore[misc]
         )
         names = list(self.agents)
         out_obs = {k: obs[self._index[k]] for k in names}
+        self._last_obs = dict(out_obs)
         out_rew = {k: rew[self._index[k]] for k in names}
         infos = self._infos()
         terms = dict.fromkeys(names, terminated)
@@ -126,8 +133,16 @@ class SearchTrackParallelEnv(ParallelEnv):  # type: ignore[misc]
         """Nothing to release."""
 
     def state(self) -> np.ndarray:
-        """The stacked state vectors of every agent (a global view, engine side)."""
-        raise NotImplementedError("no global state is offered; use the agents' observations")
+        """(n · STATE_DIM,) every agent's latest ``state`` vector, in agent order: the team's
+        joint knowledge (for centralised critics), built from the agents' observations only.
+
+        Raises:
+            RuntimeError: before the first :meth:`reset`.
+        """
+        if not self._last_obs:
+            raise RuntimeError("no state before the first reset")
+        parts = [self._last_obs[name]["state"] for name in self.possible_agents]
+        return np.concatenate(parts).astype(np.float32)
 
 
 def parallel_env(
