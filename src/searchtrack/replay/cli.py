@@ -79,7 +79,7 @@ def replay_command(
     t_to: Annotated[
         float | None, typer.Option("--to", help="Video end, simulated time [s].")
     ] = None,
-    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Show what a replay holds; with --video, --html or --mcap, render or export it."""
     from searchtrack.viz.video import frame_times, video_path
