@@ -172,8 +172,22 @@ class ObservationBuilder:
         dist_road = np.zeros(k)
         size = np.zeros(k)
         start = int(geo.nearest_index(pose[None])[0])
-        dist, pred = self.graph.distances(np.array([start]), np.inf, predecessors=True)
         belief = view.belief
+        hyp = belief.hypotheses()
+        hcell = geo.nearest_index(hyp.mean) if len(hyp) and spec.max_reports else None
+        p = belief.search() if p is None else p
+        clusters = frontier_clusters(
+            frontier_mask(p, geo.neighbours, ctx.belief.unknown_threshold),
+            geo,
+            spec.frontier_extent_m,
+        )
+        goals = np.array([c.goal for c in clusters], dtype=np.int64)
+        # One road-map search from the agent, stopped once every cell it will be asked about
+        # (report and frontier goals) is settled: their distances and paths are final.
+        wanted = goals if hcell is None else np.concatenate([goals, hcell])
+        dist, pred = self.graph.distances(
+            np.array([start]), np.inf, predecessors=True, targets=np.unique(wanted)
+        )
         mask[0] = True  # stay is always offered
         # Tracks: own live ones of targets not known cleared, closest to clearing first.
         cleared = belief.cleared
@@ -187,9 +201,7 @@ class ObservationBuilder:
             dist_road[s] = float(np.hypot(*(tr.position - pose)))
             size[s] = np.log1p(tr.trace) / 5.0
         # Report hypotheses as last received, most trusted first, where the road map reaches.
-        hyp = belief.hypotheses()
-        if len(hyp) and spec.max_reports:
-            hcell = geo.nearest_index(hyp.mean)
+        if hcell is not None:
             ok = np.isfinite(dist[hcell])
             trusted = [i for i in np.argsort(-hyp.weight, kind="stable") if ok[i]]
             for j, i in enumerate(trusted[: spec.max_reports]):
@@ -200,13 +212,6 @@ class ObservationBuilder:
                 dist_road[s] = dist[hcell[i]]
                 size[s] = hyp.weight[i]
         # Frontier clusters of its own belief, nearest by road first.
-        p = belief.search() if p is None else p
-        clusters = frontier_clusters(
-            frontier_mask(p, geo.neighbours, ctx.belief.unknown_threshold),
-            geo,
-            spec.frontier_extent_m,
-        )
-        goals = np.array([c.goal for c in clusters], dtype=np.int64)
         if goals.size:
             sizes = np.array([c.size for c in clusters], dtype=float)
             d = dist[goals]
