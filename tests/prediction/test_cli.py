@@ -92,3 +92,25 @@ def test_eval_default_window_cap_matches_the_library():
 
     default = inspect.signature(eval_predictors_cmd).parameters["max_windows"].default
     assert default == DEFAULT_MAX_WINDOWS
+
+
+def test_eval_on_a_scene_file_and_on_track_histories(tmp_path):
+    """A scene from a file scores as its own test set, the same as the shipped copy of it;
+    Kalman-track histories make every predictor's error larger."""
+    from searchtrack.prediction.datasets import ETH_UCY_FILES, _data_dir
+
+    src = _data_dir("eth_ucy", ETH_UCY_FILES["hotel"][0])
+    scene = tmp_path / "myhotel.txt"
+    scene.write_text(src.read_text())
+    base = ["eval-predictors", "--json", "--max-windows", "0", "-p", "cv", "-p", "cv-k6"]
+    clean = runner.invoke(app, [*base, "--scene-file", str(scene), "-t", "hotel"])
+    assert clean.exit_code == 0, clean.output
+    data = json.loads(clean.stdout)
+    assert data["myhotel"] == data["hotel"]
+    noisy = runner.invoke(app, [*base, "--scene-file", str(scene), "--track-noise-m", "0.2"])
+    assert noisy.exit_code == 0, noisy.output
+    tracked = json.loads(noisy.stdout)["myhotel"]
+    for name in ("cv", "cv-k6"):
+        assert tracked[name]["ade_mean"] > data["hotel"][name]["ade_mean"]
+    missing = runner.invoke(app, ["eval-predictors", "--scene-file", str(tmp_path / "no.txt")])
+    assert missing.exit_code == 2 and "no.txt" in missing.output

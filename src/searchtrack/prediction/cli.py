@@ -119,13 +119,21 @@ def eval_predictors_cmd(
     track_miss_prob: Annotated[
         float, typer.Option(help="With --track-noise-m: probability a point is not measured.")
     ] = 0.2,
+    scene_file: Annotated[
+        list[Path] | None,
+        typer.Option(
+            help="Also score a pedestrian scene from a file in the ETH/UCY format (frame "
+            "ped_id x y; 0.4 s, frames 10 apart), named by its stem; repeatable."
+        ),
+    ] = None,
 ) -> None:
     """ADE and FDE (mean, std, metres) of every predictor on the held-out test sets."""
     from searchtrack.prediction.datasets import DATASETS
     from searchtrack.prediction.evaluation import DEFAULT_PLAN, evaluate_predictors, results_table
     from searchtrack.prediction.registry import PREDICTORS
 
-    sets = test_set or list(DEFAULT_PLAN)
+    files = {Path(f).stem: Path(f) for f in scene_file or []}
+    sets = test_set or ([] if files else list(DEFAULT_PLAN))
     for name in sets:
         if name not in DATASETS:
             _fail(f"unknown test set {name!r}; known: {', '.join(DATASETS)}")
@@ -135,11 +143,13 @@ def eval_predictors_cmd(
     plan: dict[str, tuple[str, ...]] = {
         s: tuple(predictor) if predictor else DEFAULT_PLAN.get(s, ("cv",)) for s in sets
     }
+    for name in files:
+        plan[name] = tuple(predictor) if predictor else DEFAULT_PLAN["hotel"]
     if track_noise_m is not None and not (track_noise_m > 0 and 0 <= track_miss_prob < 1):
         _fail("--track-noise-m must be positive and --track-miss-prob in [0, 1)")
     try:
         results = evaluate_predictors(
-            plan, max_windows or None, seed, track_noise_m, track_miss_prob
+            plan, max_windows or None, seed, track_noise_m, track_miss_prob, files
         )
     except SearchtrackError as exc:
         _fail(str(exc))

@@ -12,11 +12,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 
+from searchtrack.errors import ConfigError
 from searchtrack.prediction.base import DT_S, PAST_STEPS
-from searchtrack.prediction.datasets import DRIFT_TEST_SETS, PEDESTRIAN_TEST_SETS
+from searchtrack.prediction.datasets import (
+    DRIFT_TEST_SETS,
+    PEDESTRIAN_TEST_SETS,
+    make_windows,
+    read_eth_ucy_file,
+    subsample,
+)
 from searchtrack.prediction.gaussian_process import KERNELS
 from searchtrack.prediction.registry import CV_VARIANTS, load_predictor
 from searchtrack.prediction.training import evaluate_on, held_out_windows
@@ -85,22 +93,37 @@ def evaluate_predictors(
     seed: int = 0,
     track_noise_m: float | None = None,
     track_miss_prob: float = 0.2,
+    scene_files: Mapping[str, Path] | None = None,
 ) -> dict[str, dict[str, dict[str, float]]]:
     """ADE/FDE mean and std [m] of each predictor on each test set.
 
     Args:
-        plan: test set → predictor names (default :data:`DEFAULT_PLAN`).
+        plan: test set → predictor names (default :data:`DEFAULT_PLAN`); a test set may also
+            be a name of ``scene_files``.
         max_windows: windows per test set (seeded subsample), None for all.
         seed: seed of the subsample (and of the measurement noise).
         track_noise_m: if given, the histories are Kalman track estimates from measurements
             with this noise [m] and ``track_miss_prob`` misses (:func:`tracked_windows`);
             errors are still against the true future.
+        scene_files: name → an ETH/UCY-format file (``frame ped_id x y``, 0.4 s, frames 10
+            apart; :func:`~searchtrack.prediction.datasets.read_eth_ucy_file`) scored as a test
+            set of that name — a scene no shipped predictor has seen.
 
     Returns:
         ``{test_set: {predictor: {"ade_mean", "ade_std", "fde_mean", "fde_std"}}}``.
     """
     plan = dict(DEFAULT_PLAN if plan is None else plan)
-    windows = held_out_windows(tuple(plan), max_windows, seed)
+    files = dict(scene_files or {})
+    windows = held_out_windows(tuple(s for s in plan if s not in files), max_windows, seed)
+    for k, (name, path) in enumerate(files.items()):
+        rng = np.random.default_rng([seed, len(plan) + k])
+        try:
+            tracks = read_eth_ucy_file(path)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        windows[name] = subsample(make_windows(tracks), max_windows, rng)
+        if len(windows[name]) == 0:
+            raise ConfigError(f"{path}: no track of at least 5 s (25 points at 0.2 s) to score")
     if track_noise_m is not None:
         windows = {
             name: tracked_windows(w, track_noise_m, track_miss_prob, seed + k)
