@@ -179,3 +179,25 @@ def test_cli_records_and_summarises(tmp_path, capsys):
     assert "2 agents, 1 targets" in stdout and "101 steps" in stdout
     # A bad output path is refused before the mission runs.
     assert "--record" in bad_input([*argv[:-1], tmp_path / "run.txt"], capsys)
+
+
+def test_lookups_by_time_and_step(recorded):
+    rp = recorded.replay
+    steps = rp["tracks/step"]
+    covered = 0
+    for i in range(len(rp.t)):
+        rows = rp.track_rows(i)
+        assert (steps[rows] == i).all()
+        covered += rows.stop - rows.start
+    assert covered == len(steps)
+    bt = rp["belief/t"]
+    assert rp.belief_frame_at(10.0) == int(np.flatnonzero(bt <= 10.0)[-1])
+    assert rp.belief_frame_at(-5.0) == 0 and rp.belief_frame_at(1e9) == len(bt) - 1
+    assert rp.step_at(rp.t[7]) == 7
+    stars = rp.cleared_xy()
+    for k, t_clear in enumerate(rp["targets/clear_s"]):
+        if np.isfinite(t_clear):
+            i = rp.step_at(t_clear)
+            np.testing.assert_array_equal(stars[k], rp.target_xy[i - 1, k])
+        else:
+            assert np.isnan(stars[k]).all()

@@ -115,3 +115,19 @@ def test_still_picture_keeps_working(tmp_path, capsys):
     assert code == 0, err
     with Image.open(out) as im:
         assert im.size[0] > 1000
+
+
+def test_ellipses_are_the_2_sigma_contours():
+    """Axes and outline of the drawn ellipse: every outline point x has xᵀ P⁻¹ x = 4, the
+    width is the major axis and the angle points along it."""
+    rng = np.random.default_rng(0)
+    covs = [a @ a.T for a in rng.normal(size=(50, 2, 2))] + [np.diag([4.0, 1.0])]
+    w, h, deg = style.ellipse_2sigma(*np.array([[c[0, 0], c[0, 1], c[1, 1]] for c in covs]).T)
+    for c, wk, hk, dk in zip(covs, w, h, deg, strict=True):
+        vals, vecs = np.linalg.eigh(c)
+        np.testing.assert_allclose([wk, hk], 4.0 * np.sqrt(vals[::-1]))
+        axis = np.array([np.cos(np.radians(dk)), np.sin(np.radians(dk))])
+        assert abs(abs(axis @ vecs[:, 1]) - 1.0) < 1e-9
+        pts = style.ellipse_outline(c[0, 0], c[0, 1], c[1, 1], points=40)
+        np.testing.assert_allclose(np.einsum("ni,ij,nj->n", pts, np.linalg.inv(c), pts), 4.0)
+    assert deg[-1] == 0.0 and (w[-1], h[-1]) == (8.0, 4.0)

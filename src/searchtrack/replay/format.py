@@ -155,13 +155,31 @@ class Replay:
 
     def step_at(self, t: float) -> int:
         """Index of the last step at or before time ``t`` (clipped to the mission)."""
-        return int(np.clip(np.searchsorted(self.t, t + 1e-9, side="right") - 1, 0, len(self.t) - 1))
+        return _last_at_or_before(self.t, t)
+
+    def belief_frame_at(self, t: float) -> int:
+        """Index of the last belief frame at or before time ``t`` (clipped to the mission)."""
+        return _last_at_or_before(self.arrays["belief/t"], t)
+
+    def track_rows(self, step: int) -> slice:
+        """The rows of the ``tracks`` table recorded at ``step`` (the table is in step order)."""
+        lo, hi = np.searchsorted(self.arrays["tracks/step"], [step, step + 1])
+        return slice(int(lo), int(hi))
+
+    def cleared_xy(self) -> np.ndarray:
+        """(m, 2) where each cleared target was last recorded before it vanished (NaN for a
+        target never cleared): where viewers draw its star."""
+        txy = self.target_xy
+        out = np.full((txy.shape[1], 2), np.nan)
+        for k in np.flatnonzero(np.isfinite(self.arrays["targets/clear_s"])).tolist():
+            seen = np.flatnonzero(np.isfinite(txy[:, k, 0]))
+            if seen.size:
+                out[k] = txy[seen[-1], k]
+        return out
 
     def belief_at(self, t: float) -> np.ndarray:
         """(rows, cols) float belief of the last frame at or before ``t``; NaN off free cells."""
-        bt = self.arrays["belief/t"]
-        k = int(np.clip(np.searchsorted(bt, t + 1e-9, side="right") - 1, 0, len(bt) - 1))
-        p = self.arrays["belief/p"][k].astype(float) / 255.0
+        p = self.arrays["belief/p"][self.belief_frame_at(t)].astype(float) / 255.0
         return np.where(self.arrays["belief/cells"], p, np.nan)
 
     def table(self, name: str) -> pd.DataFrame:
@@ -237,6 +255,11 @@ class Replay:
         from searchtrack.viz.html import iframe_html
 
         return iframe_html(self)
+
+
+def _last_at_or_before(times: np.ndarray, t: float) -> int:
+    """Index of the last of the sorted ``times`` at or before ``t``, clipped to the array."""
+    return int(np.clip(np.searchsorted(times, t + 1e-9, side="right") - 1, 0, len(times) - 1))
 
 
 def _check_version(meta: Any, path: Path) -> None:

@@ -152,10 +152,9 @@ class _Exporter:
             data = np.dstack([p, rgb, alpha])
             fields = [("p", 0), ("red", 1), ("green", 2), ("blue", 3), ("alpha", 4)]
             belief.log(self._grid(t, data, fields, bres), log_time=round(t * 1e9))
-        track_step = rp["tracks/step"]
         for i in range(0, len(rp.t), self.every):
             t = float(rp.t[i])
-            entities = self._agents(i, t) + self._targets(i, t) + self._tracks(i, t, track_step)
+            entities = self._agents(i, t) + self._targets(i, t) + self._tracks(i, t)
             entities += self._reports(t)
             scene.log(self.fm.SceneUpdate(entities=entities), log_time=round(t * 1e9))
 
@@ -210,21 +209,14 @@ class _Exporter:
             out.append(self._entity(t, f"target-{k}", cubes=[cube]))
         return out
 
-    def _tracks(self, i: int, t: float, track_step: np.ndarray) -> list[Any]:
+    def _tracks(self, i: int, t: float) -> list[Any]:
         rp = self.rp
-        lo, hi = np.searchsorted(track_step, [i, i + 1])
-        ang = np.linspace(0.0, 2.0 * np.pi, 32, endpoint=False)
-        circle = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        rows = rp.track_rows(i)
         out = []
-        for j in range(lo, hi):
+        for j in range(rows.start, rows.stop):
             owner, label = int(rp["tracks/owner"][j]), int(rp["tracks/label"][j])
-            cov = np.array(
-                [[rp["tracks/pxx"][j], rp["tracks/pxy"][j]],
-                 [rp["tracks/pxy"][j], rp["tracks/pyy"][j]]]
-            )  # fmt: skip
-            vals, vecs = np.linalg.eigh(cov)
-            pts = (circle * (2.0 * np.sqrt(np.maximum(vals, 0.0)))) @ vecs.T
-            pts += [rp["tracks/x"][j], rp["tracks/y"][j]]
+            cov = (rp["tracks/pxx"][j], rp["tracks/pxy"][j], rp["tracks/pyy"][j])
+            pts = style.ellipse_outline(*cov) + np.array([rp["tracks/x"][j], rp["tracks/y"][j]])
             colour = style.HQ_TRACK_COLOUR if owner < 0 else style.agent_colour(owner)
             who = "hq" if owner < 0 else str(owner)
             out.append(

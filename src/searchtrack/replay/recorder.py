@@ -5,8 +5,10 @@ The engine (:class:`searchtrack.sim.engine.Mission` with ``replay=True``) calls
 :meth:`Recorder.on_messages` for every batch it carries. :meth:`Recorder.finish` packs what was
 gathered into a :class:`~searchtrack.replay.format.Replay`.
 
-Per step the recorder copies a few small arrays (poses, live tracks); the fused belief is taken
-once per ``belief_period_s`` and kept as uint8, so a 300 s city mission stays a few MB.
+Per step the recorder copies what the engine does not keep (estimated poses, live tracks); the
+true positions and step times are the engine's own trajectories (kept whenever a recorder is
+attached), and the fused belief is taken once per ``belief_period_s`` as uint8, so a 300 s city
+mission stays a few MB.
 """
 
 from __future__ import annotations
@@ -40,11 +42,7 @@ class Recorder:
         dt = mission.scenario.dt_s
         self.belief_every = max(1, round(belief_period_s / dt))
         self.belief_period_s = self.belief_every * dt
-        self._t: list[float] = []
-        self._agent_xy: list[np.ndarray] = []
         self._pose: list[np.ndarray] = []
-        self._target_xy: list[np.ndarray] = []
-        self._cleared: list[int] = []
         self._tracks: list[np.ndarray] = []  # per step, (k, 10) rows of the tracks table
         self._belief_t: list[float] = []
         self._belief: list[np.ndarray] = []
@@ -59,13 +57,7 @@ class Recorder:
     def on_step(self, readings: Readings) -> None:
         """Record the state after the current step's sensing (and HQ fusion, when due)."""
         m = self.mission
-        self._t.append(m.t)
-        self._agent_xy.append(m.kin.xy.copy())
         self._pose.append(np.array(readings.pose, dtype=float))
-        tp = m.targets.positions.copy()
-        tp[~m.targets.active] = np.nan
-        self._target_xy.append(tp)
-        self._cleared.append(int(np.isfinite(m.clear_time).sum()))
         self._tracks.append(self._live_tracks(m.step_index))
         if m.step_index % self.belief_every == 0:
             self._belief_t.append(m.t)
@@ -114,12 +106,7 @@ class Recorder:
         ])  # fmt: skip
 
     def _belief_frame(self) -> np.ndarray:
-        m = self.mission
-        grid = m.perception.grid
-        if m.method.sharing:
-            p = grid.values(m.perception.hq, m.t)
-        else:
-            p = np.mean([grid.values(a, m.t) for a in range(m.team.n)], axis=0)
+        p = self.mission.fused_belief()
         frame = np.zeros(self._cells.shape, dtype=np.uint8)
         frame.ravel()[self._cell_flat] = np.rint(np.clip(p, 0.0, 1.0) * 255.0).astype(np.uint8)
         return frame
@@ -130,16 +117,22 @@ class Recorder:
         m = self.mission
         sc, geo, grid_map = m.scenario, m.geometry, m.map
         n, k_targets = m.team.n, len(m.clear_time)
+        times, agent_xy, target_xy = m.trajectories()
+        # The engine keeps a target's position up to the step that cleared it; the replay,
+        # recorded after that step's sensing, has it gone from there on.
+        gone = times[:, None] >= m.clear_time[None, :]  # NaN clear times compare False
+        target_xy[gone] = np.nan
+        cleared = (m.clear_time[None, :] <= times[:, None]).sum(axis=1)
         arrays: dict[str, np.ndarray] = {
             "map/occupied": np.array(grid_map.occupied, dtype=bool),
             "agents/range_m": np.array(m.team.range_m, dtype=float),
             "agents/miss_prob": np.array(m.team.miss_prob, dtype=float),
             "agents/noise_at_1m_m": np.array(m.team.noise_at_1m_m, dtype=float),
-            "steps/t": np.array(self._t, dtype=float),
-            "steps/agent_xy": np.array(self._agent_xy, dtype=float).reshape(-1, n, 2),
+            "steps/t": times,
+            "steps/agent_xy": agent_xy.reshape(-1, n, 2),
             "steps/agent_pose": np.array(self._pose, dtype=float).reshape(-1, n, 2),
-            "steps/target_xy": np.array(self._target_xy, dtype=float).reshape(-1, k_targets, 2),
-            "steps/cleared": np.array(self._cleared, dtype=np.int32),
+            "steps/target_xy": target_xy.reshape(-1, k_targets, 2),
+            "steps/cleared": cleared.astype(np.int32),
             "targets/first_detection_s": m.first_detection.copy(),
             "targets/clear_s": m.clear_time.copy(),
             "belief/t": np.array(self._belief_t, dtype=float),

@@ -323,6 +323,15 @@ class Mission:
         """(n, 2) true agent positions [m] (engine side: never handed to methods)."""
         return self.kin.xy
 
+    def trajectories(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(T,) step times [s], (T, n, 2) true agent and (T, m, 2) target positions [m] (NaN
+        after a target was cleared), as kept so far (new arrays)."""
+        return (
+            np.array(self._times),
+            np.array(self._agent_hist).reshape(-1, self.team.n, 2),
+            np.array(self._target_hist).reshape(-1, len(self.clear_time), 2),
+        )
+
     @property
     def done(self) -> bool:
         """Every target cleared, or the cap reached."""
@@ -332,6 +341,14 @@ class Mission:
     def views(self) -> list[AgentView]:
         """Each agent's view at the current step (what its policy decides from)."""
         return self._views
+
+    def fused_belief(self) -> np.ndarray:
+        """(n_cells,) the team's search belief now: HQ's, or without sharing the agents' mean
+        (engine side: for results and replays, never handed to methods)."""
+        grid, t = self.perception.grid, self.t
+        if self.method.sharing:
+            return grid.values(self.perception.hq, t)
+        return np.mean([grid.values(a, t) for a in range(self.team.n)], axis=0)
 
     def hq_view(self) -> HQView:
         """HQ's view at the current step."""
@@ -458,14 +475,11 @@ class Mission:
         """Readings at the current time, the belief layer's step, reports and HQ fusion."""
         t, step = self.t, self.step_index
         kin = self.kin
-        if isinstance(kin, UnicycleKinematics):
-            readings = self.sensor.sense(
-                kin.xy, self.targets.positions, self.targets.active, self.sense_rng, kin.error
-            )
-        else:
-            readings = self.sensor.sense(
-                kin.xy, self.targets.positions, self.targets.active, self.sense_rng
-            )
+        # Unicycle robots keep a drifting odometry error; holonomic ones draw one per step.
+        odometry = kin.error if isinstance(kin, UnicycleKinematics) else None
+        readings = self.sensor.sense(
+            kin.xy, self.targets.positions, self.targets.active, self.sense_rng, odometry
+        )
         if self._fov_deg < 360.0:
             heading = kin.heading if isinstance(kin, UnicycleKinematics) else self._heading
             readings = within_fov(
@@ -534,12 +548,13 @@ class Mission:
         """Step until :attr:`done` and return :meth:`result`.
 
         Args:
-            record: keep per-step trajectories.
+            record: keep per-step trajectories (kept anyway when a replay is recorded).
             wall_limit_s: give up after this much wall-clock time (checked every
                 :data:`WALL_CHECK_STEPS` steps) by raising :class:`WallTimeExceeded`; sweeps use
                 it so that one stuck run cannot hold a worker for ever.
         """
-        self._record = record
+        # A replay is made from the kept trajectories, so a recorder keeps them on.
+        self._record = record or self.recorder is not None
         wall0 = time.perf_counter()
         while not self.done:
             self.step()
@@ -556,7 +571,6 @@ class Mission:
         """The metrics and recordings of the mission so far."""
         sc = self.scenario
         n = self.team.n
-        t = self.t
         metrics = mission_metrics(
             clear_time=self.clear_time,
             first_detection=self.first_detection,
@@ -575,11 +589,7 @@ class Mission:
             agents=n,
             targets=len(self.clear_time),
         )
-        grid = self.perception.grid
-        if self.method.sharing:
-            belief = grid.values(self.perception.hq, t)
-        else:
-            belief = np.mean([grid.values(a, t) for a in range(n)], axis=0)
+        belief = self.fused_belief()
         det = np.array(self.detections, dtype=float).reshape(-1, 5)
         comm = {
             "sent": self.radio.sent.copy(),
@@ -587,11 +597,12 @@ class Mission:
             "bytes": self.radio.bytes.copy(),
             "by_kind": {k: tuple(v) for k, v in self.radio.by_kind.items()},
         }
+        times, agent_xy, target_xy = self.trajectories()
         return MissionResult(
             metrics=metrics,
-            times=np.array(self._times),
-            agent_xy=np.array(self._agent_hist),
-            target_xy=np.array(self._target_hist),
+            times=times,
+            agent_xy=agent_xy,
+            target_xy=target_xy,
             first_detection_s=self.first_detection.copy(),
             clear_s=self.clear_time.copy(),
             detections=det,

@@ -266,6 +266,7 @@ class PedestrianMotion(TargetMotion):
         self.speed_mps = float(speed_mps)
         self.dt_s = float(dt_s)
         self.track_dt_s = float(track_dt_s)
+        self._slowed_walks: dict[int, np.ndarray] = {}  # walk index -> slowed, resampled walk
 
     def reset(self, start: np.ndarray, rngs: list[np.random.Generator]) -> None:
         self.positions = np.array(start, dtype=float)
@@ -275,8 +276,13 @@ class PedestrianMotion(TargetMotion):
         self.paths = [self._new_walk(i) for i in range(len(start))]
         self.cursor = np.zeros(len(start), dtype=np.int64)
 
-    def _slowed(self, walk: np.ndarray) -> np.ndarray:
-        """``walk`` resampled at the simulation step, slowed to the mean speed s_o."""
+    def _slowed(self, k: int) -> np.ndarray:
+        """Walk ``k`` resampled at the simulation step, slowed to the mean speed s_o (made once
+        per walk: it depends only on the recording and the speed)."""
+        done = self._slowed_walks.get(k)
+        if done is not None:
+            return done
+        walk = self.walks[k]
         step = np.hypot(*np.diff(walk, axis=0).T) / self.track_dt_s
         per_s = max(1, round(1.0 / self.track_dt_s))
         fastest = max(float(np.convolve(step, np.ones(per_s) / per_s, "valid").max()), 1e-9)
@@ -287,12 +293,14 @@ class PedestrianMotion(TargetMotion):
         )
         t_rec = np.arange(len(walk)) * self.track_dt_s
         t_new = np.arange(0.0, t_rec[-1] / rate, self.dt_s) * rate
-        return np.stack([np.interp(t_new, t_rec, walk[:, d]) for d in range(2)], axis=1)
+        out = np.stack([np.interp(t_new, t_rec, walk[:, d]) for d in range(2)], axis=1)
+        self._slowed_walks[k] = out
+        return out
 
     def _new_walk(self, i: int) -> np.ndarray:
         rng, here = self.rngs[i], self.positions[i]
         for attempt in range(24):
-            walk = self._slowed(self.walks[int(rng.integers(len(self.walks)))])
+            walk = self._slowed(int(rng.integers(len(self.walks))))
             rel = walk - walk[0]
             lead = rel[min(len(rel) - 1, max(1, round(1.0 / self.dt_s)))]
             spread = np.pi / 6 if attempt < 8 else np.pi

@@ -114,7 +114,6 @@ class FrameRenderer:
         self.belief_extent = (x0, x0 + bw * bres, y0, y0 + bh * bres)
         self.range_m = rp["agents/range_m"]
         self.occlusion = bool(meta["occlusion"])
-        self.track_step = rp["tracks/step"]
 
         self.fig = fig = plt.figure(figsize=(FRAME_W / _DPI, FRAME_H / _DPI), dpi=_DPI)
         side = 0.90 * FRAME_H / FRAME_W
@@ -130,10 +129,10 @@ class FrameRenderer:
             np.zeros((bh, bw, 3), dtype=np.uint8), origin="lower", extent=self.belief_extent,
             interpolation="nearest", zorder=1,
         )  # fmt: skip
-        obstacles = np.zeros((h, w, 4), dtype=np.uint8)
-        obstacles[self.occupied] = (*style.hex_rgb(style.OBSTACLE_COLOUR), 255)
-        ax.imshow(obstacles, origin="lower", extent=self.extent, interpolation="nearest",
-                  zorder=2)  # fmt: skip
+        ax.imshow(
+            style.obstacle_rgba(self.occupied), origin="lower", extent=self.extent,
+            interpolation="nearest", zorder=2,
+        )  # fmt: skip
         self.footprints = PolyCollection(
             [], facecolors=[c + "40" for c in self.colours], edgecolors=self.colours,
             linewidths=0.6, zorder=3,
@@ -171,17 +170,7 @@ class FrameRenderer:
         )  # fmt: skip
         add_legend(fig, ax, bbox_to_anchor=(0.06 + side + 0.01, 0.94))
         self._belief_cache: dict[int, np.ndarray] = {}
-        self._clear_xy = self._clear_positions()
-
-    def _clear_positions(self) -> np.ndarray:
-        """(m, 2) where each target was last seen before it was cleared (NaN: never cleared)."""
-        txy = self.replay.target_xy
-        out = np.full((txy.shape[1], 2), np.nan)
-        for k in range(txy.shape[1]):
-            ok = np.isfinite(txy[:, k, 0])
-            if np.isfinite(self.replay["targets/clear_s"][k]) and ok.any():
-                out[k] = txy[ok.nonzero()[0][-1], k]
-        return out
+        self._clear_xy = rp.cleared_xy()
 
     # ------------------------------------------------------------------ one moment
     def draw(self, t: float) -> np.ndarray:
@@ -191,10 +180,9 @@ class FrameRenderer:
         rp = self.replay
         i = rp.step_at(t)
         now = float(rp.t[i])
-        bt = rp["belief/t"]
-        b = int(np.clip(np.searchsorted(bt, now + 1e-9, side="right") - 1, 0, len(bt) - 1))
+        b = rp.belief_frame_at(now)
         if b not in self._belief_cache:
-            self._belief_cache = {b: style.belief_rgb(rp.belief_at(float(bt[b])))}
+            self._belief_cache = {b: style.belief_rgb(rp.belief_at(now))}
         self.belief_im.set_data(self._belief_cache[b])
 
         axy = rp.agent_xy[i]
@@ -247,20 +235,21 @@ class FrameRenderer:
 
     def _draw_tracks(self, i: int, ellipse_collection: Any) -> None:
         rp, ax = self.replay, self.ax
-        lo, hi = np.searchsorted(self.track_step, [i, i + 1])
+        rows = rp.track_rows(i)
         if self._ellipses is not None:
             self._ellipses.remove()
             self._ellipses = None
-        owner = rp["tracks/owner"][lo:hi]
-        if hi == lo:
+        owner = rp["tracks/owner"][rows]
+        if owner.size == 0:
             self.track_means.set_offsets(np.zeros((0, 2)))
             return
-        xy = np.column_stack([rp["tracks/x"][lo:hi], rp["tracks/y"][lo:hi]])
-        pxx, pxy, pyy = rp["tracks/pxx"][lo:hi], rp["tracks/pxy"][lo:hi], rp["tracks/pyy"][lo:hi]
-        shapes = np.array([style.ellipse_2sigma(*v) for v in zip(pxx, pxy, pyy, strict=True)])
+        xy = np.column_stack([rp["tracks/x"][rows], rp["tracks/y"][rows]])
+        width, height, angle = style.ellipse_2sigma(
+            rp["tracks/pxx"][rows], rp["tracks/pxy"][rows], rp["tracks/pyy"][rows]
+        )
         colours = [style.HQ_TRACK_COLOUR if o < 0 else self.colours[o] for o in owner.tolist()]
         self._ellipses = ellipse_collection(
-            shapes[:, 0], shapes[:, 1], shapes[:, 2], units="xy", offsets=xy,
+            width, height, angle, units="xy", offsets=xy,
             offset_transform=ax.transData, facecolors="none", edgecolors=colours,
             linewidths=[1.0 if o < 0 else 1.4 for o in owner.tolist()],
             linestyles=["--" if o < 0 else "-" for o in owner.tolist()], zorder=6,

@@ -137,13 +137,6 @@ def viewer_payload(replay: Replay) -> dict[str, Any]:
     n, m = int(meta["n_agents"]), int(meta["n_targets"])
     target_xy = np.asarray(replay.target_xy, dtype=float).reshape(len(t), m, 2)
 
-    # Where each cleared target is starred: its last position before it vanished.
-    cleared_xy = np.full((m, 2), np.nan)
-    for k in range(m):
-        seen = np.flatnonzero(np.isfinite(target_xy[:, k, 0]))
-        if np.isfinite(replay["targets/clear_s"][k]) and seen.size:
-            cleared_xy[k] = target_xy[seen[-1], k]
-
     # The page finds a step's tracks as rows track_start[s] … track_start[s + 1] − 1, and an
     # agent's latest order by bisection, so both tables are put in time order here.
     tracks = _table(replay, "tracks", "step")
@@ -159,7 +152,7 @@ def viewer_payload(replay: Replay) -> dict[str, Any]:
         "cleared": ("i4", replay["steps/cleared"]),
         "first_detection_s": ("f8", replay["targets/first_detection_s"]),
         "clear_s": ("f8", replay["targets/clear_s"]),
-        "cleared_xy": ("f4", cleared_xy),
+        "cleared_xy": ("f4", replay.cleared_xy()),
         "belief_t": ("f8", replay["belief/t"]),
         "belief_p": ("u1", replay["belief/p"]),
         "belief_cells": ("u1", replay["belief/cells"]),

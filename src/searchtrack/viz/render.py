@@ -55,9 +55,10 @@ def render_mission(result: MissionResult, path: str | Path, dpi: int = 130) -> P
     gx0, gy0 = grid_map.origin_m
     bext = (gx0, gx0 + geo.shape[1] * geo.resolution_m, gy0, gy0 + geo.shape[0] * geo.resolution_m)
     ax.imshow(style.belief_rgb(belief), origin="lower", extent=bext, interpolation="nearest")
-    obstacles = np.zeros((*grid_map.shape, 4), dtype=np.uint8)
-    obstacles[grid_map.occupied] = (*style.hex_rgb(style.OBSTACLE_COLOUR), 255)
-    ax.imshow(obstacles, origin="lower", extent=(x0, x1, y0, y1), interpolation="nearest")
+    ax.imshow(
+        style.obstacle_rgba(grid_map.occupied), origin="lower", extent=(x0, x1, y0, y1),
+        interpolation="nearest",
+    )  # fmt: skip
 
     occlusion = result.scenario.sensor.occlusion
     ranges = result.agent_range_m

@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 if TYPE_CHECKING:
     from matplotlib.colors import LinearSegmentedColormap
@@ -86,6 +87,13 @@ def belief_rgb(p: np.ndarray) -> np.ndarray:
     return np.rint(out).astype(np.uint8)
 
 
+def obstacle_rgba(occupied: np.ndarray) -> np.ndarray:
+    """(H, W, 4) uint8 overlay: obstacles opaque in :data:`OBSTACLE_COLOUR`, free cells clear."""
+    out = np.zeros((*occupied.shape, 4), dtype=np.uint8)
+    out[occupied] = (*hex_rgb(OBSTACLE_COLOUR), 255)
+    return out
+
+
 def belief_colormap() -> LinearSegmentedColormap:
     """The belief scale as a matplotlib colormap over p in [0, 1] (for colour bars)."""
     from matplotlib.colors import LinearSegmentedColormap
@@ -125,9 +133,23 @@ def footprint_polygon(
     return np.asarray(xy, dtype=float) + reach[:, None] * d
 
 
-def ellipse_2sigma(pxx: float, pxy: float, pyy: float) -> tuple[float, float, float]:
-    """Width, height [m] and angle [deg] of the 2σ ellipse of a 2×2 position covariance."""
-    vals, vecs = np.linalg.eigh(np.array([[pxx, pxy], [pxy, pyy]]))
-    vals = np.maximum(vals, 0.0)
-    angle = float(np.degrees(np.arctan2(vecs[1, 1], vecs[0, 1])))
-    return 4.0 * float(np.sqrt(vals[1])), 4.0 * float(np.sqrt(vals[0])), angle
+def ellipse_2sigma(
+    pxx: ArrayLike, pxy: ArrayLike, pyy: ArrayLike
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Width (major axis), height [m] and angle of the major axis [deg] of the 2σ ellipses of
+    2×2 position covariances [[pxx, pxy], [pxy, pyy]], batched (closed-form eigenvalues)."""
+    pxx, pxy, pyy = (np.asarray(v, dtype=float) for v in (pxx, pxy, pyy))
+    mid = 0.5 * (pxx + pyy)
+    rad = np.hypot(0.5 * (pxx - pyy), pxy)
+    major, minor = np.maximum(mid + rad, 0.0), np.maximum(mid - rad, 0.0)
+    angle = np.degrees(0.5 * np.arctan2(2.0 * pxy, pxx - pyy))
+    return 4.0 * np.sqrt(major), 4.0 * np.sqrt(minor), angle
+
+
+def ellipse_outline(pxx: float, pxy: float, pyy: float, points: int = 32) -> np.ndarray:
+    """(points, 2) outline of the 2σ ellipse of a position covariance, about the origin [m]."""
+    w, h, deg = ellipse_2sigma(pxx, pxy, pyy)
+    ang = np.linspace(0.0, 2.0 * np.pi, points, endpoint=False)
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    ex, ey = 0.5 * w * np.cos(ang), 0.5 * h * np.sin(ang)
+    return np.stack([c * ex - s * ey, s * ex + c * ey], axis=1)
