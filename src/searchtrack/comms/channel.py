@@ -161,8 +161,9 @@ class Radio:
         self.delivered = np.zeros(n_agents + 1, dtype=np.int64)
         self.bytes = np.zeros(n_agents + 1, dtype=np.int64)
         self.by_kind: dict[str, list[int]] = {}  # kind -> [sent, delivered, bytes]
-        # Engine-side listener of every batch (a replay recorder), called after delivery.
-        self.tap: Callable[[Sequence[Message], np.ndarray, float], None] | None = None
+        # Engine-side listener of every batch (a replay recorder), called after delivery with
+        # the messages, which arrived, their sizes [bytes] and the time.
+        self.tap: Callable[[Sequence[Message], np.ndarray, list[int], float], None] | None = None
 
     def _xy(self, who: np.ndarray) -> np.ndarray:
         out = np.empty((len(who), 2))
@@ -189,8 +190,8 @@ class Radio:
                 ok[flaky] &= draw >= self.publisher_loss[src[flaky]]
         n = self.n
         sent, delivered, nbytes = self.sent, self.delivered, self.bytes
-        for m, good in zip(messages, ok.tolist(), strict=True):
-            b = m.size_bytes()
+        sizes = [m.size_bytes() for m in messages]
+        for m, good, b in zip(messages, ok.tolist(), sizes, strict=True):
             row = m.sender if m.sender >= 0 else n
             sent[row] += 1
             delivered[row] += good
@@ -200,7 +201,7 @@ class Radio:
             rec[1] += int(good)
             rec[2] += b
         if self.tap is not None:
-            self.tap(messages, ok, t)
+            self.tap(messages, ok, sizes, t)
         return ok
 
     @property

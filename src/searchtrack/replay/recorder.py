@@ -63,13 +63,16 @@ class Recorder:
             self._belief_t.append(m.t)
             self._belief.append(self._belief_frame())
 
-    def on_messages(self, messages: Sequence[Message], delivered: np.ndarray, t: float) -> None:
-        """Record a batch the radio carried (``delivered``: which arrived)."""
+    def on_messages(
+        self, messages: Sequence[Message], delivered: np.ndarray, sizes: list[int], t: float
+    ) -> None:
+        """Record a batch the radio carried (``delivered``: which arrived; ``sizes``: their
+        sizes [bytes], as the radio counted them)."""
         kinds = self._kinds
         cell_xy = self.mission.geometry.cell_xy
-        for msg, ok in zip(messages, delivered.tolist(), strict=True):
+        for msg, ok, size in zip(messages, delivered.tolist(), sizes, strict=True):
             code = kinds.setdefault(msg.kind, len(kinds))
-            self._messages.append((t, msg.sender, msg.receiver, code, ok, msg.size_bytes()))
+            self._messages.append((t, msg.sender, msg.receiver, code, ok, size))
             if msg.sender != HQ or msg.receiver == HQ:
                 continue
             # HQ's orders: a message naming a target and where to head, or a goal cell.
