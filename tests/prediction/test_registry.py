@@ -80,12 +80,19 @@ def test_shipped_weights_are_small_and_documented(name):
     assert path.stat().st_size < 1_000_000
     meta = load_predictor(name).metadata
     assert meta["name"] == name
-    assert meta["training"]["learning_rate"] == 1e-4
-    assert meta["training"]["batch_size"] == 32
-    assert meta["training"]["n_rotations"] == 8
-    assert meta["epochs_run"] == meta["training"]["epochs"]
+    # Each shipped file records the preset it was trained with, and that preset is unchanged.
+    from searchtrack.prediction.training import PRESETS
+
+    assert meta["training"] == PRESETS[name].model_dump(mode="json", exclude={"output", "progress"})
+    assert meta["epochs_run"] <= meta["training"]["epochs"]
     assert len(meta["loss_history"]) == meta["epochs_run"]
     assert meta["test_metrics"]
+    if meta["training"]["val_fraction"] > 0:
+        val = meta["validation"]
+        assert len(val["ade_history"]) == meta["epochs_run"]
+        assert val["ade_history"][val["best_epoch"] - 1] == min(val["ade_history"])
+    else:
+        assert meta["epochs_run"] == meta["training"]["epochs"]
 
 
 def test_cv_variants_fit_their_own_window():

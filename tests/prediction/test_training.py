@@ -13,9 +13,11 @@ pytest.importorskip("torch")
 from searchtrack.prediction import LSTMPredictor
 from searchtrack.prediction.datasets import dataset_windows, split_windows, subsample
 from searchtrack.prediction.metrics import summarise
+from searchtrack.prediction.datasets import load_tracks
 from searchtrack.prediction.training import (
     PRESETS,
     TrainConfig,
+    split_tracks,
     train_predictor,
     training_windows,
 )
@@ -108,8 +110,67 @@ def test_config_rejects_unknown_keys_and_sets():
 
 
 def test_presets_keep_the_specified_optimisation():
-    for preset in PRESETS.values():
+    for preset in (PRESETS["lstm"], PRESETS["lstm-drift"]):
         assert (preset.epochs, preset.batch_size, preset.learning_rate) == (300, 32, 1e-4)
         assert (preset.dropout, preset.n_rotations) == (0.4, 8)
     assert set(PRESETS["lstm"].train_sets) >= {"eth", "univ", "zara01", "zara03", "synthetic-train"}
     assert PRESETS["lstm"].test_sets == ("hotel", "synthetic-test")
+
+
+def test_the_all_windows_preset_uses_every_window_and_validates_on_other_tracks():
+    preset = PRESETS["lstm-all"]
+    assert preset.max_train_windows == {}
+    assert preset.val_fraction > 0 and preset.patience is not None
+    assert not set(preset.train_sets) & set(preset.test_sets)
+
+
+def test_validation_takes_whole_tracks_never_trained_on():
+    rng = np.random.default_rng(5)
+    train, val = split_tracks("zara01", 0.3, rng)
+    tracks = load_tracks("zara01")
+    assert len(train) + len(val) == len(tracks) and val and train
+    trained = {t.tobytes() for t in train}
+    assert not any(t.tobytes() in trained for t in val)
+    # The training windows of a run with a validation split come from its training tracks only.
+    config = TrainConfig(**{**TINY, "max_train_windows": {}}, val_fraction=0.3, rotation="random")
+    held: list[np.ndarray] = []
+    windows, counts = training_windows(config, np.random.default_rng(config.seed), held)
+    assert len(windows) == counts["zara01"]  # no rotated copies with random rotations
+    val_w = np.concatenate(held)
+    assert len(val_w) > 0
+    seen = {w.tobytes() for w in np.round(windows[:, 1:] - windows[:, :1], 9)}
+    own = np.round(val_w[:, 1:] - val_w[:, :1], 9)
+    assert sum(w.tobytes() in seen for w in own) < 0.01 * len(own)
+
+
+def test_early_stopping_keeps_the_best_validation_epoch(tmp_path):
+    config = TrainConfig(
+        **{**TINY, "epochs": 6, "learning_rate": 5e-2},
+        val_fraction=0.3,
+        patience=1,
+        schedule="one-cycle",
+        rotation="random",
+        output=tmp_path / "stop",
+    )
+    result = train_predictor(config)
+    meta = json.loads(result.metadata_path.read_text())
+    ades = meta["validation"]["ade_history"]
+    best = meta["validation"]["best_epoch"]
+    assert meta["epochs_run"] == len(ades) == len(result.loss_history) <= 6
+    assert ades[best - 1] == min(ades)
+    # Stopped by patience, or ran every epoch.
+    assert meta["epochs_run"] == 6 or meta["epochs_run"] - best == 1
+    # The weights written are the best epoch's: its validation ADE is reproduced from them.
+    held: list[np.ndarray] = []
+    training_windows(config, np.random.default_rng(config.seed), held)
+    past, future = split_windows(np.concatenate(held))
+    ade = summarise(LSTMPredictor.from_file(result.weights_path).predict(past), future)["ade_mean"]
+    assert ade == pytest.approx(ades[best - 1], rel=1e-3)
+    # Same seed, same run.
+    again = train_predictor(config.model_copy(update={"output": None}))
+    np.testing.assert_array_equal(again.predictor.predict(past), result.predictor.predict(past))
+
+
+def test_patience_needs_a_validation_split():
+    with pytest.raises(ValidationError, match="patience needs a validation split"):
+        TrainConfig(patience=3)

@@ -30,7 +30,7 @@ def _fail(message: str) -> None:
 @app.command("train-predictor")
 def train_predictor_cmd(
     preset: Annotated[
-        str, typer.Argument(help="Configuration to start from: lstm or lstm-drift.")
+        str, typer.Argument(help="Configuration to start from: lstm, lstm-drift or lstm-all.")
     ] = "lstm",
     config: Annotated[
         Path | None,

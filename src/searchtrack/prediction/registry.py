@@ -9,7 +9,11 @@ from searchtrack.prediction.base import Predictor
 from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
 from searchtrack.prediction.lstm import LSTMPredictor, shipped_weights_path
 
-SHIPPED_LSTM_WEIGHTS = {"lstm": "lstm_pedestrian", "lstm-drift": "lstm_drift"}
+SHIPPED_LSTM_WEIGHTS = {
+    "lstm": "lstm_pedestrian",
+    "lstm-all": "lstm_all",
+    "lstm-drift": "lstm_drift",
+}
 """Registry name → stem of the shipped weights in ``searchtrack/data/predictors/``."""
 
 
@@ -49,6 +53,7 @@ PREDICTORS: dict[str, Callable[[], Predictor]] = {
     "cv": ConstantVelocityPredictor,
     **{name: _cv(k, name) for name, k in CV_VARIANTS.items()},
     "lstm": _lstm("lstm"),
+    "lstm-all": _lstm("lstm-all"),
     "lstm-drift": _lstm("lstm-drift"),
     **{f"gp-{k}": _gp(k) for k in GP_KERNELS},
 }
@@ -63,7 +68,7 @@ def available_predictors() -> tuple[str, ...]:
 def load_predictor(name: str) -> Predictor:
     """A new predictor by registry name.
 
-    ``lstm`` and ``lstm-drift`` read the weights shipped in the package (local files only).
+    ``lstm``, ``lstm-all`` and ``lstm-drift`` read the weights shipped in the package (local files only).
 
     Raises:
         UnknownNameError: ``name`` is not registered (the message lists the known names).

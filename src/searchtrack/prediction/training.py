@@ -18,17 +18,19 @@ each test set next to constant velocity on the same windows).
 
 from __future__ import annotations
 
+import copy
 import json
 import platform
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from searchtrack.prediction.base import PAST_STEPS, Predictor
+from searchtrack.prediction.base import PAST_STEPS, Predictor, rotation_matrices
 from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
 from searchtrack.prediction.datasets import (
     DATASETS,
@@ -37,6 +39,8 @@ from searchtrack.prediction.datasets import (
     PEDESTRIAN_TEST_SETS,
     PEDESTRIAN_TRAIN_SETS,
     dataset_windows,
+    load_tracks,
+    make_windows,
     normalise_windows,
     rotate_windows,
     split_windows,
@@ -71,7 +75,20 @@ class TrainConfig(BaseModel):
     cv_residual: bool = True
     """Learn the deviation from the constant-velocity extrapolation."""
     n_rotations: int = Field(8, ge=1)
-    """Rotation copies of each training window, k·360°/n for k = 0..n−1."""
+    """Rotation copies of each training window, k·360°/n for k = 0..n−1 (with
+    ``rotation = "copies"``)."""
+    rotation: Literal["copies", "random"] = "copies"
+    """Rotation augmentation: ``n_rotations`` fixed copies of every window, or ``"random"``:
+    every window of every batch turned by its own seeded uniform angle (no copies)."""
+    schedule: Literal["constant", "one-cycle"] = "constant"
+    """Learning rate: constant, or one cycle (warm-up to ``learning_rate``, then annealing to
+    near zero over all epochs)."""
+    val_fraction: float = Field(0.0, ge=0.0, lt=1.0)
+    """Share of each training set's tracks (whole tracks, seeded) set aside for validation;
+    their windows are never trained on. 0: no validation."""
+    patience: int | None = Field(None, ge=1)
+    """With validation: stop once the validation ADE has not improved for this many epochs.
+    The weights kept are those of the best validation epoch."""
     seed: int = 0
     threads: int = Field(1, ge=1)
     """torch CPU threads while training."""
@@ -95,6 +112,12 @@ class TrainConfig(BaseModel):
         if unknown:
             raise ValueError(f"unknown data sets {unknown}; known: {', '.join(DATASETS)}")
         return value
+
+    @model_validator(mode="after")
+    def _patience_needs_validation(self) -> TrainConfig:
+        if self.patience is not None and self.val_fraction == 0:
+            raise ValueError("patience needs a validation split (val_fraction > 0)")
+        return self
 
     @property
     def architecture(self) -> LSTMArchitecture:
@@ -127,6 +150,19 @@ PRESETS: dict[str, TrainConfig] = {
         max_train_windows={"drift-train": 5000},
         seed=1,
     ),
+    # Every window of every training set (138 706 of them), a validation split of whole tracks,
+    # early stopping and a one-cycle schedule with large batches: about 10 min on one thread.
+    "lstm-all": TrainConfig(
+        name="lstm-all",
+        epochs=60,
+        batch_size=256,
+        learning_rate=2e-3,
+        dropout=0.1,
+        rotation="random",
+        schedule="one-cycle",
+        val_fraction=0.1,
+        patience=10,
+    ),
 }
 """Configurations of the shipped ``lstm`` and ``lstm-drift`` models."""
 
@@ -150,15 +186,42 @@ class TrainResult:
     metadata: dict[str, object] = field(default_factory=dict)
 
 
-def training_windows(config: TrainConfig, rng: np.random.Generator) -> tuple[np.ndarray, dict]:
-    """Normalised, rotated training windows (M, 25, 2) and the per-set counts before rotation."""
+def training_windows(
+    config: TrainConfig, rng: np.random.Generator, validation: list[np.ndarray] | None = None
+) -> tuple[np.ndarray, dict]:
+    """Normalised training windows (M, 25, 2), rotated copies included with ``rotation =
+    "copies"``, and the per-set counts before rotation. With ``val_fraction``, whole tracks are
+    set aside first and the world-frame windows of each set's validation tracks are appended
+    to ``validation`` (when given)."""
     parts, counts = [], {}
     for name in config.train_sets:
-        w = subsample(dataset_windows(name), config.max_train_windows.get(name), rng)
+        if config.val_fraction > 0:
+            train, val = split_tracks(name, config.val_fraction, rng)
+            stride = DATASETS[name].stride
+            w = make_windows(train, stride)
+            if validation is not None:
+                validation.append(make_windows(val, stride))
+        else:
+            w = dataset_windows(name)
+        w = subsample(w, config.max_train_windows.get(name), rng)
         counts[name] = len(w)
         parts.append(w)
     windows = normalise_windows(np.concatenate(parts, axis=0))
+    if config.rotation == "random":
+        return windows, counts
     return rotate_windows(windows, config.n_rotations), counts
+
+
+def split_tracks(
+    name: str, val_fraction: float, rng: np.random.Generator
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """A data set's tracks split into (training, validation): each track goes to validation
+    with probability ``val_fraction`` (whole tracks, so that no validation window overlaps a
+    training one)."""
+    tracks = load_tracks(name)
+    to_val = rng.random(len(tracks)) < val_fraction
+    train = [t for t, v in zip(tracks, to_val, strict=True) if not v]
+    return train, [t for t, v in zip(tracks, to_val, strict=True) if v]
 
 
 def held_out_windows(
@@ -214,11 +277,17 @@ def train_predictor(
     paths = output_paths(config)
     t0 = time.perf_counter()
     rng = np.random.default_rng(config.seed)
-    windows, counts = training_windows(config, rng)
+    val_parts: list[np.ndarray] = []
+    windows, counts = training_windows(config, rng, val_parts)
     if len(windows) == 0:
         raise ValueError(f"no training windows in {config.train_sets}")
     past = torch.from_numpy(windows[:, :PAST_STEPS].astype(np.float32))
     future = torch.from_numpy(windows[:, PAST_STEPS:].astype(np.float32))
+    val = normalise_windows(np.concatenate(val_parts)) if val_parts else np.zeros((0, 25, 2))
+    if config.val_fraction > 0 and len(val) == 0:
+        raise ValueError("the validation split holds no window; raise val_fraction")
+    val_past = torch.from_numpy(val[:, :PAST_STEPS].astype(np.float32))
+    val_future = torch.from_numpy(val[:, PAST_STEPS:].astype(np.float32))
 
     old_threads = torch.get_num_threads()
     torch.set_num_threads(config.threads)
@@ -226,9 +295,19 @@ def train_predictor(
         torch.manual_seed(config.seed)
         net = LSTMNet(config.architecture)
         optimiser = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
+        n = len(windows)
+        batches = -(-n // config.batch_size)
+        schedule = (
+            torch.optim.lr_scheduler.OneCycleLR(
+                optimiser, max_lr=config.learning_rate, total_steps=config.epochs * batches
+            )
+            if config.schedule == "one-cycle"
+            else None
+        )
         loss_fn = torch.nn.MSELoss()
         history: list[float] = []
-        n = len(windows)
+        val_history: list[float] = []
+        best: tuple[float, int, dict[str, torch.Tensor]] | None = None
         progress = Progress(
             TextColumn("[bold]train {task.fields[model]}[/]"),
             BarColumn(),
@@ -245,15 +324,40 @@ def train_predictor(
                 total = 0.0
                 for start in range(0, n, config.batch_size):
                     idx = order[start : start + config.batch_size]
+                    x, y = past[idx], future[idx]
+                    if config.rotation == "random":
+                        turn = rotation_matrices(rng.uniform(0.0, 2.0 * np.pi, len(idx)))
+                        r = torch.from_numpy(turn.astype(np.float32))
+                        x = torch.einsum("bij,bwj->bwi", r, x)
+                        y = torch.einsum("bij,bwj->bwi", r, y)
                     optimiser.zero_grad()
-                    loss = loss_fn(net(past[idx]), future[idx])
+                    loss = loss_fn(net(x), y)
                     loss.backward()
                     optimiser.step()
+                    if schedule is not None:
+                        schedule.step()
                     total += loss.item() * len(idx)
                 history.append(total / n)
-                progress.update(task, advance=1, loss=f"{history[-1]:.5f} m²")
+                shown = f"{history[-1]:.5f} m²"
+                if len(val):
+                    net.eval()
+                    with torch.no_grad():
+                        err = torch.linalg.vector_norm(net(val_past) - val_future, dim=-1)
+                    val_history.append(float(err.mean()))
+                    shown += f", validation ADE {val_history[-1]:.4f} m"
+                    if best is None or val_history[-1] < best[0]:
+                        best = (val_history[-1], epoch, copy.deepcopy(net.state_dict()))
+                progress.update(task, advance=1, loss=shown)
                 if on_epoch is not None:
                     on_epoch(epoch, history[-1])
+                if (
+                    best is not None
+                    and config.patience is not None
+                    and epoch - best[1] >= config.patience
+                ):
+                    break
+        if best is not None:
+            net.load_state_dict(best[2])  # the best validation epoch's weights
         net.eval()
         weights = state_to_numpy(net)
     finally:
@@ -275,9 +379,21 @@ def train_predictor(
         "training": config.model_dump(mode="json", exclude={"output", "progress"}),
         "n_train_windows": counts,
         "n_train_samples": len(windows),
-        "epochs_run": config.epochs,
+        "epochs_run": len(history),
         "train_wall_time_s": round(train_time_s, 1),
         "loss_history": [round(v, 7) for v in history],
+        **(
+            {
+                "validation": {
+                    "what": "ADE [m] on the windows of the validation tracks after each epoch",
+                    "n_windows": len(val),
+                    "best_epoch": best[1] + 1 if best is not None else None,
+                    "ade_history": [round(v, 5) for v in val_history],
+                }
+            }
+            if len(val)
+            else {}
+        ),
         "test_metrics": metrics,
         "metrics_note": "ADE = mean L2 distance over the 15 predicted points, FDE = L2 at the "
         "last one, in metres; cv_* = constant velocity on the same windows",
