@@ -11,9 +11,8 @@ from pydantic import ValidationError
 pytest.importorskip("torch")
 
 from searchtrack.prediction import LSTMPredictor
-from searchtrack.prediction.datasets import dataset_windows, split_windows, subsample
+from searchtrack.prediction.datasets import dataset_windows, load_tracks, split_windows, subsample
 from searchtrack.prediction.metrics import summarise
-from searchtrack.prediction.datasets import load_tracks
 from searchtrack.prediction.training import (
     PRESETS,
     TrainConfig,

@@ -68,7 +68,8 @@ def available_predictors() -> tuple[str, ...]:
 def load_predictor(name: str) -> Predictor:
     """A new predictor by registry name.
 
-    ``lstm``, ``lstm-all`` and ``lstm-drift`` read the weights shipped in the package (local files only).
+    ``lstm``, ``lstm-all`` and ``lstm-drift`` read the weights shipped in the package (local
+    files only).
 
     Raises:
         UnknownNameError: ``name`` is not registered (the message lists the known names).

@@ -1,19 +1,25 @@
 """Training the LSTM predictor (SPEC §7): :func:`train_predictor` with a :class:`TrainConfig`.
 
-Pipeline: tracks of the training sets → windows of 10 + 15 points (each set cut at its own
+Pipeline: tracks of the training sets → optionally a seeded share of each set's tracks set
+aside for validation (``val_fraction``) → windows of 10 + 15 points (each set cut at its own
 stride, see :data:`searchtrack.prediction.datasets.DATASETS`) → optional seeded cap per set →
-shift to the last observed point → 8 rotations by multiples of 45° → MSE on the 15 future
-points [m²], Adam, mini-batches, dropout. Test sets are never rotated and never seen in
-training. The network (:class:`~searchtrack.prediction.lstm.LSTMArchitecture`) by default
-sees step velocities as well as positions and learns a correction to the constant-velocity
-extrapolation; both can be switched off to train exactly the SPEC §7 network.
+shift to the last observed point → 8 rotations by multiples of 45° (or a random angle per
+window and batch, ``rotation = "random"``) → MSE on the 15 future points [m²], Adam (constant
+or one-cycle learning rate), mini-batches, dropout; with validation, the ADE on the validation
+windows after every epoch, early stopping (``patience``) and the best epoch's weights kept.
+Test sets are never rotated and never seen in training. The network
+(:class:`~searchtrack.prediction.lstm.LSTMArchitecture`) by default sees step velocities as
+well as positions and learns a correction to the constant-velocity extrapolation; both can be
+switched off to train exactly the SPEC §7 network.
 
-Reproducible: one seed drives the window subsample, the torch initialisation and the batch
-order; torch runs on ``threads`` CPU threads (1 by default, which is also deterministic).
+Reproducible: one seed drives the validation split, the window subsample, the torch
+initialisation, the batch order and the random rotations; torch runs on ``threads`` CPU
+threads (1 by default, which is also deterministic).
 
 Output: ``<output>.npz`` (float32 weights, read by :class:`LSTMPredictor` without torch) and
 ``<output>.json`` (architecture, this config, data sizes, loss per epoch, wall time, ADE/FDE on
-each test set next to constant velocity on the same windows).
+each test set next to constant velocity on the same windows, and the validation ADE of every
+epoch).
 """
 
 from __future__ import annotations
