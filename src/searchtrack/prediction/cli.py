@@ -36,7 +36,9 @@ def train_predictor_cmd(
         Path | None,
         typer.Option(help="JSON file of TrainConfig fields overriding the preset."),
     ] = None,
-    epochs: Annotated[int | None, typer.Option(help="Epochs (default: the preset's, 300).")] = None,
+    epochs: Annotated[
+        int | None, typer.Option(help="Most epochs (default: the preset's, 300; lstm-all 60).")
+    ] = None,
     seed: Annotated[int | None, typer.Option(help="Seed of subsampling, init and order.")] = None,
     output: Annotated[
         Path | None,
@@ -85,7 +87,9 @@ def train_predictor_cmd(
         _fail(str(exc))
     console = Console()
     console.print(f"wrote {result.weights_path} and {result.metadata_path}")
-    console.print(f"training took {result.wall_time_s:.0f} s for {cfg.epochs} epochs")
+    ran = len(result.loss_history)
+    stopped = f" (stopped early, of {cfg.epochs})" if ran < cfg.epochs else ""
+    console.print(f"training took {result.wall_time_s:.0f} s for {ran} epochs{stopped}")
     for name, m in result.test_metrics.items():
         console.print(
             f"{name}: ADE {m['ade_mean']:.3f} m (cv {m['cv_ade_mean']:.3f}), "

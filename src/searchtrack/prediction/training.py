@@ -44,6 +44,7 @@ from searchtrack.prediction.datasets import (
     DRIFT_TRAIN_SETS,
     PEDESTRIAN_TEST_SETS,
     PEDESTRIAN_TRAIN_SETS,
+    WINDOW_STEPS,
     dataset_windows,
     load_tracks,
     make_windows,
@@ -157,7 +158,7 @@ PRESETS: dict[str, TrainConfig] = {
         seed=1,
     ),
     # Every window of every training set (138 706 of them), a validation split of whole tracks,
-    # early stopping and a one-cycle schedule with large batches: about 10 min on one thread.
+    # early stopping and a one-cycle schedule with large batches: about 4 min on one thread.
     "lstm-all": TrainConfig(
         name="lstm-all",
         epochs=60,
@@ -170,7 +171,7 @@ PRESETS: dict[str, TrainConfig] = {
         patience=10,
     ),
 }
-"""Configurations of the shipped ``lstm`` and ``lstm-drift`` models."""
+"""Configurations of the shipped ``lstm``, ``lstm-drift`` and ``lstm-all`` models."""
 
 
 @dataclass
@@ -289,7 +290,9 @@ def train_predictor(
         raise ValueError(f"no training windows in {config.train_sets}")
     past = torch.from_numpy(windows[:, :PAST_STEPS].astype(np.float32))
     future = torch.from_numpy(windows[:, PAST_STEPS:].astype(np.float32))
-    val = normalise_windows(np.concatenate(val_parts)) if val_parts else np.zeros((0, 25, 2))
+    val = np.zeros((0, WINDOW_STEPS, 2))
+    if val_parts:
+        val = normalise_windows(np.concatenate(val_parts))
     if config.val_fraction > 0 and len(val) == 0:
         raise ValueError("the validation split holds no window; raise val_fraction")
     val_past = torch.from_numpy(val[:, :PAST_STEPS].astype(np.float32))
