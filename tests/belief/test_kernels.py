@@ -130,3 +130,17 @@ def test_frontier_flags_equal_the_array_test():
     want = (p[cells] < 0.5 - 0.1) & (np.abs(p[nb] - 0.5) <= 0.1).any(axis=1)
     assert want.any() and not want.all()
     np.testing.assert_array_equal(frontier_flags(p, cells, geo.neighbours, 0.1), want)
+
+
+def test_frontier_support_is_the_cells_and_their_neighbours_sorted():
+    from searchtrack.belief.kernels import frontier_support
+    from searchtrack.world.builtin import load_env
+    from searchtrack.world.visibility import geometry_for
+
+    geo = geometry_for(load_env("city2"), 1.0, 8.0, True)
+    rng = np.random.default_rng(9)
+    for size in (0, 1, 7, 500):
+        cells = rng.integers(geo.n_cells, size=size)
+        nb = geo.neighbours[cells].ravel()
+        want = np.unique(np.concatenate([cells, nb[nb >= 0]]))
+        np.testing.assert_array_equal(frontier_support(cells, geo.neighbours), want)

@@ -307,3 +307,16 @@ def test_mean_clear_time_counts_uncleared_targets_at_the_cap():
     r = run_mission(small(cap_s=40.0), method="nearest-frontier", seed=3)
     per = np.where(np.isfinite(r.clear_s), r.clear_s, 40.0)
     assert r.metrics["mean_clear_time_s"] == pytest.approx(per.mean())
+
+
+def test_closeness_check_agrees_with_the_pairwise_distances():
+    from searchtrack.sim.kinematics import _any_closer
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 8, 30):
+        for _ in range(20):
+            xy = rng.random((n, 2)) * 10
+            d = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
+            np.fill_diagonal(d, np.inf)
+            for sep in (0.1, 0.5, 2.0):
+                assert _any_closer(xy, sep) == bool(d.min() < sep)

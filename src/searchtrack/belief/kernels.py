@@ -172,3 +172,28 @@ def frontier_flags(
                 out[i] = True
                 break
     return out
+
+
+@njit(cache=True)
+def frontier_support(cells: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
+    """Sorted distinct cells the frontier test of ``cells`` reads: the cells and their
+    8-neighbours (−1, no neighbour, left out); ``np.flatnonzero`` of their mask."""
+    n = neighbours.shape[0]
+    mark = np.zeros(n, dtype=np.bool_)
+    count = 0
+    for c in cells:
+        if not mark[c]:
+            mark[c] = True
+            count += 1
+        for k in range(neighbours.shape[1]):
+            j = neighbours[c, k]
+            if j >= 0 and not mark[j]:
+                mark[j] = True
+                count += 1
+    out = np.empty(count, dtype=np.int64)
+    i = 0
+    for c in range(n):
+        if mark[c]:
+            out[i] = c
+            i += 1
+    return out

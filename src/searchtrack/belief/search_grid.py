@@ -126,7 +126,9 @@ class SearchGrid:
         cells = np.asarray(cells, dtype=np.int64)
         if self.rate_per_s == 0.0:
             return self.p_last[row, cells]  # a copy (fancy indexing)
-        times = np.broadcast_to(np.asarray(times, dtype=float), cells.shape)
+        times = np.asarray(times, dtype=float)
+        if times.shape != cells.shape:
+            times = np.broadcast_to(times, cells.shape)
         p, x = gather_relax(
             self.p_last.reshape(-1), self.t_last.reshape(-1), row * self.n_cells + cells.ravel(),
             self.n_cells, times.ravel(), self.rate_per_s, self.freeze_t,

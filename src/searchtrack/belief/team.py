@@ -275,7 +275,7 @@ class TeamPerception:
 
     def _check_clears(self, t: float, events: PerceptionEvents) -> None:
         tb = self.tracks
-        if tb.n_slots == 0:
+        if tb.n_slots == 0 or not tb.alive[: self.n, : tb.n_slots].any():
             return
         tr = tb.trace_pos()[: self.n]
         a_idx, s_idx = np.nonzero(tr <= self.clear_trace)

@@ -24,7 +24,7 @@ from typing import Protocol, TypeVar
 
 import numpy as np
 
-from searchtrack.belief.kernels import frontier_flags
+from searchtrack.belief.kernels import frontier_flags, frontier_support
 from searchtrack.belief.search_grid import BeliefArrays, detection_increments, logit, relaxed
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
 from searchtrack.planning.information import candidates_touching, explore_gains, path_samples
@@ -69,13 +69,8 @@ def is_frontier(
     """Frontier test of ``cells`` (bool, len(cells)) at the belief's time; ``neighbours`` is the
     geometry's (n_cells, 8) neighbour table (−1: none)."""
     cells = np.asarray(cells, dtype=np.int64)
-    nb = neighbours[cells]
-    n = neighbours.shape[0]
-    mark = np.zeros(n + 1, dtype=bool)  # slot n (index −1: no neighbour) is dropped below
-    mark[cells] = True
-    mark[nb] = True
-    need = np.flatnonzero(mark[:n])
-    p = np.full(n + 1, np.nan)  # index −1 (no neighbour) reads NaN
+    need = frontier_support(cells, neighbours)
+    p = np.full(neighbours.shape[0] + 1, np.nan)  # index −1 (no neighbour) reads NaN
     p[need] = belief.search_at(need, np.full(need.size, belief.t))
     return frontier_flags(p, cells, neighbours, unknown_threshold)
 

@@ -3,7 +3,10 @@ or per-step velocity commands, never stepping into an obstacle, keeping apart fr
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from searchtrack.targets.motion import PathFollower
 from searchtrack.world.planner import GridPlanner
@@ -25,6 +28,17 @@ def joined_path(planner: GridPlanner, a: int, here: np.ndarray, path: np.ndarray
     if len(path) > 1 and planner.segment_free(start, path[1:2])[0]:
         return np.vstack([start, path[1:]])
     return np.vstack([start, path])
+
+
+@njit(cache=True)
+def _any_closer(xy: np.ndarray, sep: float) -> bool:
+    """Whether two of the points (n, 2) lie closer than ``sep`` [m]."""
+    n = xy.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            if math.hypot(xy[i, 0] - xy[j, 0], xy[i, 1] - xy[j, 1]) < sep:
+                return True
+    return False
 
 
 class Kinematics:
@@ -125,9 +139,7 @@ class Kinematics:
         n = len(old)
         if n < 2 or sep <= 0:
             return cand
-        d_new = np.hypot(*(cand[:, None] - cand[None]).transpose(2, 0, 1))
-        np.fill_diagonal(d_new, np.inf)
-        if d_new.min() >= sep:
+        if not _any_closer(cand, sep):
             return cand
         final = cand.copy()
         for a in range(n):
