@@ -144,3 +144,21 @@ def test_frontier_support_is_the_cells_and_their_neighbours_sorted():
         nb = geo.neighbours[cells].ravel()
         want = np.unique(np.concatenate([cells, nb[nb >= 0]]))
         np.testing.assert_array_equal(frontier_support(cells, geo.neighbours), want)
+
+
+def test_count_at_and_mark_view_equal_the_indexing_expressions():
+    from searchtrack.belief.kernels import count_at, mark_view
+
+    rng = np.random.default_rng(10)
+    flat = rng.choice(4 * 50, size=60, replace=False)  # distinct (row, cell) pairs
+    rows, cells = flat // 50, flat % 50
+    counts = rng.integers(0, 3, size=(4, 50)).astype(np.int32)
+    want = counts.copy()
+    want[rows, cells] += 1
+    count_at(counts, rows, cells)
+    np.testing.assert_array_equal(counts, want)
+    view = rng.random((4, 50)) < 0.5
+    mark_view(view, rows, cells)
+    want_view = np.zeros((4, 50), dtype=bool)
+    want_view[rows, cells] = True
+    np.testing.assert_array_equal(view, want_view)

@@ -197,3 +197,18 @@ def frontier_support(cells: np.ndarray, neighbours: np.ndarray) -> np.ndarray:
             out[i] = c
             i += 1
     return out
+
+
+@njit(cache=True)
+def count_at(counts: np.ndarray, rows: np.ndarray, cells: np.ndarray) -> None:
+    """``counts[rows, cells] += 1`` for (row, cell) pairs given once each."""
+    for i in range(rows.size):
+        counts[rows[i], cells[i]] += 1
+
+
+@njit(cache=True)
+def mark_view(in_view: np.ndarray, rows: np.ndarray, cells: np.ndarray) -> None:
+    """``in_view`` (rows x cells, bool) set to exactly the given (row, cell) pairs."""
+    in_view[:] = False
+    for i in range(rows.size):
+        in_view[rows[i], cells[i]] = True

@@ -38,7 +38,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from searchtrack.belief.fusion import average_weights, covariance_intersection, reliability_weights
-from searchtrack.belief.kernels import evidence_cells, newer_than, take_evidence
+from searchtrack.belief.kernels import (
+    count_at,
+    evidence_cells,
+    mark_view,
+    newer_than,
+    take_evidence,
+)
 from searchtrack.belief.reports import Hypotheses, ReportBelief
 from searchtrack.belief.search_grid import SearchGrid, detection_increments
 from searchtrack.belief.tracks import TrackBank
@@ -146,8 +152,7 @@ class TeamPerception:
         geo = self.geo
 
         # Search grid: misses everywhere in view, hits at the cells of detections.
-        self.in_view[:] = False
-        self.in_view[r.view_agent, r.view_cell] = True
+        mark_view(self.in_view, r.view_agent, r.view_cell)
         det_cell = geo.nearest_index(r.det_z) if len(r.det_z) else np.zeros(0, dtype=np.int64)
         miss_agent, miss_cell = r.view_agent, r.view_cell
         hit_agent = hit_cell = np.zeros(0, dtype=np.int64)
@@ -317,9 +322,9 @@ class TeamPerception:
         r: Readings,
     ) -> None:
         """Agents collect this step's evidence for their next message to HQ."""
-        self._ev_miss[miss_agent, miss_cell] += 1
+        count_at(self._ev_miss, miss_agent, miss_cell)  # each (agent, cell) once per step
         if len(hit_agent):
-            self._ev_hit[hit_agent, hit_cell] += 1
+            count_at(self._ev_hit, hit_agent, hit_cell)
             for a, k, z, v in zip(r.det_agent, r.det_label, r.det_z, r.det_var, strict=True):
                 self._ev_detections.append((int(a), int(k), z, float(v)))
 

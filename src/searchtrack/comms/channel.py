@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -34,6 +34,9 @@ from searchtrack.world.visibility import segments_clear
 class ChannelModel(ABC):
     """Decides which of a batch of messages arrive, given where their ends are."""
 
+    #: Whether :meth:`passes` reads the positions (a model that does not is handed empty ones).
+    uses_positions: ClassVar[bool] = True
+
     @abstractmethod
     def passes(
         self, senders: np.ndarray, src_xy: np.ndarray, dst_xy: np.ndarray, t: float
@@ -44,6 +47,8 @@ class ChannelModel(ABC):
 
 class IIDChannel(ChannelModel):
     """Each message lost with probability p_cf (no draw at all when p_cf = 0)."""
+
+    uses_positions = False
 
     def __init__(self, loss_prob: float, rng: np.random.Generator) -> None:
         self.loss_prob = float(loss_prob)
@@ -179,7 +184,11 @@ class Radio:
             return np.zeros(0, dtype=bool)
         src = np.fromiter((m.sender for m in messages), dtype=np.int64, count=k)
         dst = np.fromiter((m.receiver for m in messages), dtype=np.int64, count=k)
-        ok = self.model.passes(src, self._xy(src), self._xy(dst), t)
+        if self.model.uses_positions:
+            ok = self.model.passes(src, self._xy(src), self._xy(dst), t)
+        else:
+            nowhere = np.zeros((0, 2))
+            ok = self.model.passes(src, nowhere, nowhere, t)
         agent = src >= 0
         if agent.any():
             ok[agent] &= ~self.silent[src[agent]]

@@ -36,8 +36,24 @@ DETECTION_BYTES = 2 * INT_BYTES + 3 * FLOAT_BYTES
 HYPOTHESIS_BYTES = 5 * FLOAT_BYTES
 
 
+_SCALAR_BYTES: dict[type, int] = {
+    type(None): 0,
+    bool: INT_BYTES,
+    int: INT_BYTES,
+    float: FLOAT_BYTES,
+    np.bool_: INT_BYTES,
+    np.int32: INT_BYTES,
+    np.int64: INT_BYTES,
+    np.float64: FLOAT_BYTES,
+}
+"""The commonest payload types and their sizes, looked up before the general rules."""
+
+
 def payload_bytes(value: Any) -> int:
     """Size of ``value`` under the size model (floats 8, integers and booleans 4)."""
+    size = _SCALAR_BYTES.get(type(value))
+    if size is not None:
+        return size
     if value is None:
         return 0
     if isinstance(value, bool | int | np.integer | np.bool_):
