@@ -252,3 +252,26 @@ def test_swarm_runs_blind_when_every_message_is_lost():
     assert r.comm["by_kind"]["position-report"][1] == 0
     assert r.comm["by_kind"]["position-table"][1] == 0
     assert r.metrics["mean_distance_m"] > 5.0  # the agents still moved on their own forces
+
+
+def test_nearest_tour_segment_equals_the_array_expressions_bit_for_bit():
+    from searchtrack.methods.exhaustive import _nearest_on_segments
+
+    rng = np.random.default_rng(0)
+    for trial in range(2000):
+        tour = np.cumsum(rng.normal(size=(int(rng.integers(2, 30)), 2)), axis=0)
+        if trial % 7 == 0 and len(tour) > 5:
+            tour[3:5] = tour[2]  # zero-length segments
+        pose = rng.normal(size=2) * 3
+        if trial % 11 == 0:  # ties
+            tour, pose = np.round(tour), np.round(pose)
+        lo = int(rng.integers(0, len(tour) - 1))
+        hi = int(rng.integers(lo + 2, len(tour) + 1))
+        a0, b0 = tour[lo : hi - 1], tour[lo + 1 : hi]
+        d = b0 - a0
+        seg = np.hypot(d[:, 0], d[:, 1])
+        f = np.clip(((pose - a0) * d).sum(axis=1) / np.maximum(seg, 1e-12) ** 2, 0.0, 1.0)
+        gap = np.hypot(*(a0 + f[:, None] * d - pose).T)
+        i = int(np.argmin(gap))
+        got = _nearest_on_segments(tour, lo, hi, float(pose[0]), float(pose[1]))
+        assert got == (i, f[i], seg[i], gap[i])

@@ -25,9 +25,11 @@ What it does:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 from pydantic import Field
 
 from searchtrack.comms.messages import Message
@@ -106,17 +108,11 @@ class ExhaustiveAgent(AgentPolicy):
             return
         lo = max(int(np.searchsorted(s, self.done_m - PROGRESS_WINDOW_M[0])) - 1, 0)
         hi = min(int(np.searchsorted(s, self.done_m + PROGRESS_WINDOW_M[1])) + 1, len(tour))
-        a0, b0 = tour[lo : hi - 1], tour[lo + 1 : hi]
-        if len(a0) == 0:
+        if hi - 1 <= lo:
             return
-        d = b0 - a0
-        seg = np.hypot(d[:, 0], d[:, 1])
-        f = np.clip(((pose - a0) * d).sum(axis=1) / np.maximum(seg, 1e-12) ** 2, 0.0, 1.0)
-        near = a0 + f[:, None] * d
-        gap = np.hypot(*(near - pose).T)
-        i = int(np.argmin(gap))
-        if gap[i] <= ON_TOUR_M:
-            self.done_m = max(self.done_m, float(s[lo + i] + f[i] * seg[i]))
+        i, f, seg, gap = _nearest_on_segments(tour, lo, hi, float(pose[0]), float(pose[1]))
+        if gap <= ON_TOUR_M:
+            self.done_m = max(self.done_m, float(s[lo + i] + f * seg))
 
     def _resume_path(self, pose: np.ndarray) -> np.ndarray:
         """Path from ``pose`` back onto the tour where it was left, then the rest of the tour."""
@@ -167,6 +163,26 @@ class ExhaustiveAgent(AgentPolicy):
         if path is None and not stop:
             return None
         return Command(path=path, stop=stop)
+
+
+@njit(cache=True)
+def _nearest_on_segments(
+    tour: np.ndarray, lo: int, hi: int, px: float, py: float
+) -> tuple[int, float, float, float]:
+    """Of the tour's segments lo..hi−2 (vertex k to k+1), the one nearest the point (px, py):
+    its offset from ``lo``, the fraction along it of the nearest point, its length, and the
+    distance to that point (the first of equal distances)."""
+    best, best_f, best_seg, best_gap = 0, 0.0, 0.0, np.inf
+    for k in range(lo, hi - 1):
+        ax, ay = tour[k, 0], tour[k, 1]
+        dx, dy = tour[k + 1, 0] - ax, tour[k + 1, 1] - ay
+        seg = math.hypot(dx, dy)
+        f = ((px - ax) * dx + (py - ay) * dy) / max(seg, 1e-12) ** 2
+        f = min(max(f, 0.0), 1.0)
+        gap = math.hypot(ax + f * dx - px, ay + f * dy - py)
+        if gap < best_gap:
+            best, best_f, best_seg, best_gap = k - lo, f, seg, gap
+    return best, best_f, best_seg, best_gap
 
 
 def _arc_length(path: np.ndarray) -> np.ndarray:
