@@ -460,3 +460,21 @@ def test_nearest_index_maps_obstacle_points_to_a_free_cell(geometries):
     # Free points map to their own cell.
     free = np.array([[0.2, 0.2], [9.7, 9.7]])
     np.testing.assert_array_equal(geom.nearest_index(free), geom.index_at(free))
+
+
+def test_one_point_indexes_like_a_batch():
+    import warnings
+
+    from searchtrack.world.builtin import load_env
+    from searchtrack.world.visibility import geometry_for
+
+    geo = geometry_for(load_env("city2"), 1.0, 8.0, True)
+    rng = np.random.default_rng(0)
+    odd = [[np.nan, 1.0], [1e30, -1e30], [np.inf, 3.0], [-0.3, -0.0], [0.0, 0.0]]
+    pts = np.concatenate([rng.uniform(-20, 150, size=(2000, 2)), odd])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # casting NaN and inf
+        batch = geo.nearest_index(pts)
+        one = np.array([geo.nearest_index(p) for p in pts])
+    np.testing.assert_array_equal(one, batch)
+    np.testing.assert_array_equal([geo.index_at(p) for p in pts[:50]], geo.index_at(pts[:50]))

@@ -374,6 +374,13 @@ class BeliefGeometry:
         x0, y0 = self.map.origin_m
         inv = 1.0 / self.resolution_m
         rows, cols = self.shape
+        if xy.shape == (2,):  # one point (most calls): the same arithmetic on Python floats
+            x, y = xy.tolist()
+            fx, fy = (x - x0) * inv, (y - y0) * inv
+            if abs(fx) < 2.0**62 and abs(fy) < 2.0**62:  # finite and exact as integers
+                c = min(max(int(fx), 0), cols - 1)
+                r = min(max(int(fy), 0), rows - 1)
+                return np.int64(r * cols + c)
         # Truncation equals floor for x >= 0; points further left are clipped anyway.
         col = ((xy[..., 0] - x0) * inv).astype(np.int64)
         row = ((xy[..., 1] - y0) * inv).astype(np.int64)
