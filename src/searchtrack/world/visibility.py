@@ -20,6 +20,7 @@ exactly. The geometry is kept in the disk cache (:mod:`searchtrack.world.cache`)
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 from numba import njit
@@ -380,7 +381,7 @@ class BeliefGeometry:
             if abs(fx) < 2.0**62 and abs(fy) < 2.0**62:  # finite and exact as integers
                 c = min(max(int(fx), 0), cols - 1)
                 r = min(max(int(fy), 0), rows - 1)
-                return np.int64(r * cols + c)
+                return cast(np.ndarray, np.int64(r * cols + c))  # as a 0-d batch gives
         # Truncation equals floor for x >= 0; points further left are clipped anyway.
         col = ((xy[..., 0] - x0) * inv).astype(np.int64)
         row = ((xy[..., 1] - y0) * inv).astype(np.int64)
