@@ -162,3 +162,19 @@ def test_count_at_and_mark_view_equal_the_indexing_expressions():
     want_view = np.zeros((4, 50), dtype=bool)
     want_view[rows, cells] = True
     np.testing.assert_array_equal(view, want_view)
+
+
+def test_frontier_mask_equals_the_array_expression():
+    from searchtrack.planning.frontiers import frontier_mask
+    from searchtrack.world.builtin import load_env
+    from searchtrack.world.visibility import geometry_for
+
+    geo = geometry_for(load_env("city2"), 1.0, 8.0, True)
+    rng = np.random.default_rng(11)
+    for u in (0.05, 0.1, 0.3):
+        p = rng.choice([0.1, 0.3, 0.4, 0.45, 0.5, 0.55, 0.6, 0.8], size=geo.n_cells)
+        known = p < 0.5 - u
+        ext = np.append(np.abs(p - 0.5) <= u, False)  # index −1: no neighbour
+        want = known & ext[geo.neighbours].any(axis=1)
+        assert want.any() and not want.all()
+        np.testing.assert_array_equal(frontier_mask(p, geo.neighbours, u), want)

@@ -395,6 +395,8 @@ class HybridAgent(_HybridPart, AgentPolicy):
         """The target this agent tracks now, if any (HQ's assignment, else its own detection)."""
         p = self.params
         belief = view.belief
+        if self.assigned_target is None and belief.track_count() == 0:
+            return None  # nothing assigned, nothing of its own (most steps)
         cleared = belief.cleared
         own = {tr.label: tr for tr in belief.tracks() if tr.label not in cleared}
         if self.assigned_target is not None:

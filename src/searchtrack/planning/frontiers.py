@@ -18,10 +18,22 @@ from searchtrack.world.visibility import BeliefGeometry
 
 def frontier_mask(p: np.ndarray, neighbours: np.ndarray, unknown_threshold: float) -> np.ndarray:
     """Frontier cells of belief ``p`` (n_cells,); ``neighbours`` (n_cells, 8), −1 for none."""
-    known = p < 0.5 - unknown_threshold
-    unknown = np.abs(p - 0.5) <= unknown_threshold
-    ext = np.append(unknown, False)  # index −1 reads this False
-    return known & ext[neighbours].any(axis=1)
+    return _frontier_mask(np.asarray(p, dtype=float), neighbours, float(unknown_threshold))
+
+
+@njit(cache=True)
+def _frontier_mask(p: np.ndarray, neighbours: np.ndarray, u: float) -> np.ndarray:
+    """Known cells (p < 0.5 − u) with an unknown 8-neighbour (|p − 0.5| ≤ u), in one pass."""
+    out = np.zeros(p.size, dtype=np.bool_)
+    for c in range(p.size):
+        if not p[c] < 0.5 - u:
+            continue
+        for k in range(neighbours.shape[1]):
+            j = neighbours[c, k]
+            if j >= 0 and abs(p[j] - 0.5) <= u:
+                out[c] = True
+                break
+    return out
 
 
 @dataclass(frozen=True)
