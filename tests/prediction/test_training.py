@@ -173,3 +173,21 @@ def test_early_stopping_keeps_the_best_validation_epoch(tmp_path):
 def test_patience_needs_a_validation_split():
     with pytest.raises(ValidationError, match="patience needs a validation split"):
         TrainConfig(patience=3)
+
+
+def test_track_histories_replace_the_observed_part_only():
+    config = TrainConfig(
+        **{**TINY, "max_train_windows": {"zara01": 64}}, track_noise_m=0.1, rotation="random"
+    )
+    clean = TrainConfig(**{**TINY, "max_train_windows": {"zara01": 64}}, rotation="random")
+    tracked, _ = training_windows(config, np.random.default_rng(config.seed))
+    plain, _ = training_windows(clean, np.random.default_rng(clean.seed))
+    # Windows are shifted to their last observed point, which the track moved: compare shapes
+    # of the future relative to the window's last true point, and the histories themselves.
+    assert tracked.shape == plain.shape
+    past_gap = np.abs(tracked[:, :10] - plain[:, :10]).max(axis=(1, 2))
+    assert (past_gap > 1e-3).mean() > 0.9  # the histories are track estimates, not the truth
+    step = np.diff(tracked[:, 10:], axis=1) - np.diff(plain[:, 10:], axis=1)
+    np.testing.assert_allclose(step, 0.0, atol=1e-12)  # the future's steps are untouched
+    again, _ = training_windows(config, np.random.default_rng(config.seed))
+    np.testing.assert_array_equal(again, tracked)

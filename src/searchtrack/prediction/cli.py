@@ -30,7 +30,10 @@ def _fail(message: str) -> None:
 @app.command("train-predictor")
 def train_predictor_cmd(
     preset: Annotated[
-        str, typer.Argument(help="Configuration to start from: lstm, lstm-drift or lstm-all.")
+        str,
+        typer.Argument(
+            help="Configuration to start from: lstm, lstm-drift, lstm-all or lstm-track."
+        ),
     ] = "lstm",
     config: Annotated[
         Path | None,

@@ -34,7 +34,10 @@ DEFAULT_MAX_WINDOWS = 500
 GP_NAMES = tuple(f"gp-{k}" for k in KERNELS)
 
 DEFAULT_PLAN: dict[str, tuple[str, ...]] = {
-    **{name: ("lstm", "lstm-all", "cv", *CV_VARIANTS, *GP_NAMES) for name in PEDESTRIAN_TEST_SETS},
+    **{
+        name: ("lstm", "lstm-all", "lstm-track", "cv", *CV_VARIANTS, *GP_NAMES)
+        for name in PEDESTRIAN_TEST_SETS
+    },
     **{name: ("lstm-drift", "cv", *GP_NAMES) for name in DRIFT_TEST_SETS},
 }
 """Test set → predictors scored on it: each LSTM on the test sets of its own domain; on

@@ -12,6 +12,7 @@ from searchtrack.prediction.lstm import LSTMPredictor, shipped_weights_path
 SHIPPED_LSTM_WEIGHTS = {
     "lstm": "lstm_pedestrian",
     "lstm-all": "lstm_all",
+    "lstm-track": "lstm_track",
     "lstm-drift": "lstm_drift",
 }
 """Registry name → stem of the shipped weights in ``searchtrack/data/predictors/``."""
@@ -54,6 +55,7 @@ PREDICTORS: dict[str, Callable[[], Predictor]] = {
     **{name: _cv(k, name) for name, k in CV_VARIANTS.items()},
     "lstm": _lstm("lstm"),
     "lstm-all": _lstm("lstm-all"),
+    "lstm-track": _lstm("lstm-track"),
     "lstm-drift": _lstm("lstm-drift"),
     **{f"gp-{k}": _gp(k) for k in GP_KERNELS},
 }
@@ -68,8 +70,8 @@ def available_predictors() -> tuple[str, ...]:
 def load_predictor(name: str) -> Predictor:
     """A new predictor by registry name.
 
-    ``lstm``, ``lstm-all`` and ``lstm-drift`` read the weights shipped in the package (local
-    files only).
+    ``lstm``, ``lstm-all``, ``lstm-track`` and ``lstm-drift`` read the weights shipped in the
+    package (local files only).
 
     Raises:
         UnknownNameError: ``name`` is not registered (the message lists the known names).

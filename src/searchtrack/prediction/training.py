@@ -96,6 +96,12 @@ class TrainConfig(BaseModel):
     patience: int | None = Field(None, ge=1)
     """With validation: stop once the validation ADE has not improved for this many epochs.
     The weights kept are those of the best validation epoch."""
+    track_noise_m: float | None = Field(None, gt=0)
+    """Train (and validate) on histories as missions feed them: each window's observed part
+    replaced by a Kalman track of it from measurements with this noise [m] and
+    ``track_miss_prob`` misses (:func:`~searchtrack.prediction.evaluation.tracked_windows`).
+    None: true positions."""
+    track_miss_prob: float = Field(0.2, ge=0, lt=1)
     seed: int = 0
     threads: int = Field(1, ge=1)
     """torch CPU threads while training."""
@@ -170,8 +176,24 @@ PRESETS: dict[str, TrainConfig] = {
         val_fraction=0.1,
         patience=10,
     ),
+    # The same on the histories missions hand the predictor: Kalman tracks of noisy, gappy
+    # measurements (0.1 m, 20 % missed) instead of true positions.
+    "lstm-track": TrainConfig(
+        name="lstm-track",
+        epochs=60,
+        batch_size=256,
+        learning_rate=2e-3,
+        dropout=0.1,
+        rotation="random",
+        schedule="one-cycle",
+        val_fraction=0.1,
+        patience=10,
+        track_noise_m=0.1,
+        track_miss_prob=0.2,
+    ),
 }
-"""Configurations of the shipped ``lstm``, ``lstm-drift`` and ``lstm-all`` models."""
+"""Configurations of the shipped ``lstm``, ``lstm-drift``, ``lstm-all`` and ``lstm-track``
+models."""
 
 
 @dataclass
@@ -213,10 +235,24 @@ def training_windows(
         w = subsample(w, config.max_train_windows.get(name), rng)
         counts[name] = len(w)
         parts.append(w)
-    windows = normalise_windows(np.concatenate(parts, axis=0))
+    windows = np.concatenate(parts, axis=0)
+    if config.track_noise_m is not None:
+        windows = _as_tracked(windows, config, rng)
+        if validation:
+            validation[:] = [_as_tracked(np.concatenate(validation), config, rng)]
+    windows = normalise_windows(windows)
     if config.rotation == "random":
         return windows, counts
     return rotate_windows(windows, config.n_rotations), counts
+
+
+def _as_tracked(windows: np.ndarray, config: TrainConfig, rng: np.random.Generator) -> np.ndarray:
+    """World-frame windows with Kalman-track histories (seeded from ``rng``)."""
+    from searchtrack.prediction.evaluation import tracked_windows
+
+    assert config.track_noise_m is not None
+    seed = int(rng.integers(2**63))
+    return tracked_windows(windows, config.track_noise_m, config.track_miss_prob, seed)
 
 
 def split_tracks(
