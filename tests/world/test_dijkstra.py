@@ -104,3 +104,24 @@ def test_kept_searches_hand_out_the_complete_search_read_only():
     for s in range(6):
         kept.run(s)
     assert len(kept._kept) == 3
+
+
+def test_staged_search_equals_the_two_searches_it_replaces(graph):
+    search = ShortestPaths(graph)
+    rng = np.random.default_rng(5)
+    n = graph.shape[0]
+    cases = 0
+    for i in range(120):
+        source = int(rng.integers(n))
+        goals = np.unique(rng.integers(n, size=1 + i % 12))
+        must = rng.random(goals.size) < (0.0, 0.3, 1.0)[i % 3]
+        limit = (1.5, 4.0, 8.0, 20.0, 60.0)[i % 5]
+        dist, pred = search.run([source], limit, predecessors=True, targets=goals)
+        reach = np.isfinite(dist[goals])
+        if not reach.any() or (must & ~reach).any():
+            dist, pred = search.run([source], np.inf, predecessors=True, targets=goals)
+            cases += 1
+        got_d, got_p = search.within_unless(source, limit, goals, must)
+        np.testing.assert_array_equal(got_d, dist)
+        np.testing.assert_array_equal(got_p, pred)
+    assert 0 < cases < 120  # both branches were taken

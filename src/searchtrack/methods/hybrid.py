@@ -680,17 +680,12 @@ class HybridAgent(_HybridPart, AgentPolicy):
         pose = view.pose
         start = int(geo.nearest_index(pose))
         limit = p.lookahead_s * ctx.team.speed_mps * 1.25
-        dist, pred = self.graph.distances(
-            np.array([start]), limit, predecessors=True, targets=goals
-        )
+        must = np.zeros(goals.size, dtype=bool) if must_reach is None else must_reach
+        # Within the limit if that reaches a goal and every must-reach one, else without.
+        dist, pred = self.graph.searches.within_unless(start, limit, goals, must)
         reach = np.isfinite(dist[goals])
-        if not reach.any() or (must_reach is not None and (must_reach & ~reach).any()):
-            dist, pred = self.graph.distances(
-                np.array([start]), np.inf, predecessors=True, targets=goals
-            )
-            reach = np.isfinite(dist[goals])
-            if not reach.any():
-                return None, None, None
+        if not reach.any():
+            return None, None, None
         pred = pred.astype(np.int64)
         idx = np.flatnonzero(reach)
         cells, times, ptr, travel, _ = path_samples(

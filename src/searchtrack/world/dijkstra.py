@@ -120,6 +120,77 @@ def _search(
     return dist, pred
 
 
+@njit(cache=True)
+def _staged_search(
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    weights: np.ndarray,
+    sources: np.ndarray,
+    targets: np.ndarray,
+    must: np.ndarray,
+    limit: float,
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:func:`_search` with ``targets`` and no limit, that stops where the search within
+    ``limit`` would have ended if by then some target is settled and every target flagged in
+    ``must`` is. Returns (dist, pred, within): ``within`` says it ended inside the limit (the
+    caller masks what lies beyond it); otherwise it ran on until every target was settled."""
+    n = indptr.size - 1
+    dist = np.full(n, np.inf)
+    pred = np.full(n, NO_PRED, dtype=np.int32)
+    heap = np.empty((indices.size + sources.size, 2))
+    size = 0
+    wanted = np.zeros(n, dtype=np.bool_)
+    needed = np.zeros(n, dtype=np.bool_)
+    left = 0
+    left_must = 0
+    for i in range(targets.size):
+        k = targets[i]
+        if not wanted[k]:
+            wanted[k] = True
+            left += 1
+        if must[i] and not needed[k]:
+            needed[k] = True
+            left_must += 1
+    settled_any = False
+    crossed = False
+    for s in sources:
+        dist[s] = 0.0
+    for s in sources:
+        _push(heap, size, 0.0, float(s))
+        size += 1
+    while size:
+        d = heap[0, 0]
+        v = int(heap[0, 1])
+        size -= 1
+        if size:
+            _pop_last_into_root(heap, size)
+        if not crossed and d > limit:
+            # The search within the limit would have ended here, its queue empty.
+            crossed = True
+            if settled_any and left_must == 0:
+                return dist, pred, True
+        if dist[v] < d:
+            continue
+        for e in range(indptr[v], indptr[v + 1]):
+            j = indices[e]
+            nv = d + weights[e]
+            if dist[j] > nv:
+                dist[j] = nv
+                pred[j] = v
+                _push(heap, size, nv, float(j))
+                size += 1
+        if wanted[v]:
+            wanted[v] = False
+            left -= 1
+            settled_any = True
+            if needed[v]:
+                needed[v] = False
+                left_must -= 1
+            if left == 0:
+                break
+    return dist, pred, not crossed
+
+
 class ShortestPaths:
     """Searches on one graph (holds nothing but the graph: it may be shared freely).
 
@@ -155,6 +226,32 @@ class ShortestPaths:
         return _search(
             self.indptr, self.indices, self.weights, src, tgt.ravel(), limit, predecessors
         )
+
+
+    def within_unless(
+        self, source: int, limit_m: float, targets: np.ndarray, must: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Distances and predecessors (int32) from ``source`` to ``targets``: those of the
+        search within ``limit_m`` when it settles some target and every one flagged in
+        ``must``, else those of the search without a limit. Bit for bit the two calls of
+        :meth:`run` that decide so, in one search: the second does not repeat the first."""
+        tgt = np.asarray(targets, dtype=np.int64).ravel()
+        flags = np.asarray(must, dtype=np.bool_).ravel()
+        if tgt.size == 0 or flags.size != tgt.size:
+            raise ValueError("need targets, and one must flag per target")
+        if not 0 <= source < self.n or tgt.min() < 0 or tgt.max() >= self.n:
+            raise ValueError(f"node out of range 0..{self.n - 1}")
+        limit = float(limit_m)
+        if not limit >= 0:
+            raise ValueError("limit must be >= 0")
+        dist, pred, within = _staged_search(
+            self.indptr, self.indices, self.weights, np.array([source]), tgt, flags, limit
+        )
+        if within:  # as the search within the limit leaves them: nothing beyond it
+            beyond = dist > limit
+            dist[beyond] = np.inf
+            pred[beyond] = NO_PRED
+        return dist, pred
 
 
 class KeptSearches:
