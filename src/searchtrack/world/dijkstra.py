@@ -227,7 +227,6 @@ class ShortestPaths:
             self.indptr, self.indices, self.weights, src, tgt.ravel(), limit, predecessors
         )
 
-
     def within_unless(
         self, source: int, limit_m: float, targets: np.ndarray, must: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
