@@ -234,8 +234,9 @@ class ShortestPaths:
         search within ``limit_m`` when it settles some target and every one flagged in
         ``must``, else those of the search without a limit. Bit for bit the two calls of
         :meth:`run` that decide so, in one search: the second does not repeat the first."""
-        tgt = np.asarray(targets, dtype=np.int64).ravel()
-        flags = np.asarray(must, dtype=np.bool_).ravel()
+        # Copies: writable arrays of one type, so the kernel is compiled once.
+        tgt = np.array(targets, dtype=np.int64).ravel()
+        flags = np.array(must, dtype=np.bool_).ravel()
         if tgt.size == 0 or flags.size != tgt.size:
             raise ValueError("need targets, and one must flag per target")
         if not 0 <= source < self.n or tgt.min() < 0 or tgt.max() >= self.n:
