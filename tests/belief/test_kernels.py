@@ -178,3 +178,18 @@ def test_frontier_mask_equals_the_array_expression():
         want = known & ext[geo.neighbours].any(axis=1)
         assert want.any() and not want.all()
         np.testing.assert_array_equal(frontier_mask(p, geo.neighbours, u), want)
+
+
+def test_frontier_labels_equal_scipys():
+    from scipy import ndimage
+
+    from searchtrack.planning.frontiers import _label8
+
+    rng = np.random.default_rng(12)
+    for _ in range(500):
+        shape = (int(rng.integers(1, 50)), int(rng.integers(1, 50)))
+        grid = rng.random(shape) < rng.uniform(0.05, 0.6)
+        want, n = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
+        got, m = _label8(grid)
+        assert m == n
+        np.testing.assert_array_equal(got, want)

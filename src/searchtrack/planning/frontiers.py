@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
 from searchtrack.world.visibility import BeliefGeometry
 
@@ -65,7 +64,7 @@ def frontier_clusters(
     grid = np.zeros(geometry.shape, dtype=bool)
     rc = geometry.cell_rc[idx]
     grid[rc[:, 0], rc[:, 1]] = True
-    labels, n = ndimage.label(grid, structure=np.ones((3, 3), dtype=bool))
+    labels, n = _label8(grid)
     lab = labels[rc[:, 0], rc[:, 1]]
     if max_extent_m is not None:
         tile = max(1, round(max_extent_m / geometry.resolution_m))
@@ -81,8 +80,36 @@ def frontier_clusters(
     lab_sorted, idx_sorted = lab[order], idx[order]
     bounds = np.searchsorted(lab_sorted, np.arange(1, n + 2))
     centroid, goal = _centroids(geometry.cell_xy, idx_sorted, bounds)
-    cells = np.split(idx_sorted, bounds[1:-1])
-    return [FrontierCluster(cells[k], int(goal[k]), centroid[k]) for k in range(n)]
+    b, g = bounds.tolist(), goal.tolist()
+    return [FrontierCluster(idx_sorted[b[k] : b[k + 1]], g[k], centroid[k]) for k in range(n)]
+
+
+@njit(cache=True)
+def _label8(grid: np.ndarray) -> tuple[np.ndarray, int]:
+    """8-connected components of ``grid`` (bool), numbered 1.. in the raster order of their
+    first cell, 0 elsewhere: what ``scipy.ndimage.label`` with a 3×3 structure returns."""
+    rows, cols = grid.shape
+    lab = np.zeros((rows, cols), dtype=np.int32)
+    stack = np.empty(rows * cols, dtype=np.int64)
+    n = 0
+    for r0 in range(rows):
+        for c0 in range(cols):
+            if not grid[r0, c0] or lab[r0, c0] != 0:
+                continue
+            n += 1
+            lab[r0, c0] = n
+            stack[0] = r0 * cols + c0
+            top = 1
+            while top:
+                top -= 1
+                r, c = divmod(stack[top], cols)
+                for rr in range(max(r - 1, 0), min(r + 2, rows)):
+                    for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                        if grid[rr, cc] and lab[rr, cc] == 0:
+                            lab[rr, cc] = n
+                            stack[top] = rr * cols + cc
+                            top += 1
+    return lab, n
 
 
 @njit(cache=True)
