@@ -51,12 +51,13 @@ def main() -> None:
         sys.exit("no run is in both stores")
 
     identical = 0
+    one_sided: set[str] = set()  # metrics only one store records (added since, or dropped)
     cells: dict[tuple, list[tuple[float, float]]] = defaultdict(list)
     for key in common:
         a, b = old[key]["metrics"], new[key]["metrics"]
-        if {k: v for k, v in a.items() if k not in WALL_KEYS} == {
-            k: v for k, v in b.items() if k not in WALL_KEYS
-        }:
+        shared = (set(a) & set(b)) - set(WALL_KEYS)
+        one_sided |= set(a) ^ set(b)
+        if all(a[k] == b[k] for k in shared):
             identical += 1
         labels = old[key]["labels"]
         cell = tuple(labels.get(k) for k in CELL_LABELS)
@@ -65,6 +66,8 @@ def main() -> None:
         f"{len(common)} runs in both ({len(old)} old, {len(new)} new); "
         f"{identical} with identical metrics, {len(common) - identical} differ"
     )
+    if one_sided - set(WALL_KEYS):
+        print(f"not compared (in one store only): {', '.join(sorted(one_sided - set(WALL_KEYS)))}")
     moved = []
     for cell, pairs in sorted(cells.items(), key=lambda kv: str(kv[0])):
         ref, other = np.array(pairs).T
