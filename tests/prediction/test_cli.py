@@ -114,3 +114,14 @@ def test_eval_on_a_scene_file_and_on_track_histories(tmp_path):
         assert tracked[name]["ade_mean"] > data["hotel"][name]["ade_mean"]
     missing = runner.invoke(app, ["eval-predictors", "--scene-file", str(tmp_path / "no.txt")])
     assert missing.exit_code == 2 and "no.txt" in missing.output
+
+
+def test_train_predictor_refuses_early_stopping_without_validation(tmp_path):
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"patience": 3}))
+    result = runner.invoke(
+        app, ["train-predictor", "lstm", "--config", str(cfg), "--output", str(tmp_path / "m")]
+    )
+    assert result.exit_code == 2
+    assert "cfg.json: patience needs a validation split" in result.output
+    assert not (tmp_path / "m.npz").exists()

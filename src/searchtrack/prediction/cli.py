@@ -83,7 +83,8 @@ def train_predictor_cmd(
     except ValidationError as exc:
         err = exc.errors()[0]
         where = f" in {config}" if config is not None else ""
-        _fail(f"bad training config{where}: {'.'.join(map(str, err['loc']))}: {err['msg']}")
+        field = ".".join(map(str, err["loc"]))
+        _fail(f"bad training config{where}: {field + ': ' if field else ''}{err['msg']}")
     try:
         result = train_predictor(cfg)
     except SearchtrackError as exc:
