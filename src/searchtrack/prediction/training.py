@@ -176,24 +176,14 @@ PRESETS: dict[str, TrainConfig] = {
         val_fraction=0.1,
         patience=10,
     ),
-    # The same on the histories missions hand the predictor: Kalman tracks of noisy, gappy
-    # measurements (0.1 m, 20 % missed) instead of true positions.
-    "lstm-track": TrainConfig(
-        name="lstm-track",
-        epochs=60,
-        batch_size=256,
-        learning_rate=2e-3,
-        dropout=0.1,
-        rotation="random",
-        schedule="one-cycle",
-        val_fraction=0.1,
-        patience=10,
-        track_noise_m=0.1,
-        track_miss_prob=0.2,
-    ),
 }
 """Configurations of the shipped ``lstm``, ``lstm-drift``, ``lstm-all`` and ``lstm-track``
 models."""
+# lstm-all on the histories missions hand the predictor: Kalman tracks of noisy, gappy
+# measurements (0.1 m, 20 % missed) instead of true positions.
+PRESETS["lstm-track"] = PRESETS["lstm-all"].model_copy(
+    update={"name": "lstm-track", "track_noise_m": 0.1, "track_miss_prob": 0.2}
+)
 
 
 @dataclass

@@ -26,6 +26,8 @@ from numba import njit
 #: Predecessor of a node that no search reached (scipy's value).
 NO_PRED = -9999
 
+_NO_FLAGS = np.zeros(0, dtype=np.bool_)
+
 
 @njit(cache=True, inline="always")
 def _before(da: float, ia: float, db: float, ib: float) -> bool:
@@ -68,15 +70,22 @@ def _pop_last_into_root(heap: np.ndarray, size: int) -> None:
 
 
 @njit(cache=True)
-def _search(
+def _dijkstra(
     indptr: np.ndarray,
     indices: np.ndarray,
     weights: np.ndarray,
     sources: np.ndarray,
     targets: np.ndarray,
+    must: np.ndarray,
     limit: float,
+    staged: bool,
     want_pred: bool,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The search. Plain (``staged`` False): nothing beyond ``limit``, stop once every target
+    is settled. Staged: no limit on the edges, but stop where the plain search within
+    ``limit`` would have ended, if by then some target is settled and every one flagged in
+    ``must`` (one flag per target) is; the returned flag says it ended within the limit (the
+    caller masks what lies beyond), else it ran on until every target was settled."""
     n = indptr.size - 1
     dist = np.full(n, np.inf)
     pred = np.full(n if want_pred else 0, NO_PRED, dtype=np.int32)
@@ -85,11 +94,20 @@ def _search(
     heap = np.empty((indices.size + sources.size, 2))
     size = 0
     wanted = np.zeros(n if targets.size else 0, dtype=np.bool_)
+    needed = np.zeros(n if staged else 0, dtype=np.bool_)
     left = 0
-    for k in targets:
+    left_must = 0
+    for i in range(targets.size):
+        k = targets[i]
         if not wanted[k]:
             wanted[k] = True
             left += 1
+        if staged and must[i] and not needed[k]:
+            needed[k] = True
+            left_must += 1
+    settled_any = False
+    crossed = False
+    edge_limit = np.inf if staged else limit
     for s in sources:
         dist[s] = 0.0
     for s in sources:
@@ -101,12 +119,17 @@ def _search(
         size -= 1
         if size:
             _pop_last_into_root(heap, size)
+        if staged and not crossed and d > limit:
+            # The plain search within the limit would have ended here, its queue empty.
+            crossed = True
+            if settled_any and left_must == 0:
+                return dist, pred, True
         if dist[v] < d:
             continue  # stale: v was reached more cheaply after this entry was queued
         for e in range(indptr[v], indptr[v + 1]):
             j = indices[e]
             nv = d + weights[e]
-            if nv <= limit and dist[j] > nv:
+            if nv <= edge_limit and dist[j] > nv:
                 dist[j] = nv
                 if want_pred:
                     pred[j] = v
@@ -115,75 +138,8 @@ def _search(
         if left and wanted[v]:
             wanted[v] = False
             left -= 1
-            if left == 0:
-                break
-    return dist, pred
-
-
-@njit(cache=True)
-def _staged_search(
-    indptr: np.ndarray,
-    indices: np.ndarray,
-    weights: np.ndarray,
-    sources: np.ndarray,
-    targets: np.ndarray,
-    must: np.ndarray,
-    limit: float,
-) -> tuple[np.ndarray, np.ndarray, bool]:
-    """:func:`_search` with ``targets`` and no limit, that stops where the search within
-    ``limit`` would have ended if by then some target is settled and every target flagged in
-    ``must`` is. Returns (dist, pred, within): ``within`` says it ended inside the limit (the
-    caller masks what lies beyond it); otherwise it ran on until every target was settled."""
-    n = indptr.size - 1
-    dist = np.full(n, np.inf)
-    pred = np.full(n, NO_PRED, dtype=np.int32)
-    heap = np.empty((indices.size + sources.size, 2))
-    size = 0
-    wanted = np.zeros(n, dtype=np.bool_)
-    needed = np.zeros(n, dtype=np.bool_)
-    left = 0
-    left_must = 0
-    for i in range(targets.size):
-        k = targets[i]
-        if not wanted[k]:
-            wanted[k] = True
-            left += 1
-        if must[i] and not needed[k]:
-            needed[k] = True
-            left_must += 1
-    settled_any = False
-    crossed = False
-    for s in sources:
-        dist[s] = 0.0
-    for s in sources:
-        _push(heap, size, 0.0, float(s))
-        size += 1
-    while size:
-        d = heap[0, 0]
-        v = int(heap[0, 1])
-        size -= 1
-        if size:
-            _pop_last_into_root(heap, size)
-        if not crossed and d > limit:
-            # The search within the limit would have ended here, its queue empty.
-            crossed = True
-            if settled_any and left_must == 0:
-                return dist, pred, True
-        if dist[v] < d:
-            continue
-        for e in range(indptr[v], indptr[v + 1]):
-            j = indices[e]
-            nv = d + weights[e]
-            if dist[j] > nv:
-                dist[j] = nv
-                pred[j] = v
-                _push(heap, size, nv, float(j))
-                size += 1
-        if wanted[v]:
-            wanted[v] = False
-            left -= 1
             settled_any = True
-            if needed[v]:
+            if staged and needed[v]:
                 needed[v] = False
                 left_must -= 1
             if left == 0:
@@ -223,9 +179,11 @@ class ShortestPaths:
         limit = float(limit_m)
         if not limit >= 0:
             raise ValueError("limit must be >= 0")
-        return _search(
-            self.indptr, self.indices, self.weights, src, tgt.ravel(), limit, predecessors
-        )
+        dist, pred, _ = _dijkstra(
+            self.indptr, self.indices, self.weights, src, tgt.ravel(), _NO_FLAGS, limit, False,
+            predecessors,
+        )  # fmt: skip
+        return dist, pred
 
     def within_unless(
         self, source: int, limit_m: float, targets: np.ndarray, must: np.ndarray
@@ -244,9 +202,10 @@ class ShortestPaths:
         limit = float(limit_m)
         if not limit >= 0:
             raise ValueError("limit must be >= 0")
-        dist, pred, within = _staged_search(
-            self.indptr, self.indices, self.weights, np.array([source]), tgt, flags, limit
-        )
+        dist, pred, within = _dijkstra(
+            self.indptr, self.indices, self.weights, np.array([source]), tgt, flags, limit, True,
+            True,
+        )  # fmt: skip
         if within:  # as the search within the limit leaves them: nothing beyond it
             beyond = dist > limit
             dist[beyond] = np.inf
