@@ -227,7 +227,7 @@ class MujocoKinematics(UnicycleKinematics):
         )
         for a in np.flatnonzero(stalled).tolist():
             self.bumps[a] += 1
-            self.paths[a] = None
+            self.followers[a] = None
         self.finish_step(old, dt_s)
 
 

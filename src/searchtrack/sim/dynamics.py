@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from searchtrack.scenario import UnicycleSpec
-from searchtrack.sim.kinematics import joined_path
+from searchtrack.sim.kinematics import CommandedTeam
 from searchtrack.world.planner import GridPlanner
 
 #: Turn on the spot when the goal lies further than this from the heading [rad].
@@ -142,7 +142,7 @@ class PurePursuitPath:
         return ax + f * (bx - ax), ay + f * (by - ay)
 
 
-class UnicycleKinematics:
+class UnicycleKinematics(CommandedTeam):
     """The true motion of a team of differential-drive robots (module docstring).
 
     The same interface as :class:`searchtrack.sim.kinematics.Kinematics` (``command``,
@@ -185,7 +185,7 @@ class UnicycleKinematics:
         self.correction_period_s = float(correction_period_s)
         self.error = rng.normal(0.0, self.loc_sigma_m, size=(n, 2))  # e [m]
         self._since_fix_s = 0.0
-        self.paths: list[PurePursuitPath | None] = [None] * n
+        self.followers: list[PurePursuitPath | None] = [None] * n
         self.velocity: dict[int, np.ndarray] = {}
         self.distance_m = np.zeros(n)
         self.stopped = np.zeros(n, dtype=bool)
@@ -197,30 +197,14 @@ class UnicycleKinematics:
         self._pos: list[list[float]] = self.xy.tolist()
 
     # ------------------------------------------------------------------ commands
-    def path_done(self) -> np.ndarray:
-        """(n,) bool: the agent has no path left to follow."""
-        return np.array([p is None or p.done for p in self.paths])
-
-    def command(
-        self,
-        paths: dict[int, np.ndarray],
-        velocities: dict[int, np.ndarray],
-        stop: set[int],
-    ) -> None:
-        """Take this step's commands (as :meth:`Kinematics.command`): ``stop`` drops paths,
-        ``paths`` replace them (joined from the true position), ``velocities`` hold for this
-        step only. The robot keeps its body velocities across commands."""
-        for a in stop:
-            self.paths[a] = None
-        for a, path in paths.items():
-            self.paths[a] = PurePursuitPath(joined_path(self.planner, a, self.xy[a], path))
-        self.velocity = {a: np.asarray(v, dtype=float) for a, v in velocities.items()}
+    # (command, path_done: CommandedTeam's; the robot keeps its body velocities across
+    # commands)
+    def _follower(self, path: np.ndarray) -> PurePursuitPath:
+        return PurePursuitPath(path)
 
     def stop_agent(self, a: int) -> None:
         """Agent ``a`` breaks down: it stops where it is and never moves again."""
-        self.stopped[a] = True
-        self.paths[a] = None
-        self.velocity.pop(a, None)
+        super().stop_agent(a)
         self.v[a] = self.omega[a] = 0.0
 
     # ------------------------------------------------------------------ one step
@@ -295,7 +279,7 @@ class UnicycleKinematics:
         return v, w
 
     def _check_done(self, a: int, x: float, y: float) -> None:
-        p = self.paths[a]
+        p = self.followers[a]
         if p is not None and not p.done:
             ex, ey = p.pts[-1]
             if math.hypot(x - ex, y - ey) <= self.limits.goal_tolerance_m:
@@ -327,7 +311,7 @@ class UnicycleKinematics:
         lim = self.limits
         x, y = self._pos[a]
         u = self.velocity.get(a)
-        p = self.paths[a]
+        p = self.followers[a]
         if u is not None:
             ux, uy = float(u[0]), float(u[1])
             speed = min(math.hypot(ux, uy), lim.max_speed_mps)
@@ -369,7 +353,7 @@ class UnicycleKinematics:
                 if p is not None and u is None:
                     p.blocked += 1
                     if p.blocked >= BLOCKED_STEPS and v0 == 0.0:
-                        self.paths[a] = None  # the method plans again from here
+                        self.followers[a] = None  # the method plans again from here
             elif p is not None:
                 p.blocked = 0
         return v_want, w_want

@@ -4,6 +4,7 @@ or per-step velocity commands, never stepping into an obstacle, keeping apart fr
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -41,7 +42,47 @@ def _any_closer(xy: np.ndarray, sep: float) -> bool:
     return False
 
 
-class Kinematics:
+class CommandedTeam:
+    """What the motion models share: the commands a step hands them (paths to follow,
+    one-step velocities, stops) and broken-down agents. A model makes the follower of a path
+    (:meth:`_follower`); ``followers[a]`` is agent ``a``'s, or None."""
+
+    planner: GridPlanner
+    xy: np.ndarray
+    followers: list[Any]
+    velocity: dict[int, np.ndarray]
+    stopped: np.ndarray
+
+    def _follower(self, path: np.ndarray) -> Any:
+        """The follower of a path already joined to the agent's true position."""
+        raise NotImplementedError
+
+    def path_done(self) -> np.ndarray:
+        """(n,) bool: the agent has no path left to follow."""
+        return np.array([f is None or f.done for f in self.followers])
+
+    def command(
+        self,
+        paths: dict[int, np.ndarray],
+        velocities: dict[int, np.ndarray],
+        stop: set[int],
+    ) -> None:
+        """Take this step's commands: ``stop`` drops paths, ``paths`` replace paths (joined
+        from where each agent really is), ``velocities`` hold for this step only."""
+        for a in stop:
+            self.followers[a] = None
+        for a, path in paths.items():
+            self.followers[a] = self._follower(joined_path(self.planner, a, self.xy[a], path))
+        self.velocity = {a: np.asarray(v, dtype=float) for a, v in velocities.items()}
+
+    def stop_agent(self, a: int) -> None:
+        """Agent ``a`` breaks down: it drops its path and never moves again."""
+        self.stopped[a] = True
+        self.followers[a] = None
+        self.velocity.pop(a, None)
+
+
+class Kinematics(CommandedTeam):
     """The true motion of the team: positions, paths being followed, distance travelled.
 
     Args:
@@ -64,29 +105,8 @@ class Kinematics:
         self.distance_m = np.zeros(n)
         self.stopped = np.zeros(n, dtype=bool)  # broken down: never moves again
 
-    def path_done(self) -> np.ndarray:
-        """(n,) bool: the agent has no path left to follow."""
-        return np.array([f is None or f.done for f in self.followers])
-
-    def command(
-        self,
-        paths: dict[int, np.ndarray],
-        velocities: dict[int, np.ndarray],
-        stop: set[int],
-    ) -> None:
-        """Take this step's commands: ``stop`` drops paths, ``paths`` replace paths (joined
-        from where each agent really is), ``velocities`` hold for this step only."""
-        for a in stop:
-            self.followers[a] = None
-        for a, path in paths.items():
-            self.followers[a] = PathFollower(joined_path(self.planner, a, self.xy[a], path))
-        self.velocity = {a: np.asarray(v, dtype=float) for a, v in velocities.items()}
-
-    def stop_agent(self, a: int) -> None:
-        """Agent ``a`` breaks down: it drops its path and never moves again."""
-        self.stopped[a] = True
-        self.followers[a] = None
-        self.velocity.pop(a, None)
+    def _follower(self, path: np.ndarray) -> PathFollower:
+        return PathFollower(path)
 
     def move(self, dt_s: float) -> None:
         """Advance every agent one step along its velocity command or path."""
