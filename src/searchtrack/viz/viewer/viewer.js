@@ -99,6 +99,17 @@
     return values;
   }
 
+  // A grid's placement as the replay's meta gives it: origin [m], cell size [m], shape.
+  function gridOf(g) {
+    return {
+      x0: g.origin_m[0],
+      y0: g.origin_m[1],
+      res: g.resolution_m,
+      rows: g.shape[0],
+      cols: g.shape[1],
+    };
+  }
+
   async function decode(payload) {
     if (typeof DecompressionStream === "undefined") {
       throw new Error(
@@ -119,20 +130,8 @@
       nSteps: a.t.length,
       nAgents: m.n_agents,
       nTargets: m.n_targets,
-      map: {
-        x0: m.map.origin_m[0],
-        y0: m.map.origin_m[1],
-        res: m.map.resolution_m,
-        rows: m.map.shape[0],
-        cols: m.map.shape[1],
-      },
-      belief: {
-        x0: m.belief.origin_m[0],
-        y0: m.belief.origin_m[1],
-        res: m.belief.resolution_m,
-        rows: m.belief.shape[0],
-        cols: m.belief.shape[1],
-      },
+      map: gridOf(m.map),
+      belief: gridOf(m.belief),
     };
     d.map.w = d.map.cols * d.map.res;
     d.map.h = d.map.rows * d.map.res;
