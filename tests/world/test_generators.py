@@ -96,6 +96,11 @@ side = st.floats(14.0, 36.0)
 seed = st.integers(0, 999)  # development and tests use seeds below 1000: presets use others
 
 
+def frame(w: float, h: float, res: float, r: float) -> dict[str, float]:
+    """The parameters every generator has: size, resolution, robot radius."""
+    return {"width_m": w, "height_m": h, "resolution_m": res, "robot_radius_m": r}
+
+
 def wider_than(r: float, hi: float) -> st.SearchStrategy[float]:
     return st.floats(2 * r + 0.05, max(hi, 2 * r + 0.1))
 
@@ -104,10 +109,7 @@ def wider_than(r: float, hi: float) -> st.SearchStrategy[float]:
 @given(st.data(), seed, radius, resolution, side, side)
 def test_office_maps_are_sound(data, seed, r, res, w, h):
     params = {
-        "width_m": w,
-        "height_m": h,
-        "resolution_m": res,
-        "robot_radius_m": r,
+        **frame(w, h, res, r),
         "rooms": data.draw(st.integers(1, 24)),
         "corridor_m": data.draw(wider_than(r, 4.0)),
         "door_m": data.draw(wider_than(r, 2.0)),
@@ -121,10 +123,7 @@ def test_office_maps_are_sound(data, seed, r, res, w, h):
 @given(st.data(), seed, radius, resolution, side, side)
 def test_warehouse_maps_are_sound(data, seed, r, res, w, h):
     params = {
-        "width_m": w,
-        "height_m": h,
-        "resolution_m": res,
-        "robot_radius_m": r,
+        **frame(w, h, res, r),
         "aisle_m": data.draw(wider_than(r, 4.0)),
         "shelf_depth_m": data.draw(st.floats(0.3, 3.0)),
         "shelf_length_m": data.draw(st.floats(2.0, 20.0)),
@@ -140,10 +139,7 @@ def test_warehouse_maps_are_sound(data, seed, r, res, w, h):
 @given(st.data(), seed, radius, resolution, side, side)
 def test_city_maps_are_sound(data, seed, r, res, w, h):
     params = {
-        "width_m": w,
-        "height_m": h,
-        "resolution_m": res,
-        "robot_radius_m": r,
+        **frame(w, h, res, r),
         "block_m": data.draw(st.floats(4.0, 30.0)),
         "street_m": data.draw(wider_than(r, 8.0)),
         "alley_m": data.draw(wider_than(r, 3.0)),
@@ -157,10 +153,7 @@ def test_city_maps_are_sound(data, seed, r, res, w, h):
 @given(st.data(), seed, radius, resolution, side, side)
 def test_cave_maps_are_sound(data, seed, r, res, w, h):
     params = {
-        "width_m": w,
-        "height_m": h,
-        "resolution_m": res,
-        "robot_radius_m": r,
+        **frame(w, h, res, r),
         "fill": data.draw(st.floats(0.3, 0.6)),
         "smoothing": data.draw(st.integers(0, 8)),
         "feature_m": data.draw(st.floats(res, 3.0)),
