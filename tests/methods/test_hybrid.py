@@ -466,3 +466,70 @@ def test_hybrid_plus_clears_open_missions():
     # chance or a report (seed 0 misses one within 300 s); the others complete.
     assert sum(m["completed"] for m in results) >= 3, results
     assert min(m["tracked_ratio"] for m in results) >= 2 / 3
+
+
+# ---------------------------------------------------------------------------- report dispatch
+
+DISPATCH_SCENARIO = {
+    "map": {"env": "open"},
+    "agents": {"count": 3},
+    "targets": {"count": 1, "motion": "stationary"},
+    "reporters": {"count": 1, "mean_period_s": 3.0, "noise_m": 0.5},
+    "cap_s": 60.0,
+}
+
+
+def _dispatch_scenario(seed, dispatch):
+    method = {"name": "hybrid-plus", "params": {"dispatch_reports": dispatch}}
+    return Scenario.build({**DISPATCH_SCENARIO, "seed": seed, "method": method})
+
+
+def test_report_dispatch_sends_the_agent_that_reaches_the_hypothesis_soonest():
+    checked = 0
+    for seed in range(6):
+        mission = Mission(_dispatch_scenario(seed, True))
+        hq = mission.hq
+        first: list[tuple[dict[int, int], np.ndarray, list[int]]] = []
+        dispatch = hq._dispatch
+
+        def spy(view, ask, searching, out, dispatch=dispatch, first=first):
+            won = dispatch(view, ask, searching, out)
+            if won and not first:
+                first.append((dict(won), hq.pose.copy(), list(searching)))
+            return won
+
+        hq._dispatch = spy
+        while not mission.done and not first:
+            mission.step()
+        if not first:
+            continue
+        won, pose, searching = first[0]
+        ((winner, cell),) = won.items()  # one target, one hypothesis
+        geo = mission.geometry
+        travel = {}
+        for a in searching:
+            start = np.array([geo.nearest_index(pose[a])])
+            travel[a] = float(hq.graph.distances(start, np.inf, targets=np.array([cell]))[cell])
+        assert travel[winner] == min(travel.values()), (seed, travel, winner)
+        # The requests went out over the radio.
+        assert mission.radio.by_kind["dispatch-bid-request"][1] > 0
+        checked += 1
+    assert checked >= 4
+
+
+def test_report_dispatch_finds_a_reported_target_sooner():
+    first = {True: [], False: []}
+    for seed in range(8):
+        for dispatch in (True, False):
+            r = run_mission(_dispatch_scenario(seed, dispatch))
+            t = r.first_detection_s[0]
+            first[dispatch].append(60.0 if np.isnan(t) else float(t))
+    on, off = np.array(first[True]), np.array(first[False])
+    assert on.mean() < off.mean() - 5.0, (on, off)
+    assert (on <= off + 2.0).sum() >= 6, (on, off)
+
+
+def test_the_paper_method_does_not_dispatch():
+    assert make_method("hybrid").params.dispatch_reports is False
+    r = run_mission(_dispatch_scenario(0, False))
+    assert "dispatch-bid-request" not in r.comm["by_kind"]

@@ -251,6 +251,11 @@ PRESETS: dict[str, dict[str, Any]] = {
             {"name": "hybrid-plus-tv", "label": "with TV"},
             {"name": "hybrid-plus", "label": "commit 8 s", "params": {"commit_s": 8.0}},
             {"name": "hybrid-plus", "label": "no TR", "params": {"third_party": False}},
+            {
+                "name": "hybrid-plus",
+                "label": "no dispatch",
+                "params": {"dispatch_reports": False},
+            },
             {"name": "hybrid-plus", "label": "LSTM", "params": {"predictor": "lstm"}},
             {
                 "name": "hybrid-plus",

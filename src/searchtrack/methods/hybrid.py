@@ -79,6 +79,7 @@ from searchtrack.methods.base import (
 from searchtrack.methods.common import close_in
 from searchtrack.methods.messages import (
     Bid,
+    DispatchBidRequest,
     GoalAssignment,
     PlanTable,
     SearchBidRequest,
@@ -146,6 +147,9 @@ class HybridParams(MethodParams):
     uncertain_range: bool = False
     track_policy: Literal["exploit", "close-in"] = "exploit"
     lead_max_s: float = Field(3.0, ge=0.0)  # close-in: lead the estimate by at most this [s]
+    # Report dispatch: before the search auction HQ sends to each report hypothesis the
+    # searching agent that can reach it soonest (False: the paper's auction alone).
+    dispatch_reports: bool = False
 
 
 class _Shared:
@@ -331,6 +335,8 @@ class HybridAgent(_HybridPart, AgentPolicy):
         if isinstance(request, TrackBidRequest):
             value = self._track_bid(view, Track(request.label, request.x, request.P))
             return Bid(self.index, HQ, np.array([value]))
+        if isinstance(request, DispatchBidRequest):
+            return Bid(self.index, HQ, -self._travel_times(view, request.goals))
         if isinstance(request, SearchBidRequest):
             util, path, _ = self._search_utilities(view, request.goals, False, request.is_hyp)
             if util is None or path is None:
@@ -339,6 +345,19 @@ class HybridAgent(_HybridPart, AgentPolicy):
             self._bid = (request.goals, path)
             return Bid(self.index, HQ, util)
         return None
+
+    def _travel_times(self, view: AgentView, goals: np.ndarray) -> np.ndarray:
+        """Time to reach each goal cell along the road map at full speed (inf: unreachable);
+        the paths are kept for a goal assignment, as a search bid's are."""
+        geo = self.ctx.geometry
+        start = int(geo.nearest_index(view.pose))
+        dist, pred = self.graph.searches.within_unless(
+            start, np.inf, goals, np.ones(goals.size, dtype=bool)
+        )
+        pred = pred.astype(np.int64)
+        pose = view.pose.copy()
+        self._bid = (goals, lambda i: self.graph.path(pose, pred, int(goals[i])))
+        return dist[goals] / self.ctx.team.speed_mps
 
     def _read(self, view: AgentView, inbox: Sequence[Message]) -> None:
         for msg in inbox:
@@ -791,6 +810,7 @@ class HybridHQ(_HybridPart, HQPolicy):
         self.hq_track_assign: dict[int, int] = {}
         self.hq_search_assign: dict[int, int] = {}
         self.hq_search_t: dict[int, float] = {}  # when each agent's search goal was given
+        self.hq_banned: dict[int, float] = {}  # report cells reached: not dispatched to until
 
     def tick(self, view: HQView, inbox: Sequence[Message], ask: Ask) -> list[Message]:
         """Track auction, then search auction (Alg. 1 and 3); bids are asked of the agents,
@@ -849,6 +869,8 @@ class HybridHQ(_HybridPart, HQPolicy):
             if k not in cleared:
                 busy |= who
         searching = [a for a in range(view.n_agents) if a not in busy]
+        dispatched = self._dispatch(view, ask, searching, out) if p.dispatch_reports else {}
+        searching = [a for a in searching if a not in dispatched]
         # Agents still on the way to a goal that is still a frontier keep it; every
         # goals held too long go up for auction again (see _committed).
         keep: dict[int, int] = {}
@@ -859,12 +881,12 @@ class HybridHQ(_HybridPart, HQPolicy):
             ):
                 keep[a] = g
         free = [a for a in searching if a not in keep]
-        self.hq_search_assign = dict(keep)
+        self.hq_search_assign = dict(keep) | dispatched
         if not free:
             return
         goals, weight, is_hyp = self._goals(hq, view.t)
-        if keep:
-            taken = ctx.geometry.cell_xy[list(keep.values())]
+        if keep or dispatched:
+            taken = ctx.geometry.cell_xy[list(keep.values()) + list(dispatched.values())]
             far = np.hypot(*(ctx.geometry.cell_xy[goals][:, None] - taken[None]).transpose(2, 0, 1))
             ok = far.min(axis=1) >= p.d_thre_m
             goals, weight, is_hyp = goals[ok], weight[ok], is_hyp[ok]
@@ -901,6 +923,56 @@ class HybridHQ(_HybridPart, HQPolicy):
             self.hq_search_t[a] = view.t
             self.hq_plan[a] = ctx.geometry.cell_xy[g]
             out.append(GoalAssignment(HQ, a, int(g)))
+
+    def _dispatch(
+        self, view: HQView, ask: Ask, searching: list[int], out: list[Message]
+    ) -> dict[int, int]:
+        """Report dispatch: each report hypothesis (most trusted first) goes to the searching
+        agent that says it can reach it soonest, whatever that agent was doing; a hypothesis
+        cell an agent has reached is not dispatched to again for ``blacklist_s``. Returns
+        {agent: cell}."""
+        ctx, p = self.ctx, self.params
+        if not p.third_party or not searching:
+            return {}
+        hyp = view.belief.hypotheses()
+        if not len(hyp):
+            return {}
+        geo = ctx.geometry
+        for a, g in self.hq_search_assign.items():
+            if np.hypot(*(geo.cell_xy[g] - self.pose[a])) < geo.resolution_m:
+                self.hq_banned[g] = view.t + p.blacklist_s
+        cells = geo.nearest_index(hyp.mean)
+        order = np.argsort(-hyp.weight, kind="stable")
+        goals: list[int] = []
+        for g in cells[order].tolist():
+            if g not in goals and self.hq_banned.get(g, -np.inf) <= view.t:
+                goals.append(g)
+        if not goals:
+            return {}
+        asked = np.array(goals, dtype=np.int64)
+        times: dict[int, np.ndarray | None] = {}
+
+        def bid(a: int, g: int) -> float | None:
+            if a not in times:
+                reply = ask(DispatchBidRequest(HQ, a, asked.copy()))
+                ok = isinstance(reply, Bid) and reply.values.size == asked.size
+                times[a] = reply.values if ok and isinstance(reply, Bid) else None
+            v = times[a]
+            if v is None:
+                return None
+            x = float(v[goals.index(g)])
+            return x if np.isfinite(x) else None
+
+        current = {a: g for a, g in self.hq_search_assign.items() if a in searching}
+        won = assign_frontiers(
+            goals, geo.cell_xy[asked], searching, bid, current, p.hysteresis, p.d_thre_m
+        )
+        for a, g in won.items():
+            if current.get(a) != g:
+                self.hq_search_t[a] = view.t
+            self.hq_plan[a] = geo.cell_xy[g]
+            out.append(GoalAssignment(HQ, a, int(g)))
+        return won
 
     def _team_utility(
         self, hq: BeliefView, goals: np.ndarray, weight: np.ndarray, is_hyp: np.ndarray, t: float
@@ -1017,6 +1089,7 @@ class HybridPlus(HybridMethod):
         track_policy: Literal["exploit", "close-in"] = "close-in"
         commit_s: float = Field(3.0, ge=0.0)
         predictor: str = "cv"
+        dispatch_reports: bool = True
 
 
 @register

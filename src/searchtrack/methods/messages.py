@@ -35,6 +35,14 @@ class SearchBidRequest(Message):
 
 
 @dataclass(frozen=True)
+class DispatchBidRequest(Message):
+    """HQ → agent: how soon it could reach each of the report-hypothesis cells ``goals``."""
+
+    kind: ClassVar[str] = "dispatch-bid-request"
+    goals: np.ndarray  # (G,) belief cells
+
+
+@dataclass(frozen=True)
 class Bid(Message):
     """Agent → HQ: its utilities for what was asked (one per goal, −inf: cannot reach)."""
 
