@@ -47,8 +47,10 @@ Ablations (each a registered method name; ``ours`` and ``ours-*`` are aliases of
 Beyond the paper, as parameters that default to the paper's behaviour: ``track_policy =
 "close-in"`` (track mode heads for the led Kalman estimate instead of scoring candidates),
 ``exploit_tail_s`` and ``uncertain_range`` (two repairs of J_exploit, see
-:func:`~searchtrack.planning.information.exploit_gains`). ``hybrid-plus`` (:class:`HybridPlus`)
-is the project's improved method built from them; its docstring says what it changes and why.
+:func:`~searchtrack.planning.information.exploit_gains`), and ``dispatch_reports`` (HQ sends each
+report hypothesis the agent that can reach it soonest, before the search auction).
+``hybrid-plus`` (:class:`HybridPlus`) is the project's improved method built from them; its
+docstring says what it changes and why.
 """
 
 from __future__ import annotations
@@ -349,11 +351,8 @@ class HybridAgent(_HybridPart, AgentPolicy):
     def _travel_times(self, view: AgentView, goals: np.ndarray) -> np.ndarray:
         """Time to reach each goal cell along the road map at full speed (inf: unreachable);
         the paths are kept for a goal assignment, as a search bid's are."""
-        geo = self.ctx.geometry
-        start = int(geo.nearest_index(view.pose))
-        dist, pred = self.graph.searches.within_unless(
-            start, np.inf, goals, np.ones(goals.size, dtype=bool)
-        )
+        start = np.array([self.ctx.geometry.nearest_index(view.pose)])
+        dist, pred = self.graph.distances(start, np.inf, predecessors=True, targets=goals)
         pred = pred.astype(np.int64)
         pose = view.pose.copy()
         self._bid = (goals, lambda i: self.graph.path(pose, pred, int(goals[i])))
@@ -810,7 +809,7 @@ class HybridHQ(_HybridPart, HQPolicy):
         self.hq_track_assign: dict[int, int] = {}
         self.hq_search_assign: dict[int, int] = {}
         self.hq_search_t: dict[int, float] = {}  # when each agent's search goal was given
-        self.hq_banned: dict[int, float] = {}  # report cells reached: not dispatched to until
+        self.hq_banned: dict[int, float] = {}  # reached report cell -> not dispatched to before
 
     def tick(self, view: HQView, inbox: Sequence[Message], ask: Ask) -> list[Message]:
         """Track auction, then search auction (Alg. 1 and 3); bids are asked of the agents,
@@ -1075,6 +1074,15 @@ class HybridPlus(HybridMethod):
     - **Constant-velocity prediction** (``predictor = "cv"``): with the close-in track mode the
       predictor only enters HQ's track bids, where it rarely changes an assignment; CV is
       cheaper.
+    - **Report dispatch** (``dispatch_reports = True``; :meth:`HybridHQ._dispatch`): before the
+      search auction, HQ gives each report hypothesis (most trusted first) to the searching
+      agent that can reach it soonest along the road map, even one that is committed to a
+      frontier goal. A report places a target within about 1 m. In the paper's auction it
+      competes with frontiers as information per second along a 60 s look-ahead, so it loses
+      to nearby frontiers and waits for agents' commitments to run out. Measured on tuning seeds
+      with ``hybrid-plus`` before this change (open, 4 agents × 5 targets, seeds 500–539):
+      targets were first reported 16.5 s into a mission on average, and the team first saw them
+      52 s after that (median 39 s); on city2 (4 × 5) 146 s after it (median 142 s).
 
     Kept from the paper: HQ's auctions and the third-party reports (without them missions take
     28–38 s longer on every map). ``exploit_tail_s`` and ``uncertain_range`` are repairs of
