@@ -492,7 +492,7 @@ def test_report_dispatch_sends_the_agent_that_reaches_the_hypothesis_soonest():
         first: list[tuple[dict[int, int], np.ndarray, list[int]]] = []
         dispatch = hq._dispatch
 
-        def spy(view, ask, searching, out, dispatch=dispatch, first=first):
+        def spy(view, ask, searching, out, dispatch=dispatch, first=first, hq=hq):
             won = dispatch(view, ask, searching, out)
             if won and not first:
                 first.append((dict(won), hq.pose.copy(), list(searching)))
