@@ -107,14 +107,15 @@ def test_fov_limits_views_and_detections() -> None:
 
 
 def test_holonomic_default_metrics_pinned() -> None:
-    """Metrics of a default (holonomic) mission, recorded before issue 18's changes."""
+    """Metrics of a default (holonomic) mission, recorded before issue 18's changes (with
+    ``hybrid-plus`` as it was then: without report dispatch, which came later)."""
     sc = _scenario(
         map={"env": "city2"},
         agents={"count": 2},
         targets={"count": 2},
         cap_s=120.0,
         seed=0,
-        method={"name": "hybrid-plus"},
+        method={"name": "hybrid-plus", "params": {"dispatch_reports": False}},
     )
     r = Mission(sc).run(record=False).metrics
     assert r["mission_time_s"] == 120.0
