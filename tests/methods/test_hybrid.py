@@ -393,7 +393,8 @@ def test_hybrid_plus_defaults_and_its_tv_ablation():
     m = make_method("hybrid-plus")
     assert isinstance(m, HybridMethod)
     assert type(m).time_varying is False  # the belief does not relax
-    assert m.params.commit_s == 3.0
+    assert m.params.commit_s == 8.0  # the paper's (3 s stopped paying once reports were dispatched)
+    assert m.params.dispatch_reports is True
     assert m.params.predictor == "cv"
     assert m.params.third_party is True and m.params.track_policy == "close-in"
     tv = make_method("hybrid-plus-tv")

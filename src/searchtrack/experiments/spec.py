@@ -249,7 +249,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "methods": [
             {"name": "hybrid-plus", "label": "hybrid-plus"},
             {"name": "hybrid-plus-tv", "label": "with TV"},
-            {"name": "hybrid-plus", "label": "commit 8 s", "params": {"commit_s": 8.0}},
+            {"name": "hybrid-plus", "label": "commit 3 s", "params": {"commit_s": 3.0}},
             {"name": "hybrid-plus", "label": "no TR", "params": {"third_party": False}},
             {
                 "name": "hybrid-plus",

@@ -1095,7 +1095,6 @@ class HybridPlus(HybridMethod):
 
     class Params(HybridParams):
         track_policy: Literal["exploit", "close-in"] = "close-in"
-        commit_s: float = Field(3.0, ge=0.0)
         predictor: str = "cv"
         dispatch_reports: bool = True
 
