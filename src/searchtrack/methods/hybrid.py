@@ -1056,6 +1056,15 @@ class HybridPlus(HybridMethod):
     What it changes relative to ``hybrid`` (each change undone in a column of the ``ablation``
     preset, ``results/ablation``: 15 paired runs per cell, pooled paired t-test per env):
 
+    - **Report dispatch** (``dispatch_reports = True``; :meth:`HybridHQ._dispatch`): before the
+      search auction, HQ gives each report hypothesis (most trusted first) to the searching
+      agent that can reach it soonest along the road map, even one that is committed to a
+      frontier goal. A report places a target within about 1 m. In the paper's auction it
+      competes with frontiers as information per second along a 60 s look-ahead, so it loses
+      to nearby frontiers and waits for agents' commitments to run out. Measured on tuning seeds
+      with ``hybrid-plus`` before this change (open, 4 agents × 5 targets, seeds 500–539):
+      targets were first reported 16.5 s into a mission on average, and the team first saw them
+      52 s after that (median 39 s); on city2 (4 × 5) 146 s after it (median 142 s).
     - **Track mode closes in** (``track_policy = "close-in"``): on its target the agent heads
       for the Kalman estimate led by the target's velocity over the travel time, straight or
       along the grid path, stopping ``standoff_m`` short, instead of scoring velocity samples
@@ -1068,25 +1077,16 @@ class HybridPlus(HybridMethod):
     - **No time-varying belief** (``time_varying = False``): explored cells keep their value
       instead of relaxing back to 0.5 at r = 1/90 s⁻¹, which makes every explored cell look
       unknown again about two minutes after it was seen, wherever it lies, and sends agents back
-      over covered ground although a target spreads at only 0.2 m/s.
-    - **Shorter commitment to search goals** (``commit_s`` 3 s instead of 8 s): a goal that is
-      no longer a frontier is dropped sooner.
+      over covered ground although a target spreads at only 0.2 m/s. (The paper's mechanism is
+      dropped, not replaced: putting it back does not shorten missions significantly anywhere.)
     - **Constant-velocity prediction** (``predictor = "cv"``): with the close-in track mode the
       predictor only enters HQ's track bids, where it rarely changes an assignment; CV is
-      cheaper.
-    - **Report dispatch** (``dispatch_reports = True``; :meth:`HybridHQ._dispatch`): before the
-      search auction, HQ gives each report hypothesis (most trusted first) to the searching
-      agent that can reach it soonest along the road map, even one that is committed to a
-      frontier goal. A report places a target within about 1 m. In the paper's auction it
-      competes with frontiers as information per second along a 60 s look-ahead, so it loses
-      to nearby frontiers and waits for agents' commitments to run out. Measured on tuning seeds
-      with ``hybrid-plus`` before this change (open, 4 agents × 5 targets, seeds 500–539):
-      targets were first reported 16.5 s into a mission on average, and the team first saw them
-      52 s after that (median 39 s); on city2 (4 × 5) 146 s after it (median 142 s).
+      cheaper. (The LSTM is dropped for the same reason as the time-varying belief.)
 
-    Kept from the paper: HQ's auctions and the third-party reports (without them missions take
-    28–38 s longer on every map). ``exploit_tail_s`` and ``uncertain_range`` are repairs of
-    J_exploit itself, for the paper's track mode (see
+    Dropped again: a shorter goal commitment (``commit_s`` 3 s instead of the paper's 8 s),
+    which paid before reports were dispatched and was 7.6 s slower on city2 (p = 0.03) after.
+    Kept from the paper: HQ's auctions and the third-party reports. ``exploit_tail_s`` and
+    ``uncertain_range`` are repairs of J_exploit itself, for the paper's track mode (see
     :func:`~searchtrack.planning.information.exploit_gains`).
     """
 
