@@ -108,14 +108,15 @@ def test_fov_limits_views_and_detections() -> None:
 
 def test_holonomic_default_metrics_pinned() -> None:
     """Metrics of a default (holonomic) mission, recorded before issue 18's changes (with
-    ``hybrid-plus`` as it was then: without report dispatch, which came later)."""
+    ``hybrid-plus`` as it was then: without report dispatch, which came later, and with a
+    3 s goal commitment)."""
     sc = _scenario(
         map={"env": "city2"},
         agents={"count": 2},
         targets={"count": 2},
         cap_s=120.0,
         seed=0,
-        method={"name": "hybrid-plus", "params": {"dispatch_reports": False}},
+        method={"name": "hybrid-plus", "params": {"dispatch_reports": False, "commit_s": 3.0}},
     )
     r = Mission(sc).run(record=False).metrics
     assert r["mission_time_s"] == 120.0
