@@ -534,3 +534,31 @@ def test_the_paper_method_does_not_dispatch():
     assert make_method("hybrid").params.dispatch_reports is False
     r = run_mission(_dispatch_scenario(0, False))
     assert "dispatch-bid-request" not in r.comm["by_kind"]
+
+
+def test_a_reached_report_cell_is_not_dispatched_to_again_while_banned():
+    mission = Mission(_dispatch_scenario(0, True))
+    hq = mission.hq
+    calls: list[tuple] = []
+    dispatch = hq._dispatch
+
+    def spy(view, ask, searching, out):
+        won = dispatch(view, ask, searching, out)
+        if won and not calls:
+            calls.append((view, ask, list(searching), dict(won)))
+        return won
+
+    hq._dispatch = spy
+    while not calls:
+        mission.step()
+    view, ask, searching, won = calls[0]
+    ((winner, cell),) = won.items()
+    # HQ hears that the winner stands on the cell: the cell is banned for blacklist_s ...
+    heard = hq.pose[winner].copy()
+    hq.pose[winner] = mission.geometry.cell_xy[cell]
+    assert dispatch(view, ask, searching, []) == {}
+    assert hq.hq_banned[cell] == view.t + hq.params.blacklist_s
+    # ... and handed out again once the ban has run out.
+    hq.pose[winner] = heard
+    hq.hq_banned[cell] = view.t
+    assert dispatch(view, ask, searching, [])[winner] == cell
