@@ -927,9 +927,9 @@ class HybridHQ(_HybridPart, HQPolicy):
         self, view: HQView, ask: Ask, searching: list[int], out: list[Message]
     ) -> dict[int, int]:
         """Report dispatch: each report hypothesis (most trusted first) goes to the searching
-        agent that says it can reach it soonest, whatever that agent was doing; a hypothesis
-        cell an agent has reached is not dispatched to again for ``blacklist_s``. Returns
-        {agent: cell}."""
+        agent that says it can reach it soonest, whatever search goal that agent held; a
+        hypothesis cell an agent has reached is not dispatched to again for ``blacklist_s``.
+        Returns {agent: cell}."""
         ctx, p = self.ctx, self.params
         if not p.third_party or not searching:
             return {}
