@@ -36,7 +36,8 @@ class SearchBidRequest(Message):
 
 @dataclass(frozen=True)
 class DispatchBidRequest(Message):
-    """HQ → agent: how soon it could reach each of the report-hypothesis cells ``goals``."""
+    """HQ → agent: how soon it could reach each of the report-hypothesis cells ``goals``
+    (answered by a :class:`Bid` of minus the travel times [s])."""
 
     kind: ClassVar[str] = "dispatch-bid-request"
     goals: np.ndarray  # (G,) belief cells
