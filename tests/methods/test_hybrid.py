@@ -471,11 +471,11 @@ def test_hybrid_plus_clears_open_missions():
 
 # ---------------------------------------------------------------------------- report dispatch
 
+#: REPORT_SCENARIO with three agents, a report every 3 s and a 60 s cap.
 DISPATCH_SCENARIO = {
-    "map": {"env": "open"},
+    **REPORT_SCENARIO,
     "agents": {"count": 3},
-    "targets": {"count": 1, "motion": "stationary"},
-    "reporters": {"count": 1, "mean_period_s": 3.0, "noise_m": 0.5},
+    "reporters": {**REPORT_SCENARIO["reporters"], "mean_period_s": 3.0},
     "cap_s": 60.0,
 }
 

@@ -348,14 +348,22 @@ class HybridAgent(_HybridPart, AgentPolicy):
             return Bid(self.index, HQ, util)
         return None
 
-    def _travel_times(self, view: AgentView, goals: np.ndarray) -> np.ndarray:
-        """Time to reach each goal cell along the road map at full speed (inf: unreachable);
-        the paths are kept for a goal assignment, as a search bid's are."""
+    def _road_paths(
+        self, view: AgentView, goals: np.ndarray
+    ) -> tuple[np.ndarray, Callable[[int], np.ndarray]]:
+        """Road-map distances from the agent to every node (final for ``goals``; the search
+        stops once they are settled) and path(i) to ``goals[i]``."""
         start = np.array([self.ctx.geometry.nearest_index(view.pose)])
         dist, pred = self.graph.distances(start, np.inf, predecessors=True, targets=goals)
         pred = pred.astype(np.int64)
         pose = view.pose.copy()
-        self._bid = (goals, lambda i: self.graph.path(pose, pred, int(goals[i])))
+        return dist, lambda i: self.graph.path(pose, pred, int(goals[i]))
+
+    def _travel_times(self, view: AgentView, goals: np.ndarray) -> np.ndarray:
+        """Time to reach each goal cell along the road map at full speed (inf: unreachable);
+        the paths are kept for a goal assignment, as a search bid's are."""
+        dist, path = self._road_paths(view, goals)
+        self._bid = (goals, path)
         return dist[goals] / self.ctx.team.speed_mps
 
     def _read(self, view: AgentView, inbox: Sequence[Message]) -> None:
@@ -378,11 +386,8 @@ class HybridAgent(_HybridPart, AgentPolicy):
             hit = np.flatnonzero(goals == cell)
             if hit.size:
                 return path(int(hit[0]))
-        start = int(self.ctx.geometry.nearest_index(view.pose))
-        _, pred = self.graph.distances(
-            np.array([start]), np.inf, predecessors=True, targets=np.array([cell])
-        )
-        return self.graph.path(view.pose, pred.astype(np.int64), cell)
+        _, path = self._road_paths(view, np.array([cell], dtype=np.int64))
+        return path(0)
 
     # ------------------------------------------------------------------ decisions
     def decide(self, view: AgentView, inbox: Sequence[Message]) -> Command | None:
@@ -949,6 +954,7 @@ class HybridHQ(_HybridPart, HQPolicy):
         if not goals:
             return {}
         asked = np.array(goals, dtype=np.int64)
+        slot = {g: i for i, g in enumerate(goals)}
         times: dict[int, np.ndarray | None] = {}
 
         def bid(a: int, g: int) -> float | None:
@@ -959,7 +965,7 @@ class HybridHQ(_HybridPart, HQPolicy):
             v = times[a]
             if v is None:
                 return None
-            x = float(v[goals.index(g)])
+            x = float(v[slot[g]])
             return x if np.isfinite(x) else None
 
         current = {a: g for a, g in self.hq_search_assign.items() if a in searching}

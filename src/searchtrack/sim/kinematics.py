@@ -4,6 +4,7 @@ or per-step velocity commands, never stepping into an obstacle, keeping apart fr
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from typing import Any
 
 import numpy as np
@@ -42,7 +43,7 @@ def _any_closer(xy: np.ndarray, sep: float) -> bool:
     return False
 
 
-class CommandedTeam:
+class CommandedTeam(ABC):
     """What the motion models share: the commands a step hands them (paths to follow,
     one-step velocities, stops) and broken-down agents. A model makes the follower of a path
     (:meth:`_follower`); ``followers[a]`` is agent ``a``'s, or None."""
@@ -53,9 +54,9 @@ class CommandedTeam:
     velocity: dict[int, np.ndarray]
     stopped: np.ndarray
 
+    @abstractmethod
     def _follower(self, path: np.ndarray) -> Any:
         """The follower of a path already joined to the agent's true position."""
-        raise NotImplementedError
 
     def path_done(self) -> np.ndarray:
         """(n,) bool: the agent has no path left to follow."""
