@@ -262,6 +262,16 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "label": "J_exploit track",
                 "params": {"track_policy": "exploit"},
             },
+            {
+                "name": "hybrid-plus",
+                "label": "no shortcut",
+                "params": {"shortcut_paths": False},
+            },
+            {
+                "name": "hybrid-plus",
+                "label": "no target filter",
+                "params": {"target_filter": False},
+            },
             {"name": "hybrid", "label": "hybrid"},
         ],
         "reference": "hybrid-plus",

@@ -64,6 +64,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
+from searchtrack.belief.target_grid import TargetGrid
 from searchtrack.comms.messages import HQ, Message, Status
 from searchtrack.coordination.auction import assign_frontiers, assign_tracks
 from searchtrack.methods.base import (
@@ -154,6 +155,16 @@ class HybridParams(MethodParams):
     uncertain_range: bool = False
     track_policy: Literal["exploit", "close-in"] = "exploit"
     lead_max_s: float = Field(3.0, ge=0.0)  # close-in: lead the estimate by at most this [s]
+    # Close-in on a target's histogram filter (belief.target_grid): while the track's tr Σ is
+    # above grid_aim_trace_m2 [m²] aim at the filter's most probable cell instead of the track's
+    # mean, and keep following a target whose track is lost or dropped while the filter's 90 %
+    # area is at most grid_keep_area_m2 [m²] (False: the track alone).
+    target_filter: bool = False
+    grid_aim_trace_m2: float = Field(8.0, ge=0.0)
+    grid_keep_area_m2: float = Field(300.0, ge=0.0)
+    # Close-in grid paths start straight for the furthest of their first waypoints in line of
+    # free space (planning.evaluation.path_toward; False: from the agent's own cell centre).
+    shortcut_paths: bool = False
     # Report dispatch: before the search auction HQ sends to each report hypothesis the
     # searching agent that can reach it soonest (False: the paper's auction alone).
     dispatch_reports: bool = False
@@ -311,6 +322,8 @@ class HybridAgent(_HybridPart, AgentPolicy):
         self.pursue: tuple[float, np.ndarray] | None = None  # (decision time, predictions)
         self.next_track_decision = 0.0
         self.close_in_replan = 0.0  # close-in: when its grid path is planned again
+        self.target_grid: TargetGrid | None = None  # histogram filter of the target tracked
+        self.grid_label = NO_TARGET
         self.next_search_decision = 0.0
         self.history: dict[int, deque[np.ndarray]] = {}  # label -> recent positions
         # Other agents' planned positions and targets, as in the last plan table from HQ.
@@ -406,6 +419,7 @@ class HybridAgent(_HybridPart, AgentPolicy):
         if self.mode == "track":
             self.next_search_decision = view.t
             self.goal = -1
+            self.target_grid = None
         self.mode, self.target, self.velocity, self.pursue = "search", None, None, None
         return self._search(view)
 
@@ -423,7 +437,11 @@ class HybridAgent(_HybridPart, AgentPolicy):
         """The target this agent tracks now, if any (HQ's assignment, else its own detection)."""
         p = self.params
         belief = view.belief
-        if self.assigned_target is None and belief.track_count() == 0:
+        if (
+            self.assigned_target is None
+            and belief.track_count() == 0
+            and (self.target_grid is None or not p.target_filter)
+        ):
             return None  # nothing assigned, nothing of its own (most steps)
         cleared = belief.cleared
         own = {tr.label: tr for tr in belief.tracks() if tr.label not in cleared}
@@ -438,6 +456,24 @@ class HybridAgent(_HybridPart, AgentPolicy):
                     tr = team.get(label)
                 if tr is not None and tr.trace <= p.lost_trace_m2:
                     return tr
+        grid = self.target_grid
+        if (
+            p.target_filter
+            and grid is not None
+            and self.grid_label == self.target
+            and self.target not in cleared
+            and grid.area_m2() <= p.grid_keep_area_m2
+        ):
+            # The track has grown too uncertain, or was dropped after misses in view, but the
+            # filter still places the target in a small area: keep looking there.
+            tr = own.get(self.target) or {t.label: t for t in belief.team_tracks()}.get(self.target)
+            if tr is not None:
+                return tr
+            mean, cov = grid.moments()
+            s2 = self.ctx.target_speed_mps**2
+            p_xy = np.zeros((4, 4))
+            p_xy[:2, :2], p_xy[2, 2], p_xy[3, 3] = cov, s2, s2
+            return Track(self.target, np.r_[mean, 0.0, 0.0], p_xy)
         # Keep the current one (no oscillation between own detections), else the closest to
         # clearing.
         return pick_track(list(own.values()), cleared, self.target, p.lost_trace_m2)
@@ -593,11 +629,42 @@ class HybridAgent(_HybridPart, AgentPolicy):
         noise grows with the range), so getting close is the fastest way to clear it."""
         ctx, p = self.ctx, self.params
         self.velocity = self.pursue = None
-        gap = float(np.hypot(*(target.position - view.pose)))
-        aim = lead_point(ctx.planner, target, min(gap / ctx.team.speed_mps, p.lead_max_s))
+        if p.target_filter:
+            grid = self._update_grid(view, target)
+            if target.trace > p.grid_aim_trace_m2:
+                aim = grid.mode()
+            else:
+                gap = float(np.hypot(*(target.position - view.pose)))
+                aim = lead_point(ctx.planner, target, min(gap / ctx.team.speed_mps, p.lead_max_s))
+        else:
+            gap = float(np.hypot(*(target.position - view.pose)))
+            aim = lead_point(ctx.planner, target, min(gap / ctx.team.speed_mps, p.lead_max_s))
         self.plan_xy = aim
-        cmd, self.close_in_replan = close_in(ctx, view, aim, p.standoff_m, self.close_in_replan)
+        cmd, self.close_in_replan = close_in(
+            ctx, view, aim, p.standoff_m, self.close_in_replan, p.shortcut_paths
+        )
         return cmd
+
+    def _update_grid(self, view: AgentView, target: Track) -> TargetGrid:
+        """The histogram filter of ``target``, brought to this step with what the agent's sensor
+        saw (started from the track's Gaussian when the agent follows a new target)."""
+        ctx, geo = self.ctx, self.ctx.geometry
+        grid, fresh = self.target_grid, False
+        if grid is None or self.grid_label != target.label:
+            grid = TargetGrid(geo, ctx.target_speed_mps, view.t, target.position, target.P[:2, :2])
+            self.target_grid, self.grid_label, fresh = grid, target.label, True
+        else:
+            grid.predict(view.t)
+        cell = int(geo.nearest_index(view.pose))
+        seen, _ = geo.footprint(cell, float(ctx.team.range_m[self.index]))
+        hits = [d for d in view.detections if d.label == target.label]
+        if hits:
+            # A new filter starts from the track, which holds this sighting already: only
+            # confine it to the view.
+            grid.sighted(seen, hits[0].z, None if fresh else hits[0].var)
+        else:
+            grid.missed(seen, float(ctx.team.miss_prob[self.index]))
+        return grid
 
     def _exploit_targets(
         self,
@@ -1111,6 +1178,8 @@ class HybridPlus(HybridMethod):
         track_policy: Literal["exploit", "close-in"] = "close-in"
         predictor: str = "cv"
         dispatch_reports: bool = True
+        shortcut_paths: bool = True
+        target_filter: bool = True
 
 
 @register

@@ -304,12 +304,32 @@ def approach_velocity(
     return heading_velocity(pose, point, standoff_m, speed_mps, dt_s)
 
 
-def path_toward(planner: GridPlanner, pose: np.ndarray, point: np.ndarray) -> np.ndarray:
+#: How many waypoints of a grid path a shortcut may skip (:func:`path_toward`).
+SHORTCUT_WAYPOINTS = 4
+
+
+def path_toward(
+    planner: GridPlanner, pose: np.ndarray, point: np.ndarray, shortcut: bool = False
+) -> np.ndarray:
     """Grid path (K, 2) from ``pose`` to ``point``, searched no further than three times the
     straight distance plus 10 m (a target round a corner is near; one behind a long wall is
-    not worth the detour); empty when there is none."""
+    not worth the detour); empty when there is none.
+
+    With ``shortcut`` the path goes straight from ``pose`` to the furthest of its first
+    :data:`SHORTCUT_WAYPOINTS` waypoints that the straight line reaches in free space. The grid
+    path starts at the centre of the agent's own planner cell, often behind it; a path planned
+    again every second would otherwise send the agent back to that centre each time, and
+    round the next corner of the grid, so that it barely advances."""
     gap = float(np.hypot(*(np.asarray(point, dtype=float) - pose)))
-    return planner.shortest_path(pose, point, limit_m=3.0 * gap + 10.0)
+    path = planner.shortest_path(pose, point, limit_m=3.0 * gap + 10.0)
+    if not shortcut or len(path) < 3:
+        return path
+    ahead = path[2 : 2 + SHORTCUT_WAYPOINTS - 1]
+    free = planner.segment_free(np.repeat(path[:1], len(ahead), axis=0), ahead)
+    if not free.any():
+        return path
+    last = 2 + int(np.flatnonzero(free)[-1])
+    return np.vstack([path[:1], path[last:]])
 
 
 T = TypeVar("T", bound=TrackLike)
