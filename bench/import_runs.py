@@ -6,8 +6,10 @@ preset can be run again for some methods only and reported with the others' stor
     searchtrack sweep comparative --out runs/comparative --filter method=hybrid-plus
 
 The sweep runs only the keys the folder lacks. An export holds no payload nor code version, so
-the imported runs are stored with an empty payload and the version ``export:<file name>``; the
-report's summary then names them as such beside the versions of the runs made afresh.
+the imported runs are stored with an empty payload and the version ``export:<file name>``. Give
+``--versions`` the code versions the export's runs were made with (the old report's
+``summary.txt`` names them) so that the new report's summary lists them beside the versions of
+the runs made afresh; without it the summary names the export.
 """
 
 from __future__ import annotations
@@ -32,6 +34,11 @@ def main() -> None:
         default=[],
         help="leave out this method label's runs (repeatable): those to run again",
     )
+    ap.add_argument(
+        "--versions",
+        default=None,
+        help="comma-separated code versions of the exported runs (default: export:<file name>)",
+    )
     args = ap.parse_args()
     out = Path(args.out)
     if (out / "results.sqlite").exists():
@@ -54,8 +61,10 @@ def main() -> None:
                     "metrics": r["metrics"],
                 }
             )
+    source = f"export:{Path(args.export).name}"
     with ResultStore(out) as store:
-        n = store.add(rows, version=f"export:{Path(args.export).name}")
+        n = store.add(rows, version=source)
+        store.set_meta("version", args.versions or source)
     print(f"{n} runs -> {out} (skipped methods: {', '.join(sorted(skip)) or 'none'})")
 
 

@@ -89,6 +89,19 @@ def test_summary_says_where_ours_wins_and_loses(folder):
     assert any("ConfigError: boom" in f for f in report.failures)
 
 
+def test_a_sweep_not_run_to_the_end_reports_the_cells_it_has(tmp_path):
+    df = pd.read_csv(CSV)
+    # The reference's runs of one cell are missing (a sweep stopped before they ran).
+    gone = (df["method"] == "ours") & (df["env"] == "open") & (df["agents"] == 4)
+    partial = tmp_path / "partial.csv"
+    df[~gone].to_csv(partial, index=False)
+    store_from_csv(partial, tmp_path / "store", META).close()
+    report = build_report(load_results(tmp_path / "store"))
+    text = "\n".join(report.summary)
+    assert "open: ours has the lowest mean mission time in 1 of 2 cells" in text
+    assert "(4, 5) to" not in text  # no comparison where ours has no runs
+
+
 def test_losses_are_split_into_significant_and_not():
     from searchtrack.experiments.report import _losses_summary
 

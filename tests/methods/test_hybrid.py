@@ -433,7 +433,7 @@ def _first_track_decision(method: str, seed: int = 0, **params):
 
 
 def test_close_in_heads_for_the_led_estimate_of_its_target():
-    view, policy, cmd = _first_track_decision("hybrid-plus", track_policy="close-in")
+    view, policy, cmd = _first_track_decision("hybrid-plus", target_filter=False)
     assert policy.mode == "track"
     tr = next(t for t in view.belief.tracks() if t.label == policy.target)
     gap = float(np.hypot(*(tr.position - view.pose)))
@@ -449,6 +449,21 @@ def test_close_in_heads_for_the_led_estimate_of_its_target():
             assert np.linalg.norm(v) == pytest.approx(policy.ctx.team.speed_mps)
     else:
         assert cmd.path is not None and len(cmd.path) >= 2
+
+
+def test_close_in_on_an_uncertain_track_heads_for_its_filters_most_probable_cell():
+    view, policy, cmd = _first_track_decision("hybrid-plus")
+    assert policy.params.target_filter
+    tr = next(t for t in view.belief.tracks() if t.label == policy.target)
+    assert tr.trace > policy.params.grid_aim_trace_m2  # a first sighting from afar
+    grid = policy.target_grid
+    assert grid is not None and policy.grid_label == tr.label
+    np.testing.assert_array_equal(policy.plan_xy, grid.mode())
+    # Just sighted: the filter holds only cells the agent sees, whatever the track's mean.
+    geo, a = policy.ctx.geometry, policy.index
+    seen, _ = geo.footprint(int(geo.nearest_index(view.pose)), float(policy.ctx.team.range_m[a]))
+    assert set(grid.cells.tolist()) <= set(seen.tolist())
+    assert cmd is not None
 
 
 def test_the_paper_track_mode_scores_candidates_instead():

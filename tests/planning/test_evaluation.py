@@ -71,6 +71,36 @@ def test_path_toward_goes_round_obstacles_within_its_detour_limit(city):
     assert checked > 10
 
 
+def test_a_shortcut_path_leaves_out_the_start_cells_centre_and_stays_in_free_space(city):
+    nodes = city.node_xy[city.main_nodes]
+    rng = np.random.default_rng(3)
+    shortened = 0
+    for _ in range(200):
+        a, b = nodes[rng.integers(len(nodes), size=2)]
+        a = a + rng.uniform(-0.09, 0.09, size=2)  # off the cell centre, as an agent is
+        if not city.is_free(a[None])[0] or city.segment_free(a[None], b[None])[0]:
+            continue
+        plain, short = path_toward(city, a, b), path_toward(city, a, b, shortcut=True)
+        if not len(plain):
+            assert not len(short)
+            continue
+        np.testing.assert_array_equal(short[0], a)
+        np.testing.assert_array_equal(short[-1], plain[-1])
+        # The shortcut path is the plain one from some waypoint on, reached in a straight line.
+        tail = plain[len(plain) - len(short) + 1 :]
+        np.testing.assert_array_equal(short[1:], tail)
+        assert city.segment_free(short[:-1], short[1:]).all()
+        assert path_length(short) <= path_length(plain) + 1e-9
+        # The plain path goes first to the centre of the agent's own cell; a shortcut skips it.
+        np.testing.assert_array_equal(plain[1], city.node_xy[city.node_at(a)])
+        if len(short) < len(plain):
+            shortened += 1
+            assert not np.array_equal(short[1], plain[1])
+        else:
+            np.testing.assert_array_equal(short, plain)  # no waypoint in line of free space
+    assert shortened > 10
+
+
 def test_regains_equal_a_full_re_evaluation_after_assume_seen():
     """Only candidates that see a changed cell are evaluated again; the others' J_explore
     cannot change, so the result is the full re-evaluation's, bit for bit."""

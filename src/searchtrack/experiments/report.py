@@ -550,8 +550,10 @@ def _missions_summary(
             marks = rank_marks(means, True)
             best += marks.get(ref) == "best"
             second += marks.get(ref) == "second"
+            if ref not in means:
+                continue  # a sweep not run to the end: no run of the reference here yet
             for m, v in means.items():
-                if m != ref and v < means.get(ref, math.inf) - 1e-9:
+                if m != ref and v < means[ref] - 1e-9:
                     tr = tests[
                         (tests["agents"] == a) & (tests["targets"] == t) & (tests["method"] == m)
                     ]
