@@ -433,7 +433,7 @@ def _first_track_decision(method: str, seed: int = 0, **params):
 
 
 def test_close_in_heads_for_the_led_estimate_of_its_target():
-    view, policy, cmd = _first_track_decision("hybrid-plus", target_filter=False)
+    view, policy, cmd = _first_track_decision("hybrid-plus")
     assert policy.mode == "track"
     tr = next(t for t in view.belief.tracks() if t.label == policy.target)
     gap = float(np.hypot(*(tr.position - view.pose)))
@@ -452,7 +452,7 @@ def test_close_in_heads_for_the_led_estimate_of_its_target():
 
 
 def test_close_in_on_an_uncertain_track_heads_for_its_filters_most_probable_cell():
-    view, policy, cmd = _first_track_decision("hybrid-plus")
+    view, policy, cmd = _first_track_decision("hybrid-plus", target_filter=True)
     assert policy.params.target_filter
     tr = next(t for t in view.belief.tracks() if t.label == policy.target)
     assert tr.trace > policy.params.grid_aim_trace_m2  # a first sighting from afar

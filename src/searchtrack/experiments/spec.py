@@ -269,8 +269,8 @@ PRESETS: dict[str, dict[str, Any]] = {
             },
             {
                 "name": "hybrid-plus",
-                "label": "no target filter",
-                "params": {"target_filter": False},
+                "label": "with target filter",
+                "params": {"target_filter": True},
             },
             {"name": "hybrid", "label": "hybrid"},
         ],

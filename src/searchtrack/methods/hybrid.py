@@ -1194,7 +1194,6 @@ class HybridPlus(HybridMethod):
         predictor: str = "cv"
         dispatch_reports: bool = True
         shortcut_paths: bool = True
-        target_filter: bool = True
 
 
 @register
