@@ -1168,16 +1168,17 @@ class HybridPlus(HybridMethod):
       of the agent's own planner cell, often behind it, and turns at the next cell corner; the
       close-in mode plans it again every second, and an agent could spend each second going
       back and forth (traced on city1: 40 s within 0.3 m of one spot, 6 m from its aim).
-    - **A histogram filter of the tracked target** (``target_filter = True``;
-      :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is
-      metres off (σ_o·d), often inside a building or in a street the agent sees is empty, and
-      the track learns nothing from the steps in which the agent looked and saw nothing; after
-      10 such misses the engine drops it and the agent went back to searching. The filter
-      holds the target's probability over the free cells (a sighting confines it to the view,
-      a miss scales the cells in view by α, it spreads at s_o). While the track's tr Σ is above
-      ``grid_aim_trace_m2`` the agent heads for the filter's most probable cell instead of the
-      track's mean, and it keeps looking while the filter's 90 % area is at most
-      ``grid_keep_area_m2``, even once the track is dropped.
+
+    Tried and off by default: a histogram filter of the tracked target (``target_filter``;
+    :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
+    off (σ_o·d), often inside a building or in a street the agent sees is empty, and the track
+    learns nothing from the steps in which the agent looked and saw nothing (after 10 such
+    misses the engine drops it). The filter holds the target's probability over the free cells
+    (a sighting confines it to the view, a miss scales the cells in view by α, it spreads at
+    s_o); while the track's tr Σ is above ``grid_aim_trace_m2`` the agent heads for its most
+    probable cell, and it keeps looking while its 90 % area is at most ``grid_keep_area_m2``,
+    even once the track is dropped. In the ablation it shortened missions by 2–4 s in each
+    environment, significantly in none.
 
     Dropped again: a shorter goal commitment (``commit_s`` 3 s instead of the paper's 8 s),
     which paid before reports were dispatched and is faster nowhere since (the ablation).
