@@ -629,13 +629,9 @@ class HybridAgent(_HybridPart, AgentPolicy):
         noise grows with the range), so getting close is the fastest way to clear it."""
         ctx, p = self.ctx, self.params
         self.velocity = self.pursue = None
-        if p.target_filter:
-            grid = self._update_grid(view, target)
-            if target.trace > p.grid_aim_trace_m2:
-                aim = grid.mode()
-            else:
-                gap = float(np.hypot(*(target.position - view.pose)))
-                aim = lead_point(ctx.planner, target, min(gap / ctx.team.speed_mps, p.lead_max_s))
+        grid = self._update_grid(view, target) if p.target_filter else None
+        if grid is not None and target.trace > p.grid_aim_trace_m2:
+            aim = grid.mode()
         else:
             gap = float(np.hypot(*(target.position - view.pose)))
             aim = lead_point(ctx.planner, target, min(gap / ctx.team.speed_mps, p.lead_max_s))

@@ -304,7 +304,8 @@ def approach_velocity(
     return heading_velocity(pose, point, standoff_m, speed_mps, dt_s)
 
 
-#: How many waypoints of a grid path a shortcut may skip (:func:`path_toward`).
+#: A shortcut heads for one of this many waypoints of a grid path after its start
+#: (:func:`path_toward`).
 SHORTCUT_WAYPOINTS = 4
 
 
