@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import argparse
 
-from searchtrack.experiments.stats import paired_test
+from searchtrack.experiments.stats import paired_tests
 from searchtrack.experiments.store import ResultStore
 
-PAIR_ON = ["env", "agents", "targets", "position_set", "rep"]
+#: Runs are paired on these (same cell, position set and rep) and pooled per environment.
+PAIR_ON = ["agents", "targets", "position_set", "rep"]
 
 
 def main() -> None:
@@ -26,23 +27,20 @@ def main() -> None:
     with ResultStore(args.store, create=False) as store:
         df = store.frame()
     df = df[df["status"] == "ok"]
+    tests = paired_tests(df, args.reference, args.metric, by=["env"], pair_on=PAIR_ON)
     envs = list(dict.fromkeys(df["env"]))
-    columns = [m for m in dict.fromkeys(df["method"]) if m != args.reference]
     print(f"{args.metric}: column − {args.reference}, pooled per env (n pairs, p)")
     print("| column | " + " | ".join(envs) + " |")
     print("|---|" + "--:|" * len(envs))
-    for col in columns:
+    for col in dict.fromkeys(tests["method"]):
         cells = []
         for env in envs:
-            sub = df[df["env"] == env]
-            ref = sub[sub["method"] == args.reference].set_index(PAIR_ON)[args.metric]
-            other = sub[sub["method"] == col].set_index(PAIR_ON)[args.metric]
-            common = ref.index.intersection(other.index)
-            if not len(common):
+            row = tests[(tests["method"] == col) & (tests["env"] == env)]
+            if row.empty:
                 cells.append("–")
                 continue
-            res = paired_test(other.loc[common].to_numpy(), ref.loc[common].to_numpy())
-            cells.append(f"{res.mean_diff:+.1f} (n {len(common)}, p {res.p:.2g})")
+            r = row.iloc[0]  # mean_diff is reference − column
+            cells.append(f"{-r['mean_diff']:+.1f} (n {int(r['n'])}, p {r['p']:.2g})")
         print(f"| {col} | " + " | ".join(cells) + " |")
 
 

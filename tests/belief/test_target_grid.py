@@ -69,7 +69,7 @@ def test_a_sighting_keeps_only_the_cells_in_view_and_centres_on_the_measurement(
     view, _ = geo.footprint(cell_at(geo, [14.5, 10.5]), 3.0)
     g.sighted(view, np.array([13.0, 10.0]), 0.25)
     assert set(g.cells.tolist()) <= set(view.tolist())
-    assert np.linalg.norm(g.mean() - [13.0, 10.0]) < 0.6
+    assert np.linalg.norm(g.moments()[0] - [13.0, 10.0]) < 0.6
 
 
 def test_a_sighting_far_from_the_support_starts_it_again_from_the_view():

@@ -51,14 +51,22 @@ def test_lead_point_is_the_prediction_or_the_position_when_that_is_blocked(city)
     np.testing.assert_array_equal(lead_point(city, tr, 1.0), here)
 
 
-def test_path_toward_goes_round_obstacles_within_its_detour_limit(city):
+def blocked_pairs(city, seed: int, jitter_m: float = 0.0, tries: int = 200):
+    """Seeded pairs of main planner nodes (the first moved by up to ``jitter_m``, as an agent off
+    its cell centre is) whose straight line is blocked: the case for a grid path."""
     nodes = city.node_xy[city.main_nodes]
-    rng = np.random.default_rng(0)
-    checked = 0
-    for _ in range(200):
+    rng = np.random.default_rng(seed)
+    for _ in range(tries):
         a, b = nodes[rng.integers(len(nodes), size=2)]
-        if city.segment_free(a[None], b[None])[0]:
-            continue  # the straight line is clear: approach_velocity's case
+        if jitter_m:
+            a = a + rng.uniform(-jitter_m, jitter_m, size=2)
+        if city.is_free(a[None])[0] and not city.segment_free(a[None], b[None])[0]:
+            yield a, b
+
+
+def test_path_toward_goes_round_obstacles_within_its_detour_limit(city):
+    checked = 0
+    for a, b in blocked_pairs(city, 0):
         path = path_toward(city, a, b)
         straight = float(np.hypot(*(b - a)))
         if len(path):
@@ -72,14 +80,8 @@ def test_path_toward_goes_round_obstacles_within_its_detour_limit(city):
 
 
 def test_a_shortcut_path_leaves_out_the_start_cells_centre_and_stays_in_free_space(city):
-    nodes = city.node_xy[city.main_nodes]
-    rng = np.random.default_rng(3)
     shortened = 0
-    for _ in range(200):
-        a, b = nodes[rng.integers(len(nodes), size=2)]
-        a = a + rng.uniform(-0.09, 0.09, size=2)  # off the cell centre, as an agent is
-        if not city.is_free(a[None])[0] or city.segment_free(a[None], b[None])[0]:
-            continue
+    for a, b in blocked_pairs(city, 3, jitter_m=0.09):
         plain, short = path_toward(city, a, b), path_toward(city, a, b, shortcut=True)
         if not len(plain):
             assert not len(short)

@@ -137,13 +137,9 @@ class TargetGrid:
         n = int(np.searchsorted(np.cumsum(w), share * float(w.sum()))) + 1
         return min(n, w.size) * self.geometry.resolution_m**2
 
-    def mean(self) -> np.ndarray:
-        """Probability-weighted mean position [m] (may lie off free space)."""
-        return self.w @ self.geometry.cell_xy[self.cells]
-
     def moments(self) -> tuple[np.ndarray, np.ndarray]:
-        """Mean (2,) [m] and covariance (2, 2) [m²] of the position (cells as points, each
-        widened by a uniform cell's variance)."""
+        """Mean (2,) [m] (may lie off free space) and covariance (2, 2) [m²] of the position
+        (cells as points, each widened by a uniform cell's variance)."""
         xy = self.geometry.cell_xy[self.cells]
         mean = self.w @ xy
         d = xy - mean

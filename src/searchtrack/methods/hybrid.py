@@ -440,7 +440,7 @@ class HybridAgent(_HybridPart, AgentPolicy):
         if (
             self.assigned_target is None
             and belief.track_count() == 0
-            and (self.target_grid is None or not p.target_filter)
+            and self.target_grid is None  # only held with target_filter
         ):
             return None  # nothing assigned, nothing of its own (most steps)
         cleared = belief.cleared
@@ -450,23 +450,19 @@ class HybridAgent(_HybridPart, AgentPolicy):
             if label in cleared or view.t - t_rx > p.fallback_after_s:
                 self.assigned_target = None
             else:
-                tr = own.get(label)
-                if tr is None:
-                    team = {t.label: t for t in belief.team_tracks()}
-                    tr = team.get(label)
+                tr = self._track_of(belief, own, label)
                 if tr is not None and tr.trace <= p.lost_trace_m2:
                     return tr
         grid = self.target_grid
         if (
-            p.target_filter
-            and grid is not None
+            grid is not None
             and self.grid_label == self.target
             and self.target not in cleared
             and grid.area_m2() <= p.grid_keep_area_m2
         ):
             # The track has grown too uncertain, or was dropped after misses in view, but the
             # filter still places the target in a small area: keep looking there.
-            tr = own.get(self.target) or {t.label: t for t in belief.team_tracks()}.get(self.target)
+            tr = self._track_of(belief, own, self.target)
             if tr is not None:
                 return tr
             mean, cov = grid.moments()
@@ -477,6 +473,14 @@ class HybridAgent(_HybridPart, AgentPolicy):
         # Keep the current one (no oscillation between own detections), else the closest to
         # clearing.
         return pick_track(list(own.values()), cleared, self.target, p.lost_trace_m2)
+
+    @staticmethod
+    def _track_of(belief: BeliefView, own: dict[int, Track], label: int) -> Track | None:
+        """The agent's own track of ``label``, else HQ's fused one as last received."""
+        tr = own.get(label)
+        if tr is None:
+            tr = next((t for t in belief.team_tracks() if t.label == label), None)
+        return tr
 
     # ------------------------------------------------------------------ track mode
     def _predicted(self, tr: Track) -> np.ndarray:
