@@ -82,7 +82,7 @@ def test_path_toward_goes_round_obstacles_within_its_detour_limit(city):
 def test_a_shortcut_path_leaves_out_the_start_cells_centre_and_stays_in_free_space(city):
     shortened = 0
     for a, b in blocked_pairs(city, 3, jitter_m=0.09):
-        plain, short = path_toward(city, a, b), path_toward(city, a, b, shortcut=True)
+        plain, short = path_toward(city, a, b, shortcut=False), path_toward(city, a, b)
         if not len(plain):
             assert not len(short)
             continue

@@ -14,7 +14,7 @@ def close_in(
     aim: np.ndarray,
     standoff_m: float,
     next_decision: float,
-    shortcut: bool = False,
+    shortcut: bool = True,
 ) -> tuple[Command | None, float]:
     """Head for ``aim`` [m]: straight at full speed, stopping ``standoff_m`` short, when the
     line is clear; otherwise along the grid path to it, planned again when the path is done or

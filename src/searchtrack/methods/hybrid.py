@@ -163,8 +163,9 @@ class HybridParams(MethodParams):
     grid_aim_trace_m2: float = Field(8.0, ge=0.0)
     grid_keep_area_m2: float = Field(300.0, ge=0.0)
     # Close-in grid paths start straight for the furthest of their first waypoints in line of
-    # free space (planning.evaluation.path_toward; False: from the agent's own cell centre).
-    shortcut_paths: bool = False
+    # free space (planning.evaluation.path_toward, as every method's close-in does; False:
+    # from the agent's own cell centre, as before that repair).
+    shortcut_paths: bool = True
     # Report dispatch: before the search auction HQ sends to each report hypothesis the
     # searching agent that can reach it soonest (False: the paper's auction alone).
     dispatch_reports: bool = False
@@ -1168,6 +1169,9 @@ class HybridPlus(HybridMethod):
       of the agent's own planner cell, often behind it, and turns at the next cell corner; the
       close-in mode plans it again every second, and an agent could spend each second going
       back and forth (traced on city1: 40 s within 0.3 m of one spot, 6 m from its aim).
+      Found in ``hybrid-plus``; it is a repair of the shared path helper, so the baselines'
+      close-in (``independent``, ``central-kf``, ``exhaustive``, ``random``) has it too. It is
+      a difference from ``hybrid``'s own track mode only through item 2.
 
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
@@ -1194,7 +1198,6 @@ class HybridPlus(HybridMethod):
         track_policy: Literal["exploit", "close-in"] = "close-in"
         predictor: str = "cv"
         dispatch_reports: bool = True
-        shortcut_paths: bool = True
 
 
 @register

@@ -310,17 +310,18 @@ SHORTCUT_WAYPOINTS = 4
 
 
 def path_toward(
-    planner: GridPlanner, pose: np.ndarray, point: np.ndarray, shortcut: bool = False
+    planner: GridPlanner, pose: np.ndarray, point: np.ndarray, shortcut: bool = True
 ) -> np.ndarray:
     """Grid path (K, 2) from ``pose`` to ``point``, searched no further than three times the
     straight distance plus 10 m (a target round a corner is near; one behind a long wall is
     not worth the detour); empty when there is none.
 
-    With ``shortcut`` the path goes straight from ``pose`` to the furthest of its first
-    :data:`SHORTCUT_WAYPOINTS` waypoints that the straight line reaches in free space. The grid
-    path starts at the centre of the agent's own planner cell, often behind it; a path planned
-    again every second would otherwise send the agent back to that centre each time, and
-    round the next corner of the grid, so that it barely advances."""
+    With ``shortcut`` (the default) the path goes straight from ``pose`` to the furthest of its
+    first :data:`SHORTCUT_WAYPOINTS` waypoints that the straight line reaches in free space.
+    The grid path starts at the centre of the agent's own planner cell, often behind it; a
+    path planned again every second would otherwise send the agent back to that centre each
+    time, and round the next corner of the grid, so that it barely advances. ``shortcut =
+    False`` gives the plain grid path."""
     gap = float(np.hypot(*(np.asarray(point, dtype=float) - pose)))
     path = planner.shortest_path(pose, point, limit_m=3.0 * gap + 10.0)
     if not shortcut or len(path) < 3:
