@@ -51,6 +51,27 @@ def test_lead_point_is_the_prediction_or_the_position_when_that_is_blocked(city)
     np.testing.assert_array_equal(lead_point(city, tr, 1.0), here)
 
 
+def test_lead_point_with_a_speed_bound_leads_by_the_capped_velocity_only(city):
+    nodes = city.node_xy[city.main_nodes]
+    here = nodes[0]
+    # A noisy estimate: 3 m/s where targets move at most 0.2 m/s; free space either way.
+    free = [
+        d
+        for d in ((1, 0), (0, 1), (-1, 0), (0, -1))
+        if city.is_free((here + 0.3 * np.array(d))[None])[0]
+    ]
+    assert free
+    tr = track(0, here, v=(3.0 * free[0][0], 3.0 * free[0][1]))
+    v = tr.x[2:]
+    got = lead_point(city, tr, 1.5, max_speed_mps=0.2)
+    np.testing.assert_allclose(got, here + v / np.hypot(*v) * 0.2 * 1.5)
+    # A velocity within the bound is left as it is.
+    slow = track(0, here, v=tuple(v / np.hypot(*v) * 0.1))
+    np.testing.assert_array_equal(
+        lead_point(city, slow, 1.5, max_speed_mps=0.2), lead_point(city, slow, 1.5)
+    )
+
+
 def blocked_pairs(city, seed: int, jitter_m: float = 0.0, tries: int = 200):
     """Seeded pairs of main planner nodes (the first moved by up to ``jitter_m``, as an agent off
     its cell centre is) whose straight line is blocked: the case for a grid path."""

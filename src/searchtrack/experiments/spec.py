@@ -272,6 +272,11 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "label": "with target filter",
                 "params": {"target_filter": True},
             },
+            {
+                "name": "hybrid-plus",
+                "label": "with lead speed cap",
+                "params": {"lead_speed_cap": True},
+            },
             {"name": "hybrid", "label": "hybrid"},
         ],
         "reference": "hybrid-plus",

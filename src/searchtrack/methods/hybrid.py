@@ -155,6 +155,9 @@ class HybridParams(MethodParams):
     uncertain_range: bool = False
     track_policy: Literal["exploit", "close-in"] = "exploit"
     lead_max_s: float = Field(3.0, ge=0.0)  # close-in: lead the estimate by at most this [s]
+    # ... by its velocity scaled down to at most s_o, the targets' known speed bound (False: the
+    # track's velocity, which after a far sighting is mostly noise).
+    lead_speed_cap: bool = False
     # Close-in on a target's histogram filter (belief.target_grid): while the track's tr Σ is
     # above grid_aim_trace_m2 [m²] aim at the filter's most probable cell instead of the track's
     # mean, and keep following a target whose track is lost or dropped while the filter's 90 %
@@ -639,7 +642,9 @@ class HybridAgent(_HybridPart, AgentPolicy):
             aim = grid.mode()
         else:
             gap = float(np.hypot(*(target.position - view.pose)))
-            aim = lead_point(ctx.planner, target, min(gap / ctx.team.speed_mps, p.lead_max_s))
+            cap = ctx.target_speed_mps if p.lead_speed_cap else None
+            lead_s = min(gap / ctx.team.speed_mps, p.lead_max_s)
+            aim = lead_point(ctx.planner, target, lead_s, cap)
         self.plan_xy = aim
         cmd, self.close_in_replan = close_in(
             ctx, view, aim, p.standoff_m, self.close_in_replan, p.shortcut_paths

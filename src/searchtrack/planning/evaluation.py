@@ -349,8 +349,16 @@ def pick_track(
     return min(usable, key=lambda tr: tr.trace) if usable else None
 
 
-def lead_point(planner: GridPlanner, track: TrackLike, lead_s: float) -> np.ndarray:
+def lead_point(
+    planner: GridPlanner, track: TrackLike, lead_s: float, max_speed_mps: float | None = None
+) -> np.ndarray:
     """Where to aim for ``track``: its constant-velocity position ``lead_s`` ahead, or its
-    position now when that point is not free space."""
-    ahead = track.position + track.x[2:] * lead_s
+    position now when that point is not free space. With ``max_speed_mps`` the track's velocity
+    is first scaled down to at most that speed (a target's known bound)."""
+    v = track.x[2:]
+    if max_speed_mps is not None:
+        speed = float(np.hypot(*v))
+        if speed > max_speed_mps:
+            v = v * (max_speed_mps / speed)
+    ahead = track.position + v * lead_s
     return ahead if planner.is_free(ahead[None])[0] else track.position
