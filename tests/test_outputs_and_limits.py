@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -126,6 +127,27 @@ def test_the_budget_is_stated_and_settable(monkeypatch):
 
 
 # ---------------------------------------------------------------------- 9: SIGTERM in `run`
+def _wait_until_sigterm_is_caught(pid: int, timeout_s: float = 120.0) -> None:
+    """Wait until process ``pid`` has its SIGTERM handler installed (Linux: the caught-signal
+    mask in /proc), else a fixed 4 s: on a loaded machine the imports alone can take longer,
+    and a SIGTERM before the handler ends the process with the default action (−15)."""
+    status = Path(f"/proc/{pid}/status")
+    if not status.exists():
+        time.sleep(4.0)
+        return
+    bit = 1 << (signal.SIGTERM - 1)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        caught = next(
+            (ln for ln in status.read_text().splitlines() if ln.startswith("SigCgt:")), ""
+        )
+        if caught and int(caught.split()[1], 16) & bit:
+            time.sleep(1.0)  # well into the run
+            return
+        time.sleep(0.1)
+    raise AssertionError("the run never installed its SIGTERM handler")
+
+
 def test_sigterm_ends_a_run_like_sigint_with_exit_143(tmp_path):
     # Nothing is ever cleared, so the mission runs to its long cap unless stopped.
     cmd = [sys.executable, "-m", "searchtrack.cli", *RUN[:-2], "--cap-s", "1e5"]
@@ -135,7 +157,7 @@ def test_sigterm_ends_a_run_like_sigint_with_exit_143(tmp_path):
         [str(c) for c in cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env
     )
     try:
-        time.sleep(4.0)
+        _wait_until_sigterm_is_caught(proc.pid)
         assert proc.poll() is None, proc.communicate()
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=30)
