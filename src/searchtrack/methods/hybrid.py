@@ -1189,6 +1189,9 @@ class HybridPlus(HybridMethod):
     even once the track is dropped. In the ablation it shortened missions by 2–4 s in each
     environment, significantly in none.
 
+    Tried and off too: ``lead_speed_cap`` (the close-in aim led by the track's velocity capped
+    at s_o): in the ablation −1.7, −3.2 and +2.3 s, significant nowhere.
+
     Dropped again: a shorter goal commitment (``commit_s`` 3 s instead of the paper's 8 s),
     which paid before reports were dispatched and is faster nowhere since (the ablation).
     Kept from the paper: HQ's auctions and the third-party reports. ``exploit_tail_s`` and
