@@ -127,17 +127,18 @@ def test_the_budget_is_stated_and_settable(monkeypatch):
 
 
 # ---------------------------------------------------------------------- 9: SIGTERM in `run`
-def _wait_until_sigterm_is_caught(pid: int, timeout_s: float = 120.0) -> None:
-    """Wait until process ``pid`` has its SIGTERM handler installed (Linux: the caught-signal
-    mask in /proc), else a fixed 4 s: on a loaded machine the imports alone can take longer,
-    and a SIGTERM before the handler ends the process with the default action (−15)."""
-    status = Path(f"/proc/{pid}/status")
+def _wait_until_sigterm_is_caught(proc: subprocess.Popen, timeout_s: float = 120.0) -> None:
+    """Wait until ``proc`` has its SIGTERM handler installed (Linux: the caught-signal mask in
+    /proc), or has ended (the caller then reports its output); else a fixed 4 s. On a loaded
+    machine the imports alone can take longer than that, and a SIGTERM before the handler ends
+    the process with the default action (−15)."""
+    status = Path(f"/proc/{proc.pid}/status")
     if not status.exists():
         time.sleep(4.0)
         return
     bit = 1 << (signal.SIGTERM - 1)
     deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+    while time.monotonic() < deadline and proc.poll() is None:
         caught = next(
             (ln for ln in status.read_text().splitlines() if ln.startswith("SigCgt:")), ""
         )
@@ -145,7 +146,8 @@ def _wait_until_sigterm_is_caught(pid: int, timeout_s: float = 120.0) -> None:
             time.sleep(1.0)  # well into the run
             return
         time.sleep(0.1)
-    raise AssertionError("the run never installed its SIGTERM handler")
+    if proc.poll() is None:
+        raise AssertionError("the run never installed its SIGTERM handler")
 
 
 def test_sigterm_ends_a_run_like_sigint_with_exit_143(tmp_path):
@@ -157,7 +159,7 @@ def test_sigterm_ends_a_run_like_sigint_with_exit_143(tmp_path):
         [str(c) for c in cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env
     )
     try:
-        _wait_until_sigterm_is_caught(proc.pid)
+        _wait_until_sigterm_is_caught(proc)
         assert proc.poll() is None, proc.communicate()
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=30)
