@@ -15,6 +15,7 @@ METRIC_KEYS = {
     "completed",
     "tracked_ratio",
     "mean_tracking_time_s",
+    "mean_tracking_time_capped_s",
     "mean_distance_m",
     "sim_time_s",
     "wall_time_s",

@@ -309,6 +309,19 @@ def test_mean_clear_time_counts_uncleared_targets_at_the_cap():
     assert r.metrics["mean_clear_time_s"] == pytest.approx(per.mean())
 
 
+def test_capped_tracking_time_counts_detected_uncleared_targets_until_the_cap():
+    r = run_mission(small(cap_s=30.0), method="nearest-frontier", seed=5)
+    det, cl = np.isfinite(r.first_detection_s), np.isfinite(r.clear_s)
+    assert (det & ~cl).any() and cl.any()  # the case the metric is for
+    per = np.where(cl, r.clear_s, 30.0)[det] - r.first_detection_s[det]
+    assert r.metrics["mean_tracking_time_capped_s"] == pytest.approx(per.mean())
+    # The plain mean leaves the uncleared one out, so it is the larger here.
+    assert r.metrics["mean_tracking_time_s"] > r.metrics["mean_tracking_time_capped_s"]
+    none = run_mission(small(cap_s=20.0), method="nearest-frontier", seed=4)
+    assert not np.isfinite(none.first_detection_s).any()
+    assert none.metrics["mean_tracking_time_capped_s"] is None
+
+
 def test_closeness_check_agrees_with_the_pairwise_distances():
     from searchtrack.sim.kinematics import _any_closer
 

@@ -43,6 +43,13 @@ METRICS = {
     "mean_tracking_time_s": Metric(
         "mean_tracking_time_s", "Mean tracking time", "s", True, digits=1
     ),
+    "mean_tracking_time_capped_s": Metric(
+        "mean_tracking_time_capped_s",
+        "Mean tracking time (detected targets, uncleared until the cap)",
+        "s",
+        True,
+        digits=1,
+    ),
     "mean_distance_m": Metric("mean_distance_m", "Mean distance per agent", "m", None, digits=1),
 }
 
