@@ -385,7 +385,6 @@ def _print_metrics(metrics: dict[str, Any]) -> None:
         ("tracked ratio", f"{100 * m['tracked_ratio']:.0f} %"),
         ("mean clear time per target", fmt(m["mean_clear_time_s"], " s")),
         ("mean tracking time", fmt(m["mean_tracking_time_s"], " s")),
-        ("... uncleared until the end", fmt(m["mean_tracking_time_capped_s"], " s")),
         (
             "messages per agent",
             f"{m['comm_sent_per_agent_s']:.2f}/s sent, "

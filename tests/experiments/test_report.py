@@ -252,3 +252,78 @@ def test_mean_clear_time_has_its_tables_tests_and_summary(tmp_path):
         line.startswith("open, clear time: nearest-frontier has the lowest")
         for line in report.summary
     )
+
+
+def _km_median(d: np.ndarray, event: np.ndarray) -> float:
+    """Product-limit estimate by hand: events before censorings at equal times."""
+    order = np.lexsort((~event, d))
+    d, event = d[order], event[order]
+    surv, at_risk = 1.0, len(d)
+    for t in np.unique(d):
+        here = d == t
+        deaths = int((here & event).sum())
+        if deaths:
+            surv *= 1.0 - deaths / at_risk
+            if surv <= 0.5:
+                return float(t)
+        at_risk -= int(here.sum())
+    return math.inf
+
+
+def test_tracking_median_is_kaplan_meiers_with_uncleared_targets_censored():
+    from searchtrack.experiments.stats import tracking_durations, tracking_median
+
+    d, ok = tracking_durations([1.0, 2.0, None, 4.0, 0.0], [3.0, None, None, 7.0, 1.0], 10.0)
+    assert d.tolist() == [2.0, 8.0, 3.0, 1.0]  # the undetected target is left out
+    assert ok.tolist() == [True, False, True, True]
+    # By hand: S(1) = 3/4, S(2) = 3/4 · 2/3 = 1/2 → median 2; the mean over cleared is 2.
+    assert tracking_median(d, ok) == 2.0
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        d = np.round(rng.exponential(10.0, 25), 1)
+        ok = rng.random(25) < 0.7
+        assert tracking_median(d, ok) == _km_median(d, ok)
+    # Censoring matters: the long uncleared durations keep the estimate up, where leaving
+    # them out (the mean tracking time's way) does not.
+    d = np.array([1.0, 2.0, 3.0, 50.0, 60.0, 70.0, 80.0])
+    ok = np.array([True, True, True, False, False, False, False])
+    assert tracking_median(d, ok) == math.inf
+    assert tracking_median(d[ok], ok[ok]) == 2.0
+    assert math.isnan(tracking_median(np.zeros(0), np.zeros(0, bool)))
+
+
+def test_report_has_the_censored_tracking_median_per_cell(tmp_path):
+    spec = build_sweep(
+        {
+            "name": "tiny-track",
+            "envs": ["open"],
+            "agents": [2],
+            "targets": [4],
+            "position_sets": 1,
+            "reps": 4,
+            "methods": ["nearest-frontier", "random"],
+            "scenario": {"cap_s": 40.0},
+        },
+        "tiny-track",
+    )
+    run_sweep(spec, tmp_path, workers=1, progress=False)
+    report, _ = write_report(tmp_path, "md", figures=False)
+    df = load_results(tmp_path).frame
+    table = _table(report, "tracking_median_open")
+    assert table.columns == ["nearest-frontier", "random"]
+    censored = 0
+    for i, m in enumerate(table.columns):
+        runs = df[df["method"] == m]
+        d, ok = [], []
+        for first, clear, end in zip(
+            runs["target_first_detection_s"], runs["target_clear_s"], runs["sim_time_s"]
+        ):
+            for f, c in zip(first, clear):
+                if f is not None:
+                    d.append((c if c is not None else end) - f)
+                    ok.append(c is not None)
+        censored += ok.count(False)
+        want = _km_median(np.array(d), np.array(ok))
+        text = table.rows[0][1][i].text
+        assert text == (f"{want:.1f}" if math.isfinite(want) else ">")
+    assert censored > 0  # the fixture has the case the table is for

@@ -1,6 +1,7 @@
 """The engine: the step API, metrics, determinism, common random numbers, faults."""
 
 import hashlib
+import json
 import subprocess
 import sys
 
@@ -309,17 +310,17 @@ def test_mean_clear_time_counts_uncleared_targets_at_the_cap():
     assert r.metrics["mean_clear_time_s"] == pytest.approx(per.mean())
 
 
-def test_capped_tracking_time_counts_detected_uncleared_targets_until_the_cap():
+def test_per_target_times_match_the_recordings():
     r = run_mission(small(cap_s=30.0), method="nearest-frontier", seed=5)
+    first, clear = r.metrics["target_first_detection_s"], r.metrics["target_clear_s"]
+    assert len(first) == len(clear) == len(r.clear_s)
+    for got, want in ((first, r.first_detection_s), (clear, r.clear_s)):
+        assert [v is None for v in got] == list(np.isnan(want))
+        assert [v for v in got if v is not None] == pytest.approx(want[np.isfinite(want)])
+    # The case censoring is for: a target detected and never cleared, next to cleared ones.
     det, cl = np.isfinite(r.first_detection_s), np.isfinite(r.clear_s)
-    assert (det & ~cl).any() and cl.any()  # the case the metric is for
-    per = np.where(cl, r.clear_s, 30.0)[det] - r.first_detection_s[det]
-    assert r.metrics["mean_tracking_time_capped_s"] == pytest.approx(per.mean())
-    # The plain mean leaves the uncleared one out, so it is the larger here.
-    assert r.metrics["mean_tracking_time_s"] > r.metrics["mean_tracking_time_capped_s"]
-    none = run_mission(small(cap_s=20.0), method="nearest-frontier", seed=4)
-    assert not np.isfinite(none.first_detection_s).any()
-    assert none.metrics["mean_tracking_time_capped_s"] is None
+    assert (det & ~cl).any() and cl.any()
+    json.dumps(r.metrics)  # JSON-ready (None, not NaN)
 
 
 def test_closeness_check_agrees_with_the_pairwise_distances():

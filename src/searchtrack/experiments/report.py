@@ -37,6 +37,8 @@ from searchtrack.experiments.stats import (
     format_p,
     paired_tests,
     rank_marks,
+    tracking_durations,
+    tracking_median,
     welch_test,
 )
 from searchtrack.experiments.sweep import FILTER_KEYS
@@ -356,6 +358,73 @@ def _metric_table(df: pd.DataFrame, env: str, methods: list[str], key: str) -> T
     )
 
 
+TRACKING_MEDIAN_TITLE = "Median tracking time, uncleared targets censored"
+
+
+def _tracking_median_table(df: pd.DataFrame, env: str, methods: list[str]) -> Table | None:
+    """Per cell and method, the Kaplan–Meier median tracking time over the detected targets of
+    all the cell's runs, a target never cleared censored at the end of its mission
+    (:func:`~searchtrack.experiments.stats.tracking_median`). None without the per-target
+    times (runs stored before they were recorded)."""
+    if "target_first_detection_s" not in df or "target_clear_s" not in df:
+        return None
+    sub = df[(df["env"] == env) & df["target_first_detection_s"].map(lambda v: isinstance(v, list))]
+    if sub.empty:
+        return None
+    cols = [m for m in methods if m in set(sub["method"])]
+    cells = sorted({(int(a), int(t)) for a, t in zip(sub["agents"], sub["targets"], strict=True)})
+    median: dict[tuple[int, int, str], float] = {}
+    for (a, t, m), g in sub.groupby(["agents", "targets", "method"], sort=False):
+        parts = [
+            tracking_durations(f, c, float(e))
+            for f, c, e in zip(
+                g["target_first_detection_s"], g["target_clear_s"], g["sim_time_s"], strict=True
+            )
+        ]
+        d = np.concatenate([p[0] for p in parts])
+        ok = np.concatenate([p[1] for p in parts])
+        median[(int(a), int(t), str(m))] = tracking_median(d, ok)
+    rows, raw = [], []
+    for a, t in cells:
+        vals = {m: median.get((a, t, m), math.nan) for m in cols}
+        marks = rank_marks(vals, True)
+        rows.append(([str(a), str(t)], [Cell(_median_text(vals[m]), marks[m]) for m in cols]))
+        raw += [
+            {"env": env, "agents": a, "targets": t, "method": m, "median": vals[m]} for m in cols
+        ]
+    # Mean over the cells where every method's median is finite, so that each column averages
+    # the same cells.
+    common = [c for c in cells if all(math.isfinite(median.get((*c, m), math.nan)) for m in cols)]
+    avg = {
+        m: float(np.mean([median[(*c, m)] for c in common])) if common else math.nan for m in cols
+    }
+    marks = rank_marks(avg, True)
+    rows.append((["mean", "of cells"], [Cell(_median_text(avg[m]), marks[m]) for m in cols]))
+    raw += [
+        {"env": env, "agents": "all", "targets": "all", "method": m, "median": avg[m]} for m in cols
+    ]
+    return Table(
+        _slug(f"tracking_median_{env}"),
+        f"Median tracking time [s], uncleared targets censored, {env}",
+        ["agents", "targets"],
+        cols,
+        rows,
+        pd.DataFrame(raw),
+        "Kaplan–Meier median of the time from first detection to cleared over the detected "
+        "targets of all runs of the cell; a target never cleared counts as still uncleared at "
+        "the end of its mission (right-censored) instead of being left out, as the mean "
+        "tracking time leaves it out; '>': more than half of them were never cleared; the mean "
+        f"is over the {len(common)} of {len(cells)} cells with every median; lower is better; "
+        "best in bold, second best in {second}",
+    )
+
+
+def _median_text(v: float) -> str:
+    if math.isnan(v):
+        return "–"
+    return f"{v:.1f}" if math.isfinite(v) else ">"
+
+
 #: Metrics with paired t-tests in mission reports (the clear time still separates methods
 #: where missions sit at the cap).
 TESTED = ("mission_time_s", "mean_clear_time_s")
@@ -441,6 +510,9 @@ def _missions_report(results: Results) -> Report:
             if (nominal["env"] == env).any()
         ]
         sections.append((METRICS[key].title, tables))
+    censored = [t for env in envs if (t := _tracking_median_table(nominal, env, methods))]
+    if censored:
+        sections.append((TRACKING_MEDIAN_TITLE, censored))
     if len(methods) > 1:
         ttests = [
             t

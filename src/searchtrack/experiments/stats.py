@@ -43,13 +43,6 @@ METRICS = {
     "mean_tracking_time_s": Metric(
         "mean_tracking_time_s", "Mean tracking time", "s", True, digits=1
     ),
-    "mean_tracking_time_capped_s": Metric(
-        "mean_tracking_time_capped_s",
-        "Mean tracking time (detected targets, uncleared until the cap)",
-        "s",
-        True,
-        digits=1,
-    ),
     "mean_distance_m": Metric("mean_distance_m", "Mean distance per agent", "m", None, digits=1),
 }
 
@@ -171,3 +164,39 @@ def format_p(p: float) -> str:
     if p < 1e-4:
         return "<1e-4"
     return f"{p:.3g}" if p < 0.01 else f"{p:.3f}"
+
+
+def tracking_durations(
+    first_detection_s: Sequence[float | None],
+    clear_s: Sequence[float | None],
+    end_s: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One mission's tracking durations [s] of its detected targets and whether each ended in
+    a clear (False: the target was never cleared, so its duration is censored at ``end_s``, the
+    end of the mission). Targets never detected are left out."""
+    first = np.array([np.nan if v is None else v for v in first_detection_s], dtype=float)
+    clear = np.array([np.nan if v is None else v for v in clear_s], dtype=float)
+    seen = np.isfinite(first)
+    cleared = np.isfinite(clear[seen])
+    return np.where(cleared, clear[seen], end_s) - first[seen], cleared
+
+
+def tracking_median(durations: np.ndarray, cleared: np.ndarray) -> float:
+    """Kaplan–Meier median of tracking durations with the uncleared ones right-censored: the
+    first duration at which the estimated share of targets still uncleared is at most one half.
+
+    Unlike the mean over cleared targets it does not leave out the targets found and never
+    cleared. inf when that share never falls to one half (more than half of the targets stayed
+    uncleared for as long as they were watched), NaN without durations.
+    """
+    from scipy import stats
+
+    d = np.asarray(durations, dtype=float)
+    ok = np.asarray(cleared, dtype=bool)
+    if d.size == 0:
+        return math.nan
+    if not ok.any():
+        return math.inf
+    sf = stats.ecdf(stats.CensoredData(uncensored=d[ok], right=d[~ok])).sf
+    below = np.flatnonzero(sf.probabilities <= 0.5)
+    return float(sf.quantiles[below[0]]) if below.size else math.inf

@@ -26,10 +26,11 @@ def mission_metrics(
       at the cap (a measure that does not saturate when some targets are never cleared).
     - ``tracked_ratio``, ``detected_ratio``: share of targets cleared / ever detected.
     - ``mean_tracking_time_s``: mean time from first detection to cleared (cleared targets).
-    - ``mean_tracking_time_capped_s``: the same over every detected target, an uncleared one
-      counted until the end (the cap). The plain mean leaves out the targets a method found and
-      never cleared, the hardest ones, so a method that gives up on them looks faster; this one
-      does not (None when no target was detected).
+    - ``target_first_detection_s``, ``target_clear_s``: per target, when it was first detected
+      and when cleared (None: never). The mean tracking time leaves out the targets a method
+      found and never cleared, the hardest ones, so a method that gives up on them looks
+      faster; with these a report treats them as censored at the end of the mission
+      (:func:`searchtrack.experiments.stats.tracking_median`).
     - ``mean_distance_m``: distance travelled per agent.
     - ``comm_*``: messages sent and delivered and bytes sent, per agent per second (agents'
       own messages), and HQ's per second; ``messages_sent`` / ``messages_lost`` in all.
@@ -42,8 +43,6 @@ def mission_metrics(
     end = sim_time_s if cap_s is None else cap_s
     mission_time = float(clear_time.max()) if completed and m else float(end)
     track_time = clear_time[cleared] - first_detection[cleared]
-    detected = np.isfinite(first_detection)
-    track_capped = np.where(cleared, clear_time, end)[detected] - first_detection[detected]
     per_target = np.where(cleared, clear_time, end)
     span = max(sim_time_s, 1e-9)
     agents = slice(0, n)
@@ -53,9 +52,8 @@ def mission_metrics(
         "completed": completed,
         "tracked_ratio": float(cleared.mean()) if m else 1.0,
         "mean_tracking_time_s": float(track_time.mean()) if track_time.size else None,
-        "mean_tracking_time_capped_s": (
-            round(float(track_capped.mean()), 6) if track_capped.size else None
-        ),
+        "target_first_detection_s": _times(first_detection),
+        "target_clear_s": _times(clear_time),
         "mean_distance_m": float(distance_m.mean()),
         "sim_time_s": round(sim_time_s, 6),
         "wall_time_s": wall_s,
@@ -69,3 +67,8 @@ def mission_metrics(
         "comm_hq_sent_per_s": float(radio.sent[n]) / span,
         "comm_hq_bytes_per_s": float(radio.bytes[n]) / span,
     }
+
+
+def _times(t: np.ndarray) -> list[float | None]:
+    """Per-target times as a JSON-ready list (None where NaN: never)."""
+    return [round(float(x), 6) if np.isfinite(x) else None for x in t]
