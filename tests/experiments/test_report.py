@@ -316,9 +316,12 @@ def test_report_has_the_censored_tracking_median_per_cell(tmp_path):
         runs = df[df["method"] == m]
         d, ok = [], []
         for first, clear, end in zip(
-            runs["target_first_detection_s"], runs["target_clear_s"], runs["sim_time_s"]
+            runs["target_first_detection_s"],
+            runs["target_clear_s"],
+            runs["sim_time_s"],
+            strict=True,
         ):
-            for f, c in zip(first, clear):
+            for f, c in zip(first, clear, strict=True):
                 if f is not None:
                     d.append((c if c is not None else end) - f)
                     ok.append(c is not None)
