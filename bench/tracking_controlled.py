@@ -4,12 +4,13 @@ The preset's mean tracking time (first detection to cleared, over the targets a 
 cleared) mixes how a method tracks with which targets it gets to track: a method that finds
 targets later, or gives up on the hard ones, averages over easier sightings. Here every method
 starts from the same situation: one agent and one target, the target placed in line of sight
-on the open map, the agent's sensor fixed: each of ``--cases`` gives its range and the start
-distance (``8:7``: range 8 m, target 7 m away; ``7:6.9``: at the edge of the range, where a
-target is easily lost again), ``--sigmas`` its noise σ_o at 1 m, the miss probability is
-``MISS_PROB``. The target moves as in the presets (the scenario's default motion). Runs share
-their seeds across methods (placement, the target's path, the sensor draws), so methods are
-compared run by run. A method may carry parameters: ``hybrid-plus:lead_max_s=1``.
+on the open map (or ``--env``), the agent's sensor fixed: each of ``--cases`` gives its range
+and the start distance (``8:7``: range 8 m, target 7 m away; ``7:6.9``: at the edge of the
+range, where a target is easily lost again), ``--sigmas`` its noise σ_o at 1 m, the miss
+probability is ``MISS_PROB``. The target moves as in the presets (the scenario's default
+motion). Runs share their seeds across methods (placement, the target's path, the sensor
+draws), so methods are compared run by run. A method may carry parameters:
+``hybrid-plus:lead_max_s=1``.
 
 Per setting and method: the share of targets cleared within the cap, the mean and median
 tracking time of the cleared ones (the preset's figure), and the mean with an uncleared
@@ -72,6 +73,7 @@ def parse_method(text: str) -> tuple[str, dict[str, float]]:
 
 
 def run_setting(
+    env: str,
     methods: list[str],
     sigma: float,
     range_m: float,
@@ -83,7 +85,7 @@ def run_setting(
     """Tracking time (NaN: not cleared within the cap) per method and run."""
     base = Scenario.build(
         {
-            "map": {"env": "open"},
+            "map": {"env": env},
             "agents": {
                 "count": 1,
                 "range_m": [range_m, range_m],
@@ -140,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         "--cases", default="8:5,8:7,7:6.9", help="sensor range:start distance pairs [m]"
     )
     ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--env", default="open", help="built-in environment")
     ap.add_argument("--cap-s", type=float, default=120.0, help="mission cap [s]")
     ap.add_argument("--seed", type=int, default=20261221)
     ap.add_argument("--out", type=Path, help="folder for report.md and runs.csv")
@@ -149,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# Controlled tracking: one agent, one target placed in view",
         "",
-        f"Open map, one agent (miss probability {MISS_PROB:g}), cap "
+        f"Map `{args.env}`, one agent (miss probability {MISS_PROB:g}), cap "
         f"{args.cap_s:g} s, {args.runs} runs per setting on common seeds (seed {args.seed}). "
         "Times in seconds from first detection; the last column compares the mean with "
         f"uncleared targets counted until the cap against `{ref}`'s (paired t-test).",
@@ -159,7 +162,9 @@ def main(argv: list[str] | None = None) -> int:
     for sigma in (float(s) for s in args.sigmas.split(",")):
         for case in args.cases.split(","):
             rng_m, dist = (float(v) for v in case.split(":"))
-            res = run_setting(methods, sigma, rng_m, dist, args.runs, args.cap_s, args.seed)
+            res = run_setting(
+                args.env, methods, sigma, rng_m, dist, args.runs, args.cap_s, args.seed
+            )
             lines += ["", f"## σ_o = {sigma:g} m, range {rng_m:g} m, start {dist:g} m away", ""]
             lines += table(res, ref, args.cap_s)
             for name, x in res.items():
