@@ -135,6 +135,22 @@ def test_warehouse_maps_are_sound(data, seed, r, res, w, h):
     assert_sound_or_no_room("warehouse", seed, params)
 
 
+def test_a_dock_filled_with_pallets_is_cleared_again():
+    # Found by the property test above: pallets filled a one-lane dock from end to end, so the
+    # hall stayed connected but the dock could not be reached.
+    params = {
+        **frame(17.0, 31.0, 0.5, 0.45),
+        "aisle_m": 2.0,
+        "shelf_depth_m": 1.5,
+        "shelf_length_m": 2.0,
+        "cross_aisle_m": 3.0,
+        "margin_m": 1.0,
+        "gaps": 0.5,
+        "clutter": 0.375,
+    }
+    assert_sound_or_no_room("warehouse", 8, params)
+
+
 @SETTINGS
 @given(st.data(), seed, radius, resolution, side, side)
 def test_city_maps_are_sound(data, seed, r, res, w, h):
