@@ -26,30 +26,28 @@ import csv
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from searchtrack import Scenario
+from searchtrack.cli import _parse_set
+from searchtrack.experiments.spec import PRESETS
 from searchtrack.experiments.stats import paired_test
 from searchtrack.sim.engine import Mission
+from searchtrack.sim.world import scenario_map
+from searchtrack.world.planner import planner_for
 
 MISS_PROB = 0.12
-METHODS = (
-    "hybrid-plus",
-    "hybrid",
-    "random",
-    "independent",
-    "central-kf",
-    "exhaustive",
-    "swarm",
-)
+#: The comparative preset's methods.
+METHODS = [m if isinstance(m, str) else m["name"] for m in PRESETS["comparative"]["methods"]]
 
 
 def placements(sc: Scenario, runs: int, distance_m: float, seed: int) -> list[np.ndarray]:
     """``runs`` (agent, target) start pairs (2, 2): the agent in the map's central 70 %, the
     target ``distance_m`` away at a random bearing, both free and in line of sight."""
-    m = Mission(sc)
-    planner, size = m.planner, np.asarray(m.map.size_m, dtype=float)
+    grid_map = scenario_map(sc)
+    planner, size = planner_for(grid_map, sc.agents.radius_m), np.asarray(grid_map.size_m, float)
     rng = np.random.default_rng(seed)
     out: list[np.ndarray] = []
     while len(out) < runs:
@@ -62,14 +60,10 @@ def placements(sc: Scenario, runs: int, distance_m: float, seed: int) -> list[np
     return out
 
 
-def parse_method(text: str) -> tuple[str, dict[str, float]]:
-    """``name`` or ``name:key=value;key=value`` → (name, params)."""
+def parse_method(text: str) -> tuple[str, dict[str, Any]]:
+    """``name`` or ``name:key=value;key=value`` (values as TOML scalars) → (name, params)."""
     name, _, rest = text.partition(":")
-    params = {}
-    for item in filter(None, rest.split(";")):
-        key, _, value = item.partition("=")
-        params[key] = float(value)
-    return name, params
+    return name, _parse_set([item for item in rest.split(";") if item])
 
 
 def run_setting(

@@ -218,24 +218,31 @@ def test_predictor_and_lstm_vs_kf_sweeps_report(tmp_path):
     assert table.raw["n_windows"].tolist() == [30, 30]
 
 
-def test_mean_clear_time_has_its_tables_tests_and_summary(tmp_path):
-    """The clear time (uncleared targets at the cap) is reported beside mission time, with its
-    own paired tests, so cells where every mission hits the cap still separate methods."""
+def _tiny_sweep_report(folder, name: str, targets: int, reps: int):
+    """The md report of a small sweep (open, 2 agents, nearest-frontier and random, 40 s cap)
+    run into ``folder``."""
     spec = build_sweep(
         {
-            "name": "tiny-clear",
+            "name": name,
             "envs": ["open"],
             "agents": [2],
-            "targets": [3],
+            "targets": [targets],
             "position_sets": 1,
-            "reps": 3,
+            "reps": reps,
             "methods": ["nearest-frontier", "random"],
             "scenario": {"cap_s": 40.0},
         },
-        "tiny-clear",
+        name,
     )
-    run_sweep(spec, tmp_path, workers=1, progress=False)
-    report, _ = write_report(tmp_path, "md", figures=False)
+    run_sweep(spec, folder, workers=1, progress=False)
+    report, _ = write_report(folder, "md", figures=False)
+    return report
+
+
+def test_mean_clear_time_has_its_tables_tests_and_summary(tmp_path):
+    """The clear time (uncleared targets at the cap) is reported beside mission time, with its
+    own paired tests, so cells where every mission hits the cap still separate methods."""
+    report = _tiny_sweep_report(tmp_path, "tiny-clear", targets=3, reps=3)
     results = load_results(tmp_path)
     df = results.frame
     table = _table(report, "mean_clear_time_open")
@@ -293,21 +300,7 @@ def test_tracking_median_is_kaplan_meiers_with_uncleared_targets_censored():
 
 
 def test_report_has_the_censored_tracking_median_per_cell(tmp_path):
-    spec = build_sweep(
-        {
-            "name": "tiny-track",
-            "envs": ["open"],
-            "agents": [2],
-            "targets": [4],
-            "position_sets": 1,
-            "reps": 4,
-            "methods": ["nearest-frontier", "random"],
-            "scenario": {"cap_s": 40.0},
-        },
-        "tiny-track",
-    )
-    run_sweep(spec, tmp_path, workers=1, progress=False)
-    report, _ = write_report(tmp_path, "md", figures=False)
+    report = _tiny_sweep_report(tmp_path, "tiny-track", targets=4, reps=4)
     df = load_results(tmp_path).frame
     table = _table(report, "tracking_median_open")
     assert table.columns == ["nearest-frontier", "random"]

@@ -317,6 +317,25 @@ def scatter_boxes(
     return placed
 
 
+def restore_lost_regions(
+    occupied: np.ndarray,
+    bare: np.ndarray,
+    regions: list[tuple[int, int, int, int]],
+    p: GeneratorParams,
+) -> None:
+    """Give back, as they were in ``bare`` (the grid before :func:`scatter_boxes`), the cells
+    of every region in ``regions`` that the clutter left with no cell the robot can reach.
+
+    :func:`keeps_connected` keeps the reachable places joined, but boxes may still fill a
+    region one lane wide from end to end (a shallow dock): the map stays connected and the
+    region is lost. Changes ``occupied`` in place; a grid whose regions are all reachable is
+    left as it is."""
+    labels = free_components(OccupancyMap(occupied.copy(), p.resolution_m), p.robot_radius_m)
+    for r0, r1, c0, c1 in regions:
+        if not (labels[r0:r1, c0:c1] == 0).any():
+            occupied[r0:r1, c0:c1] = bare[r0:r1, c0:c1]
+
+
 def describe_params(params: type[GeneratorParams]) -> dict[str, dict[str, Any]]:
     """Each parameter's default, bounds and description (for help texts and docs)."""
     out: dict[str, dict[str, Any]] = {}

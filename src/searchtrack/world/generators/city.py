@@ -11,6 +11,7 @@ from searchtrack.world.generators.base import (
     GeneratorParams,
     Layout,
     MapGenerator,
+    restore_lost_regions,
     scatter_boxes,
     split_lengths,
 )
@@ -104,7 +105,9 @@ class CityGenerator(MapGenerator[CityParams]):
         alley_mask = np.zeros((h, w), dtype=bool)
         for r0, r1, c0, c1 in alley_boxes:
             alley_mask[r0:r1, c0:c1] = True
+        bare = occ.copy()
         scatter_boxes(occ, ~occ, p.clutter, FURNITURE_M, details, p, keep_clear=alley_mask)
+        restore_lost_regions(occ, bare, regions + alley_boxes, p)
         return Layout(occ, counts, regions + alley_boxes)
 
     def _blocks(self, rng: np.random.Generator, n: int, street: int) -> list[tuple[int, int]]:

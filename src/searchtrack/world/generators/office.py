@@ -13,6 +13,7 @@ from searchtrack.world.generators.base import (
     GeneratorParams,
     Layout,
     MapGenerator,
+    restore_lost_regions,
     scatter_boxes,
     split_lengths,
 )
@@ -204,9 +205,11 @@ class OfficeGenerator(MapGenerator[OfficeParams]):
             keep_clear[max(r0 - clear, 0) : r1 + clear, max(c0 - clear, 0) : c1 + clear] = True
 
         # Furniture, room by room (and in open-plan areas).
+        bare = occ.copy()
         for r0, r1, c0, c1 in rooms + open_plan:
             region = np.zeros((h, w), dtype=bool)
             region[r0:r1, c0:c1] = True
             scatter_boxes(occ, region, p.clutter, FURNITURE_M, details, p, keep_clear)
         regions += rooms + open_plan
+        restore_lost_regions(occ, bare, regions, p)
         return Layout(occ, {"rooms": len(rooms), "corridors": n_c}, regions)

@@ -10,11 +10,10 @@ from searchtrack.world.generators.base import (
     GeneratorParams,
     Layout,
     MapGenerator,
+    restore_lost_regions,
     scatter_boxes,
     split_lengths,
 )
-from searchtrack.world.grid import OccupancyMap
-from searchtrack.world.planner import free_components
 
 #: Outer wall thickness [m].
 WALL_M = 0.4
@@ -123,15 +122,8 @@ class WarehouseGenerator(MapGenerator[WarehouseParams]):
         docks = np.zeros((h, w), dtype=bool)
         docks[tw : h - tw, tw : tw + margin] = True
         docks[tw : h - tw, w - tw - margin : w - tw] = True
-        dock_regions = [(tw, h - tw, tw, tw + margin), (tw, h - tw, w - tw - margin, w - tw)]
-        regions += dock_regions
+        regions += [(tw, h - tw, tw, tw + margin), (tw, h - tw, w - tw - margin, w - tw)]
         bare = occ.copy()
         scatter_boxes(occ, docks, p.clutter, PALLET_M, details, p)
-        # Pallets may fill a dock one lane deep from end to end: the hall stays connected (the
-        # aisles meet at the cross aisles), but the dock is lost. Such a dock gets its pallets
-        # taken out again (a map whose docks are all reachable is as it was).
-        labels = free_components(OccupancyMap(occ.copy(), p.resolution_m), p.robot_radius_m)
-        for r0, r1, c0, c1 in dock_regions:
-            if not (labels[r0:r1, c0:c1] == 0).any():
-                occ[r0:r1, c0:c1] = bare[r0:r1, c0:c1]
+        restore_lost_regions(occ, bare, regions, p)
         return Layout(occ, {"racks": racks, "aisles": n_rows + 1}, regions)
