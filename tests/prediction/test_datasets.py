@@ -13,6 +13,7 @@ from searchtrack.prediction.datasets import (
     PEDESTRIAN_TEST_SETS,
     PEDESTRIAN_TRAIN_SETS,
     WINDOW_STEPS,
+    annotation_noise,
     dataset_spec,
     dataset_windows,
     load_tracks,
@@ -22,6 +23,8 @@ from searchtrack.prediction.datasets import (
     rotate_windows,
     split_windows,
     subsample,
+    subsample_index,
+    window_starts,
 )
 from searchtrack.prediction.drift_data import load_drift_tracks, raw_drift_tracks
 from searchtrack.prediction.synthetic_data import SPEED_MPS
@@ -142,3 +145,43 @@ def test_drift_split_and_rescaling():
 def test_unknown_data_set():
     with pytest.raises(UnknownNameError, match="hotel"):
         dataset_spec("hotle")
+
+
+def test_window_starts_match_the_windows_cut():
+    tracks = [np.arange(40.0)[:, None] * np.ones((1, 2)), np.zeros((10, 2)), np.ones((26, 2))]
+    for stride in (1, 3):
+        windows = make_windows(tracks, stride)
+        starts = window_starts(tracks, stride)
+        assert len(starts) == len(windows)
+        n_first = len(range(0, 40 - WINDOW_STEPS + 1, stride))
+        # The first track's points are their own indices, so each window begins at its start.
+        np.testing.assert_array_equal(windows[:n_first, 0, 0], starts[:n_first])
+
+
+def test_annotation_noise_sits_on_recorded_samples_and_midpoints_average_it():
+    rng = np.random.default_rng(0)
+    phases = np.array([0, 1, -1] * 50)
+    noise = annotation_noise(phases, np.full(len(phases), 0.05), rng)
+    assert noise.shape == (len(phases), PAST_STEPS, 2)
+    for phase in (0, 1):
+        n = noise[phases == phase]
+        recorded = np.arange(phase, PAST_STEPS, 2)  # window points that are recorded samples
+        inner = recorded[(recorded > 0) & (recorded < PAST_STEPS - 1)]
+        # A recorded sample's neighbours are midpoints: the mean of its noise and the next.
+        mids = inner[inner >= 2] - 1
+        np.testing.assert_allclose(n[:, mids], 0.5 * (n[:, mids - 1] + n[:, mids + 1]))
+        # Recorded samples carry independent noise: no such relation there.
+        gap = n[:, inner] - 0.5 * (n[:, inner - 1] + n[:, inner + 1])
+        assert np.abs(gap).mean() > 0.01
+    # Where every point was recorded, each carries its own draw at the full spread.
+    full = noise[phases == -1]
+    assert abs(full.std() - 0.05) < 0.005
+    np.testing.assert_array_equal(annotation_noise(phases, np.zeros(len(phases)), rng), 0.0)
+
+
+def test_subsample_index_is_what_subsample_keeps():
+    w = np.arange(100.0)[:, None, None] * np.ones((1, WINDOW_STEPS, 2))
+    idx = subsample_index(len(w), 10, np.random.default_rng(3))
+    assert idx is not None
+    np.testing.assert_array_equal(w[idx], subsample(w, 10, np.random.default_rng(3)))
+    assert subsample_index(len(w), 100, np.random.default_rng(3)) is None

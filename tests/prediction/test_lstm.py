@@ -18,22 +18,50 @@ from searchtrack.prediction.datasets import dataset_windows, split_windows, subs
 from searchtrack.prediction.metrics import ade
 
 
-@pytest.mark.parametrize("velocity_inputs", [False, True])
-@pytest.mark.parametrize("cv_residual", [False, True])
-def test_numpy_inference_matches_torch(velocity_inputs, cv_residual):
+@pytest.mark.parametrize(
+    ("velocity_inputs", "cv_residual", "heading_frame"),
+    [
+        (False, False, False),
+        (False, True, False),
+        (True, False, False),
+        (True, True, False),
+        (False, False, True),
+        (True, True, True),
+    ],
+)
+def test_numpy_inference_matches_torch(velocity_inputs, cv_residual, heading_frame):
     torch = pytest.importorskip("torch")
     from searchtrack.prediction.lstm_net import LSTMNet, state_to_numpy
 
-    arch = LSTMArchitecture(16, (24, 20), 0.4, velocity_inputs, cv_residual)
+    arch = LSTMArchitecture(16, (24, 20), 0.4, velocity_inputs, cv_residual, heading_frame)
     torch.manual_seed(0)
     net = LSTMNet(arch).eval()
     rng = np.random.default_rng(0)
     hist = np.cumsum(rng.normal(0, 0.2, (6, PAST_STEPS, 2)), axis=1) + np.array([5.0, -3.0])
+    hist[0] = hist[0, -1]  # one target that has not moved: no heading, no turn
     local = hist - hist[:, -1:]
     with torch.inference_mode():
         expected = net(torch.from_numpy(local.astype(np.float32))).numpy() + hist[:, -1:]
     got = LSTMPredictor(state_to_numpy(net), arch).predict(hist)
     np.testing.assert_allclose(got, expected, atol=1e-5)
+
+
+def test_the_heading_frame_makes_the_network_rotation_invariant():
+    torch = pytest.importorskip("torch")
+    from searchtrack.prediction.base import rotation_matrices
+    from searchtrack.prediction.lstm_net import LSTMNet, state_to_numpy
+
+    rng = np.random.default_rng(2)
+    hist = np.cumsum(rng.normal(0.1, 0.2, (5, PAST_STEPS, 2)), axis=1)
+    turn = rotation_matrices(np.array([1.1]))[0]
+    turned = hist @ turn.T
+    for heading_frame in (False, True):
+        arch = LSTMArchitecture(8, (8, 8), 0.0, True, True, heading_frame)
+        torch.manual_seed(0)
+        model = LSTMPredictor(state_to_numpy(LSTMNet(arch)), arch)
+        gap = np.abs(model.predict(turned) - model.predict(hist) @ turn.T).max()
+        # An untrained network is not equivariant by itself; in the heading frame it is.
+        assert (gap < 1e-5) if heading_frame else (gap > 1e-3)
 
 
 def test_cv_residual_with_a_silent_network_is_constant_velocity():

@@ -191,3 +191,38 @@ def test_track_histories_replace_the_observed_part_only():
     np.testing.assert_allclose(step, 0.0, atol=1e-12)  # the future's steps are untouched
     again, _ = training_windows(config, np.random.default_rng(config.seed))
     np.testing.assert_array_equal(again, tracked)
+
+
+def test_annotation_noise_and_the_ade_loss_train_and_reproduce():
+    config = TrainConfig(
+        **{**TINY, "max_train_windows": {"zara01": 64}},
+        rotation="random",
+        loss="ade",
+        annotation_noise_m=0.1,
+        val_fraction=0.3,
+    )
+    held: list[np.ndarray] = []
+    phases: list[np.ndarray] = []
+    windows, _ = training_windows(config, np.random.default_rng(config.seed), held, phases)
+    clean_held: list[np.ndarray] = []
+    clean = config.model_copy(update={"annotation_noise_m": None})
+    plain, _ = training_windows(clean, np.random.default_rng(clean.seed), clean_held)
+    # Training windows stay clean (the noise is drawn per batch); ETH/UCY phases alternate.
+    np.testing.assert_array_equal(windows, plain)
+    assert set(np.unique(phases[0])) == {0, 1}
+    # The validation windows carry it once, on their observed part only.
+    gap = np.abs(held[0] - clean_held[0])
+    assert gap[:, :10].max() > 1e-3
+    np.testing.assert_array_equal(gap[:, 10:], 0.0)
+    first = train_predictor(config)
+    again = train_predictor(config)
+    # The loss is the ADE [m], not a squared error: of the order of the hotel ADE itself.
+    assert 0.05 < first.loss_history[0] < 1.0
+    past, _ = split_windows(subsample(dataset_windows("hotel"), 20, np.random.default_rng(0)))
+    np.testing.assert_array_equal(first.predictor.predict(past), again.predictor.predict(past))
+    assert first.metadata["training"]["loss"] == "ade"
+
+
+def test_annotation_noise_and_track_histories_exclude_each_other():
+    with pytest.raises(ValidationError, match="exclude each other"):
+        TrainConfig(annotation_noise_m=0.1, track_noise_m=0.1)

@@ -32,7 +32,7 @@ def train_predictor_cmd(
     preset: Annotated[
         str,
         typer.Argument(
-            help="Configuration to start from: lstm, lstm-drift, lstm-all or lstm-track."
+            help="Configuration to start from: lstm, lstm-drift, lstm-all, lstm-track or lstm-ade."
         ),
     ] = "lstm",
     config: Annotated[

@@ -116,6 +116,9 @@ class DatasetSpec:
     stride: int
     """Samples between the starts of consecutive windows of a track."""
     description: str
+    sample_factor: int = 1
+    """Points per annotated sample: 2 where each recorded sample is followed by an
+    interpolated midpoint (ETH/UCY, recorded at 0.4 s), 1 where every point was recorded."""
 
 
 def _synthetic(part: str) -> Callable[[], Sequence[np.ndarray]]:
@@ -142,7 +145,9 @@ def _eth(scene: str) -> Callable[[], Sequence[np.ndarray]]:
 
 DATASETS: dict[str, DatasetSpec] = {
     **{
-        scene: DatasetSpec(scene, _eth(scene), 1, f"ETH/UCY {', '.join(files)}")
+        scene: DatasetSpec(
+            scene, _eth(scene), 1, f"ETH/UCY {', '.join(files)}", round(ETH_UCY_DT_S / DT_S)
+        )
         for scene, files in ETH_UCY_FILES.items()
     },
     # Random-waypoint tracks move 4 cm per sample along straight grid segments, so windows
@@ -172,20 +177,31 @@ def load_tracks(name: str) -> list[np.ndarray]:
     return [np.asarray(t, dtype=np.float64) for t in dataset_spec(name).loader()]
 
 
+def _starts(n: int, stride: int) -> np.ndarray:
+    return np.arange(0, max(n - WINDOW_STEPS + 1, 0), stride)
+
+
 def make_windows(tracks: Sequence[np.ndarray], stride: int = 1) -> np.ndarray:
     """Cut tracks into windows of WINDOW_STEPS consecutive points, (M, WINDOW_STEPS, 2) [m]."""
     if stride < 1:
         raise ValueError(f"stride must be >= 1; got {stride}")
     out = []
     for track in tracks:
-        n = len(track)
-        if n < WINDOW_STEPS:
-            continue
-        starts = np.arange(0, n - WINDOW_STEPS + 1, stride)
-        out.append(track[starts[:, None] + np.arange(WINDOW_STEPS)[None, :]])
+        starts = _starts(len(track), stride)
+        if len(starts):
+            out.append(track[starts[:, None] + np.arange(WINDOW_STEPS)[None, :]])
     if not out:
         return np.zeros((0, WINDOW_STEPS, 2))
     return np.concatenate(out, axis=0)
+
+
+def window_starts(tracks: Sequence[np.ndarray], stride: int = 1) -> np.ndarray:
+    """Index within its track of the first point of each window :func:`make_windows` cuts,
+    in the same order, (M,) int."""
+    if stride < 1:
+        raise ValueError(f"stride must be >= 1; got {stride}")
+    parts = [_starts(len(t), stride) for t in tracks]
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
 
 def dataset_windows(name: str) -> np.ndarray:
@@ -220,7 +236,47 @@ def rotate_windows(windows: np.ndarray, n_rotations: int = 8) -> np.ndarray:
 
 def subsample(windows: np.ndarray, max_windows: int | None, rng: np.random.Generator) -> np.ndarray:
     """At most ``max_windows`` windows drawn without replacement (all, in order, if fewer)."""
-    if max_windows is None or len(windows) <= max_windows:
-        return windows
-    idx = np.sort(rng.choice(len(windows), size=max_windows, replace=False))
-    return windows[idx]
+    idx = subsample_index(len(windows), max_windows, rng)
+    return windows if idx is None else windows[idx]
+
+
+def subsample_index(n: int, max_windows: int | None, rng: np.random.Generator) -> np.ndarray | None:
+    """The sorted indices :func:`subsample` keeps of ``n`` windows; None when it keeps all."""
+    if max_windows is None or n <= max_windows:
+        return None
+    return np.sort(rng.choice(n, size=max_windows, replace=False))
+
+
+def annotation_noise(
+    phases: np.ndarray, sigmas_m: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
+    """Noise on the observed part of windows, shaped like the annotators' own, (M, PAST_STEPS, 2).
+
+    Hand-clicked positions (ETH) jitter from sample to sample; spline-fitted ones (UCY) do
+    not, and a predictor trained mostly on the latter is thrown by the former. This draws the
+    jitter a recorded sample would carry: Gaussian, ``sigmas_m[i]`` per axis for window ``i``,
+    on each recorded sample, with an interpolated midpoint carrying the mean of its two
+    neighbours' noise, as :func:`upsample_track` made it.
+
+    Args:
+        phases: per window, -1 where every point was recorded (``sample_factor`` 1), else the
+            index of the window's first point in its track modulo 2 (0: a recorded sample).
+        sigmas_m: per window, the noise's standard deviation [m].
+    """
+    phases = np.asarray(phases)
+    n = len(phases)
+    # Interpolation from independent draws to the PAST_STEPS points, one matrix per phase.
+    every = np.eye(PAST_STEPS + 1)[:PAST_STEPS]
+    halves = []
+    for phase in (0, 1):
+        m = np.zeros((PAST_STEPS, PAST_STEPS + 1))
+        for j in range(PAST_STEPS):
+            g = j + phase  # recorded samples sit at even g; draw g // 2 belongs to g = 2 (g // 2)
+            if g % 2 == 0:
+                m[j, g // 2] = 1.0
+            else:
+                m[j, g // 2] = m[j, g // 2 + 1] = 0.5
+        halves.append(m)
+    mats = np.stack([halves[0], halves[1], every])  # phase 0, 1, -1 (index -1 = every point)
+    draws = rng.normal(0.0, 1.0, (n, PAST_STEPS + 1, 2)) * np.asarray(sigmas_m)[:, None, None]
+    return np.einsum("njk,nkd->njd", mats[phases], draws)

@@ -35,7 +35,7 @@ GP_NAMES = tuple(f"gp-{k}" for k in KERNELS)
 
 DEFAULT_PLAN: dict[str, tuple[str, ...]] = {
     **{
-        name: ("lstm", "lstm-all", "lstm-track", "cv", *CV_VARIANTS, *GP_NAMES)
+        name: ("lstm", "lstm-all", "lstm-track", "lstm-ade", "cv", *CV_VARIANTS, *GP_NAMES)
         for name in PEDESTRIAN_TEST_SETS
     },
     **{name: ("lstm-drift", "cv", *GP_NAMES) for name in DRIFT_TEST_SETS},

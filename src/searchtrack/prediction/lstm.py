@@ -53,6 +53,11 @@ class LSTMArchitecture:
     """Feed step velocities [m/s] to the LSTM next to the local positions [m]."""
     cv_residual: bool = True
     """Add the network's output to the constant-velocity extrapolation."""
+    heading_frame: bool = False
+    """Turn each local history so that its heading (the least-squares velocity over the last
+    :data:`HEADING_FIT_STEPS` points) points along +x before the network sees it, and turn
+    the prediction back: the network is rotation invariant by construction and sees every
+    walker going the same way."""
 
     @property
     def input_size(self) -> int:
@@ -76,6 +81,7 @@ class LSTMArchitecture:
             # Files written before these options existed hold the plain SPEC network.
             velocity_inputs=bool(data.get("velocity_inputs", False)),
             cv_residual=bool(data.get("cv_residual", False)),
+            heading_frame=bool(data.get("heading_frame", False)),
         )
 
 
@@ -90,6 +96,23 @@ def cv_basis() -> np.ndarray:
 
     cv = ConstantVelocityPredictor()
     return cv._horizon_s[:, None] * cv._weights[None, :]
+
+
+HEADING_FIT_STEPS = 6
+"""Points of the history whose least-squares velocity defines the heading frame."""
+
+
+def heading_turns(local: np.ndarray) -> np.ndarray:
+    """Per local history, the rotation (N, 2, 2) that turns its heading onto +x (identity for
+    a history that has not moved)."""
+    from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
+
+    v = ConstantVelocityPredictor(HEADING_FIT_STEPS).velocities(local)
+    speed = np.hypot(v[:, 0], v[:, 1])
+    safe = np.where(speed > 0, speed, 1.0)
+    c, s = np.where(speed > 0, v[:, 0] / safe, 1.0), np.where(speed > 0, v[:, 1] / safe, 0.0)
+    # R(−θ) = [[cos θ, sin θ], [−sin θ, cos θ]] for the heading θ.
+    return np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)
 
 
 def lstm_features(local: np.ndarray, arch: LSTMArchitecture) -> np.ndarray:
@@ -207,6 +230,10 @@ class LSTMPredictor(Predictor):
 
     def _predict(self, histories: np.ndarray) -> np.ndarray:
         local, origin = to_local(histories)
+        turns = None
+        if self.architecture.heading_frame:
+            turns = heading_turns(local)
+            local = np.einsum("nij,nkj->nki", turns, local)
         n, steps, _ = local.shape
         hsize = self.architecture.hidden_size
         # Input projections for all time steps at once.
@@ -227,6 +254,8 @@ class LSTMPredictor(Predictor):
         out = z.reshape(n, FUTURE_STEPS, 2).astype(np.float64)
         if self._cv_basis is not None:
             out += self._cv_basis @ local  # (15, 10) @ (N, 10, 2) -> (N, 15, 2), in float64
+        if turns is not None:
+            out = np.einsum("nji,nkj->nki", turns, out)  # the inverse turn, R(θ) = R(−θ)ᵀ
         return out + origin
 
 

@@ -7,7 +7,13 @@ import torch
 from torch import nn
 
 from searchtrack.prediction.base import DT_S, FUTURE_STEPS
-from searchtrack.prediction.lstm import WEIGHT_KEYS, LSTMArchitecture, cv_basis
+from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
+from searchtrack.prediction.lstm import (
+    HEADING_FIT_STEPS,
+    WEIGHT_KEYS,
+    LSTMArchitecture,
+    cv_basis,
+)
 
 
 class LSTMNet(nn.Module):
@@ -39,8 +45,14 @@ class LSTMNet(nn.Module):
         self.register_buffer(
             "cv_basis", torch.from_numpy(cv_basis().astype(np.float32)), persistent=False
         )
+        fit = ConstantVelocityPredictor(HEADING_FIT_STEPS)._weights.astype(np.float32)
+        self.register_buffer("heading_weights", torch.from_numpy(fit), persistent=False)
 
     def forward(self, local_histories: torch.Tensor) -> torch.Tensor:
+        turns = None
+        if self.arch.heading_frame:
+            turns = self._heading_turns(local_histories)
+            local_histories = torch.einsum("nij,nkj->nki", turns, local_histories)
         x = local_histories
         if self.arch.velocity_inputs:
             vel = torch.diff(x, dim=1, prepend=x[:, :1]) / DT_S
@@ -49,7 +61,19 @@ class LSTMNet(nn.Module):
         out = self.mlp(h_n[-1]).view(-1, FUTURE_STEPS, 2)
         if self.arch.cv_residual:
             out = out + torch.einsum("jk,bkd->bjd", self.cv_basis, local_histories)
+        if turns is not None:
+            out = torch.einsum("nji,nkj->nki", turns, out)
         return out
+
+    def _heading_turns(self, local: torch.Tensor) -> torch.Tensor:
+        """Torch form of :func:`~searchtrack.prediction.lstm.heading_turns`."""
+        v = torch.einsum("k,nkd->nd", self.heading_weights, local[:, -HEADING_FIT_STEPS:])
+        speed = torch.linalg.vector_norm(v, dim=-1)
+        moving = speed > 0
+        safe = torch.where(moving, speed, torch.ones_like(speed))
+        c = torch.where(moving, v[:, 0] / safe, torch.ones_like(speed))
+        s = torch.where(moving, v[:, 1] / safe, torch.zeros_like(speed))
+        return torch.stack([torch.stack([c, s], -1), torch.stack([-s, c], -1)], -2)
 
 
 def state_to_numpy(net: LSTMNet) -> dict[str, np.ndarray]:

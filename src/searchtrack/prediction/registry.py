@@ -13,6 +13,7 @@ SHIPPED_LSTM_WEIGHTS = {
     "lstm": "lstm_pedestrian",
     "lstm-all": "lstm_all",
     "lstm-track": "lstm_track",
+    "lstm-ade": "lstm_ade",
     "lstm-drift": "lstm_drift",
 }
 """Registry name → stem of the shipped weights in ``searchtrack/data/predictors/``."""
@@ -56,6 +57,7 @@ PREDICTORS: dict[str, Callable[[], Predictor]] = {
     "lstm": _lstm("lstm"),
     "lstm-all": _lstm("lstm-all"),
     "lstm-track": _lstm("lstm-track"),
+    "lstm-ade": _lstm("lstm-ade"),
     "lstm-drift": _lstm("lstm-drift"),
     **{f"gp-{k}": _gp(k) for k in GP_KERNELS},
 }
@@ -70,8 +72,7 @@ def available_predictors() -> tuple[str, ...]:
 def load_predictor(name: str) -> Predictor:
     """A new predictor by registry name.
 
-    ``lstm``, ``lstm-all``, ``lstm-track`` and ``lstm-drift`` read the weights shipped in the
-    package (local files only).
+    The ``lstm*`` predictors read the weights shipped in the package (local files only).
 
     Raises:
         UnknownNameError: ``name`` is not registered (the message lists the known names).

@@ -45,6 +45,8 @@ from searchtrack.prediction.datasets import (
     PEDESTRIAN_TEST_SETS,
     PEDESTRIAN_TRAIN_SETS,
     WINDOW_STEPS,
+    DatasetSpec,
+    annotation_noise,
     dataset_windows,
     load_tracks,
     make_windows,
@@ -52,6 +54,8 @@ from searchtrack.prediction.datasets import (
     rotate_windows,
     split_windows,
     subsample,
+    subsample_index,
+    window_starts,
 )
 from searchtrack.prediction.lstm import LSTMArchitecture, LSTMPredictor
 from searchtrack.prediction.metrics import summarise
@@ -81,6 +85,8 @@ class TrainConfig(BaseModel):
     """Feed step velocities to the LSTM (see :class:`LSTMArchitecture`)."""
     cv_residual: bool = True
     """Learn the deviation from the constant-velocity extrapolation."""
+    heading_frame: bool = False
+    """Run the network in each history's heading frame (see :class:`LSTMArchitecture`)."""
     n_rotations: int = Field(8, ge=1)
     """Rotation copies of each training window, k·360°/n for k = 0..n−1 (with
     ``rotation = "copies"``)."""
@@ -102,6 +108,17 @@ class TrainConfig(BaseModel):
     ``track_miss_prob`` misses (:func:`~searchtrack.prediction.evaluation.tracked_windows`).
     None: true positions."""
     track_miss_prob: float = Field(0.2, ge=0, lt=1)
+    annotation_noise_m: float | None = Field(None, gt=0)
+    """Augment every training batch with the jitter of hand-annotated positions
+    (:func:`~searchtrack.prediction.datasets.annotation_noise`): each window's observed part
+    moved by Gaussian noise whose standard deviation per axis is drawn uniformly in
+    [0, ``annotation_noise_m``] [m] for that window, on recorded samples, interpolated
+    midpoints taking the mean; the future stays as recorded. The validation windows get such
+    noise once. None: no augmentation."""
+    loss: Literal["mse", "ade"] = "mse"
+    """What training minimises: the mean squared error per coordinate [m²] (SPEC §7), or the
+    ADE itself, the mean Euclidean distance over the future points [m], whose minimiser is
+    the median future rather than the mean one."""
     seed: int = 0
     threads: int = Field(1, ge=1)
     """torch CPU threads while training."""
@@ -130,13 +147,20 @@ class TrainConfig(BaseModel):
     def _patience_needs_validation(self) -> TrainConfig:
         if self.patience is not None and self.val_fraction == 0:
             raise ValueError("patience needs a validation split (val_fraction > 0)")
+        if self.annotation_noise_m is not None and self.track_noise_m is not None:
+            raise ValueError("annotation_noise_m and track_noise_m exclude each other")
         return self
 
     @property
     def architecture(self) -> LSTMArchitecture:
         """Network sizes of this run."""
         return LSTMArchitecture(
-            self.hidden_size, self.mlp_sizes, self.dropout, self.velocity_inputs, self.cv_residual
+            self.hidden_size,
+            self.mlp_sizes,
+            self.dropout,
+            self.velocity_inputs,
+            self.cv_residual,
+            self.heading_frame,
         )
 
 
@@ -177,12 +201,17 @@ PRESETS: dict[str, TrainConfig] = {
         patience=10,
     ),
 }
-"""Configurations of the shipped ``lstm``, ``lstm-drift``, ``lstm-all`` and ``lstm-track``
-models."""
+"""Configurations of the shipped models (``lstm``, ``lstm-drift``, ``lstm-all`` and the two
+variants of it below)."""
 # lstm-all on the histories missions hand the predictor: Kalman tracks of noisy, gappy
 # measurements (0.1 m, 20 % missed) instead of true positions.
 PRESETS["lstm-track"] = PRESETS["lstm-all"].model_copy(
     update={"name": "lstm-track", "track_noise_m": 0.1, "track_miss_prob": 0.2}
+)
+# lstm-all trained for the ADE it is judged by, on histories that jitter as hand-annotated
+# ones do, in each walker's heading frame (searchtrack/data/predictors/README.md, "lstm-ade").
+PRESETS["lstm-ade"] = PRESETS["lstm-all"].model_copy(
+    update={"name": "lstm-ade", "loss": "ade", "annotation_noise_m": 0.1, "heading_frame": True}
 )
 
 
@@ -192,7 +221,7 @@ class TrainResult:
 
     predictor: LSTMPredictor
     loss_history: list[float]
-    """Mean training loss (MSE [m²], dropout on) of each epoch."""
+    """Mean training loss of each epoch (MSE [m²] or ADE [m], as ``loss`` says; dropout on)."""
     test_metrics: dict[str, dict[str, float]]
     """Per test set: ADE/FDE of the model, and of constant velocity as ``cv_*``."""
     wall_time_s: float
@@ -206,34 +235,74 @@ class TrainResult:
 
 
 def training_windows(
-    config: TrainConfig, rng: np.random.Generator, validation: list[np.ndarray] | None = None
+    config: TrainConfig,
+    rng: np.random.Generator,
+    validation: list[np.ndarray] | None = None,
+    phases: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Normalised training windows (M, 25, 2), rotated copies included with ``rotation =
     "copies"``, and the per-set counts before rotation. With ``val_fraction``, whole tracks are
     set aside first and the world-frame windows of each set's validation tracks are appended
-    to ``validation`` (when given)."""
-    parts, counts = [], {}
+    to ``validation`` (when given). With ``annotation_noise_m``, those validation windows carry
+    annotation noise, and ``phases`` (when given) receives each training window's phase for
+    :func:`~searchtrack.prediction.datasets.annotation_noise`, in the order of the windows."""
+    parts, counts, phase_parts = [], {}, []
     for name in config.train_sets:
+        spec = DATASETS[name]
+        val: list[np.ndarray] = []
         if config.val_fraction > 0:
             train, val = split_tracks(name, config.val_fraction, rng)
-            stride = DATASETS[name].stride
-            w = make_windows(train, stride)
-            if validation is not None:
-                validation.append(make_windows(val, stride))
         else:
-            w = dataset_windows(name)
-        w = subsample(w, config.max_train_windows.get(name), rng)
+            train = load_tracks(name)
+        idx = subsample_index(
+            len(window_starts(train, spec.stride)), config.max_train_windows.get(name), rng
+        )
+        if validation is not None and config.val_fraction > 0:
+            val_windows = make_windows(val, spec.stride)
+            if config.annotation_noise_m is not None:
+                val_windows = _with_annotation_noise(
+                    val_windows, _phases(val, spec), config.annotation_noise_m, rng
+                )
+            validation.append(val_windows)
+        w = make_windows(train, spec.stride)
+        p = _phases(train, spec)
+        if idx is not None:
+            w, p = w[idx], p[idx]
         counts[name] = len(w)
         parts.append(w)
+        phase_parts.append(p)
     windows = np.concatenate(parts, axis=0)
     if config.track_noise_m is not None:
         windows = _as_tracked(windows, config, rng)
         if validation:
             validation[:] = [_as_tracked(np.concatenate(validation), config, rng)]
     windows = normalise_windows(windows)
+    copies = 1 if config.rotation == "random" else config.n_rotations
+    if phases is not None:
+        phases.append(np.tile(np.concatenate(phase_parts), copies))
     if config.rotation == "random":
         return windows, counts
     return rotate_windows(windows, config.n_rotations), counts
+
+
+def _phases(tracks: list[np.ndarray], spec: DatasetSpec) -> np.ndarray:
+    """Per window of ``tracks``: the phase :func:`annotation_noise` needs."""
+    starts = window_starts(tracks, spec.stride)
+    if spec.sample_factor == 1:
+        return np.full(len(starts), -1)
+    if spec.sample_factor != 2:
+        raise ValueError(f"{spec.name}: annotation noise needs sample_factor 1 or 2")
+    return starts % 2
+
+
+def _with_annotation_noise(
+    windows: np.ndarray, phases: np.ndarray, sigma_max_m: float, rng: np.random.Generator
+) -> np.ndarray:
+    """``windows`` (world frame) with annotation noise on their observed part."""
+    out = windows.copy()
+    sigmas = rng.uniform(0.0, sigma_max_m, len(windows))
+    out[:, :PAST_STEPS] += annotation_noise(phases, sigmas, rng)
+    return out
 
 
 def _as_tracked(windows: np.ndarray, config: TrainConfig, rng: np.random.Generator) -> np.ndarray:
@@ -311,7 +380,9 @@ def train_predictor(
     t0 = time.perf_counter()
     rng = np.random.default_rng(config.seed)
     val_parts: list[np.ndarray] = []
-    windows, counts = training_windows(config, rng, val_parts)
+    phase_parts: list[np.ndarray] = []
+    windows, counts = training_windows(config, rng, val_parts, phase_parts)
+    window_phases = phase_parts[0]
     if len(windows) == 0:
         raise ValueError(f"no training windows in {config.train_sets}")
     past = torch.from_numpy(windows[:, :PAST_STEPS].astype(np.float32))
@@ -339,7 +410,13 @@ def train_predictor(
             if config.schedule == "one-cycle"
             else None
         )
-        loss_fn = torch.nn.MSELoss()
+
+        def loss_fn(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+            if config.loss == "ade":
+                return torch.linalg.vector_norm(pred - target, dim=-1).mean()
+            return torch.nn.functional.mse_loss(pred, target)
+
+        loss_unit = "m" if config.loss == "ade" else "m²"
         history: list[float] = []
         val_history: list[float] = []
         best: tuple[float, int, dict[str, torch.Tensor]] | None = None
@@ -360,6 +437,16 @@ def train_predictor(
                 for start in range(0, n, config.batch_size):
                     idx = order[start : start + config.batch_size]
                     x, y = past[idx], future[idx]
+                    if config.annotation_noise_m is not None:
+                        sigmas = rng.uniform(0.0, config.annotation_noise_m, len(idx))
+                        noise = torch.from_numpy(
+                            annotation_noise(window_phases[idx.numpy()], sigmas, rng).astype(
+                                np.float32
+                            )
+                        )
+                        # Shift to the noisy last point again: the net sees what it would.
+                        x = x + noise - noise[:, -1:]
+                        y = y - noise[:, -1:]
                     if config.rotation == "random":
                         turn = rotation_matrices(rng.uniform(0.0, 2.0 * np.pi, len(idx)))
                         r = torch.from_numpy(turn.astype(np.float32))
@@ -373,7 +460,7 @@ def train_predictor(
                         schedule.step()
                     total += loss.item() * len(idx)
                 history.append(total / n)
-                shown = f"{history[-1]:.5f} m²"
+                shown = f"{history[-1]:.5f} {loss_unit}"
                 if len(val):
                     net.eval()
                     with torch.no_grad():

@@ -1,0 +1,123 @@
+"""How far a history-only predictor can get on one pedestrian scene: the in-scene ceiling.
+
+A small network is trained *on the test scene itself* (k folds by whole track: each fold's
+windows are predicted by a network that was trained on the other folds' tracks) and scored
+against the constant-velocity variants on the same windows. It sees what the shipped
+predictors see, the 10 observed points, turned so that the least-squares velocity over the
+last 6 points points along +x, and learns a correction to ``cv-k6``; its loss is the ADE.
+
+No shipped predictor may train on a test scene; this only bounds what one that never sees the
+scene could reach from the history alone. It also splits the errors by the walker's speed,
+to show where a better predictor gains.
+
+    python bench/predictor_ceiling.py --scene hotel --folds 5 --epochs 60
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+
+import numpy as np
+
+from searchtrack.prediction.base import DT_S, FUTURE_STEPS, PAST_STEPS, rotation_matrices
+from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
+from searchtrack.prediction.datasets import load_tracks, make_windows, normalise_windows
+from searchtrack.prediction.registry import CV_VARIANTS
+
+SPEED_BINS_MPS = (0.0, 0.2, 0.6, 1.0, 1.4, np.inf)
+
+
+def heading_frame(windows: np.ndarray) -> np.ndarray:
+    """Normalised windows turned so the last 6 points' least-squares velocity is along +x."""
+    local = normalise_windows(windows)
+    v = ConstantVelocityPredictor(6).velocities(local[:, :PAST_STEPS])
+    turn = rotation_matrices(-np.arctan2(v[:, 1], v[:, 0]))
+    return np.einsum("nij,nwj->nwi", turn, local)
+
+
+def train_and_predict(train: np.ndarray, test: np.ndarray, epochs: int, seed: int) -> np.ndarray:
+    """Futures of ``test`` (heading frame) from a network fitted to ``train`` (heading frame)."""
+    import torch
+
+    cv6 = ConstantVelocityPredictor(6)
+    x = torch.tensor(train[:, : PAST_STEPS - 1].reshape(len(train), -1), dtype=torch.float32)
+    y = torch.tensor(train[:, PAST_STEPS:] - cv6.predict(train[:, :PAST_STEPS]))
+    y = y.to(torch.float32)
+    torch.manual_seed(seed)
+    width = 128
+    net = torch.nn.Sequential(
+        torch.nn.Linear(x.shape[1], width),
+        torch.nn.ReLU(),
+        torch.nn.Linear(width, width),
+        torch.nn.ReLU(),
+        torch.nn.Linear(width, FUTURE_STEPS * 2),
+    )
+    opt = torch.optim.Adam(net.parameters(), 1e-3, weight_decay=1e-4)
+    gen = torch.Generator().manual_seed(seed)
+    for _ in range(epochs):
+        order = torch.randperm(len(x), generator=gen)
+        for start in range(0, len(x), 256):
+            b = order[start : start + 256]
+            err = net(x[b]).view(-1, FUTURE_STEPS, 2) - y[b]
+            loss = torch.linalg.vector_norm(err, dim=-1).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    xt = torch.tensor(test[:, : PAST_STEPS - 1].reshape(len(test), -1), dtype=torch.float32)
+    with torch.no_grad():
+        out = net(xt).view(-1, FUTURE_STEPS, 2).numpy().astype(np.float64)
+    return out + cv6.predict(test[:, :PAST_STEPS])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--scene", default="hotel", help="an ETH/UCY data set name")
+    ap.add_argument("--folds", type=int, default=5)
+    ap.add_argument("--epochs", type=int, default=60)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    import torch
+
+    torch.set_num_threads(1)
+    tracks = load_tracks(args.scene)
+    fold = np.random.default_rng(args.seed).integers(0, args.folds, len(tracks))
+    errors: dict[str, list[np.ndarray]] = {"network": []}
+    errors.update({name: [] for name in ("cv", *CV_VARIANTS)})
+    speeds = []
+    folded = list(zip(tracks, fold, strict=True))
+    for k in range(args.folds):
+        train = heading_frame(make_windows([t for t, f in folded if f != k]))
+        test = heading_frame(make_windows([t for t, f in folded if f == k]))
+        future = test[:, PAST_STEPS:]
+        pred = train_and_predict(train, test, args.epochs, args.seed + k)
+        errors["network"].append(np.linalg.norm(pred - future, axis=-1))
+        for name, steps in (("cv", PAST_STEPS), *CV_VARIANTS.items()):
+            cv_pred = ConstantVelocityPredictor(steps).predict(test[:, :PAST_STEPS])
+            errors[name].append(np.linalg.norm(cv_pred - future, axis=-1))
+        span_s = 5 * DT_S
+        speeds.append(np.linalg.norm(test[:, PAST_STEPS - 1] - test[:, PAST_STEPS - 6], axis=-1))
+        speeds[-1] = speeds[-1] / span_s
+    err = {name: np.concatenate(parts) for name, parts in errors.items()}
+    speed = np.concatenate(speeds)
+    best = min((n for n in err if n != "network"), key=lambda n: err[n].mean())
+    print(f"{args.scene}: {len(speed)} windows, {args.folds} folds by track, in-scene network")
+    for name, e in err.items():
+        print(f"  {name:10s} ADE {e.mean():.4f}  FDE {e[:, -1].mean():.4f}")
+    gain = 1 - err["network"].mean() / err[best].mean()
+    print(f"  network against the best constant velocity ({best}): {gain:.1%} lower ADE")
+    print("by speed over the last second [m/s]: share, ADE network / best CV, share of all error")
+    total = err[best].mean(axis=1).sum()
+    for lo, hi in itertools.pairwise(SPEED_BINS_MPS):
+        m = (speed >= lo) & (speed < hi)
+        net_e, cv_e = err["network"][m].mean(axis=1), err[best][m].mean(axis=1)
+        print(
+            f"  {lo:.1f}–{hi:.1f}: {m.mean():5.1%}  {net_e.mean():.3f} / {cv_e.mean():.3f}"
+            f"  {cv_e.sum() / total:5.1%}"
+        )
+
+
+if __name__ == "__main__":
+    main()
