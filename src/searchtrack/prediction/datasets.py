@@ -264,19 +264,23 @@ def annotation_noise(
         sigmas_m: per window, the noise's standard deviation [m].
     """
     phases = np.asarray(phases)
-    n = len(phases)
-    # Interpolation from independent draws to the PAST_STEPS points, one matrix per phase.
-    every = np.eye(PAST_STEPS + 1)[:PAST_STEPS]
+    draws = rng.normal(0.0, 1.0, (len(phases), PAST_STEPS + 1, 2))
+    draws *= np.asarray(sigmas_m)[:, None, None]
+    return np.einsum("njk,nkd->njd", _noise_maps()[phases], draws)
+
+
+@cache
+def _noise_maps() -> np.ndarray:
+    """(3, PAST_STEPS, PAST_STEPS + 1): from independent draws to the observed points' noise,
+    for phase 0, phase 1 and (index 2 = −1) every point recorded."""
     halves = []
     for phase in (0, 1):
         m = np.zeros((PAST_STEPS, PAST_STEPS + 1))
         for j in range(PAST_STEPS):
-            g = j + phase  # recorded samples sit at even g; draw g // 2 belongs to g = 2 (g // 2)
+            g = j + phase  # recorded samples sit at even g and take draw g // 2
             if g % 2 == 0:
                 m[j, g // 2] = 1.0
             else:
                 m[j, g // 2] = m[j, g // 2 + 1] = 0.5
         halves.append(m)
-    mats = np.stack([halves[0], halves[1], every])  # phase 0, 1, -1 (index -1 = every point)
-    draws = rng.normal(0.0, 1.0, (n, PAST_STEPS + 1, 2)) * np.asarray(sigmas_m)[:, None, None]
-    return np.einsum("njk,nkd->njd", mats[phases], draws)
+    return np.stack([*halves, np.eye(PAST_STEPS + 1)[:PAST_STEPS]])

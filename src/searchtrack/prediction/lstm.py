@@ -102,17 +102,29 @@ HEADING_FIT_STEPS = 6
 """Points of the history whose least-squares velocity defines the heading frame."""
 
 
-def heading_turns(local: np.ndarray) -> np.ndarray:
-    """Per local history, the rotation (N, 2, 2) that turns its heading onto +x (identity for
-    a history that has not moved)."""
+def heading_weights() -> np.ndarray:
+    """Weights w (HEADING_FIT_STEPS,) with Σ_k w_k p_k the heading velocity of a history's last
+    HEADING_FIT_STEPS points (least squares, as ``cv-k6``) [1/s]."""
     from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
 
-    v = ConstantVelocityPredictor(HEADING_FIT_STEPS).velocities(local)
-    speed = np.hypot(v[:, 0], v[:, 1])
-    safe = np.where(speed > 0, speed, 1.0)
-    c, s = np.where(speed > 0, v[:, 0] / safe, 1.0), np.where(speed > 0, v[:, 1] / safe, 0.0)
-    # R(−θ) = [[cos θ, sin θ], [−sin θ, cos θ]] for the heading θ.
-    return np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], -2)
+    return ConstantVelocityPredictor(HEADING_FIT_STEPS)._weights
+
+
+def heading_cos_sin(local: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per local history, cos θ and sin θ of its heading θ, each (N, 1): (1, 0) for a history
+    that has not moved. ``weights`` are :func:`heading_weights`."""
+    v = np.einsum("k,nkd->nd", weights, local[:, -HEADING_FIT_STEPS:])
+    speed = np.hypot(v[:, :1], v[:, 1:])
+    moving = speed > 0
+    safe = np.where(moving, speed, 1.0)
+    return np.where(moving, v[:, :1] / safe, 1.0), np.where(moving, v[:, 1:] / safe, 0.0)
+
+
+def turn(points: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+    """Points (N, K, 2) turned by the angle whose cosine and sine per row are ``cos``, ``sin``
+    (N, 1)."""
+    x, y = points[..., 0], points[..., 1]
+    return np.stack([cos * x - sin * y, sin * x + cos * y], axis=-1)
 
 
 def lstm_features(local: np.ndarray, arch: LSTMArchitecture) -> np.ndarray:
@@ -189,6 +201,7 @@ class LSTMPredictor(Predictor):
             (w[f"mlp.{i}.weight"].T.astype(f32), w[f"mlp.{i}.bias"].astype(f32)) for i in (0, 3, 6)
         ]
         self._cv_basis = cv_basis() if self.architecture.cv_residual else None
+        self._heading_weights = heading_weights()
 
     @classmethod
     def from_file(cls, weights_path: str | Path, name: str | None = None) -> LSTMPredictor:
@@ -230,10 +243,10 @@ class LSTMPredictor(Predictor):
 
     def _predict(self, histories: np.ndarray) -> np.ndarray:
         local, origin = to_local(histories)
-        turns = None
+        heading = None
         if self.architecture.heading_frame:
-            turns = heading_turns(local)
-            local = np.einsum("nij,nkj->nki", turns, local)
+            heading = heading_cos_sin(local, self._heading_weights)
+            local = turn(local, heading[0], -heading[1])  # the heading onto +x
         n, steps, _ = local.shape
         hsize = self.architecture.hidden_size
         # Input projections for all time steps at once.
@@ -254,8 +267,8 @@ class LSTMPredictor(Predictor):
         out = z.reshape(n, FUTURE_STEPS, 2).astype(np.float64)
         if self._cv_basis is not None:
             out += self._cv_basis @ local  # (15, 10) @ (N, 10, 2) -> (N, 15, 2), in float64
-        if turns is not None:
-            out = np.einsum("nji,nkj->nki", turns, out)  # the inverse turn, R(θ) = R(−θ)ᵀ
+        if heading is not None:
+            out = turn(out, *heading)  # back to the world's axes
         return out + origin
 
 

@@ -7,12 +7,12 @@ import torch
 from torch import nn
 
 from searchtrack.prediction.base import DT_S, FUTURE_STEPS
-from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
 from searchtrack.prediction.lstm import (
     HEADING_FIT_STEPS,
     WEIGHT_KEYS,
     LSTMArchitecture,
     cv_basis,
+    heading_weights,
 )
 
 
@@ -45,7 +45,7 @@ class LSTMNet(nn.Module):
         self.register_buffer(
             "cv_basis", torch.from_numpy(cv_basis().astype(np.float32)), persistent=False
         )
-        fit = ConstantVelocityPredictor(HEADING_FIT_STEPS)._weights.astype(np.float32)
+        fit = heading_weights().astype(np.float32)
         self.register_buffer("heading_weights", torch.from_numpy(fit), persistent=False)
 
     def forward(self, local_histories: torch.Tensor) -> torch.Tensor:
@@ -66,7 +66,8 @@ class LSTMNet(nn.Module):
         return out
 
     def _heading_turns(self, local: torch.Tensor) -> torch.Tensor:
-        """Torch form of :func:`~searchtrack.prediction.lstm.heading_turns`."""
+        """Per history, the rotation (B, 2, 2) turning its heading onto +x (the identity for
+        one that has not moved), as :func:`~searchtrack.prediction.lstm.heading_cos_sin`."""
         v = torch.einsum("k,nkd->nd", self.heading_weights, local[:, -HEADING_FIT_STEPS:])
         speed = torch.linalg.vector_norm(v, dim=-1)
         moving = speed > 0

@@ -204,9 +204,16 @@ PRESETS: dict[str, TrainConfig] = {
 """Configurations of the shipped models (``lstm``, ``lstm-drift``, ``lstm-all`` and the two
 variants of it below)."""
 # lstm-all on the histories missions hand the predictor: Kalman tracks of noisy, gappy
-# measurements (0.1 m, 20 % missed) instead of true positions.
+# measurements (0.1 m, 20 % missed) instead of true positions; the ADE as loss, and the
+# heading frame, as lstm-ade.
 PRESETS["lstm-track"] = PRESETS["lstm-all"].model_copy(
-    update={"name": "lstm-track", "track_noise_m": 0.1, "track_miss_prob": 0.2}
+    update={
+        "name": "lstm-track",
+        "track_noise_m": 0.1,
+        "track_miss_prob": 0.2,
+        "loss": "ade",
+        "heading_frame": True,
+    }
 )
 # lstm-all trained for the ADE it is judged by, on histories that jitter as hand-annotated
 # ones do, in each walker's heading frame (searchtrack/data/predictors/README.md, "lstm-ade").
