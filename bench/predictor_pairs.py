@@ -1,7 +1,8 @@
 """The predictor-motion tables (``results/predictor-motion/pairs.md``): per map and target
 motion, ``hybrid`` (the shipped ``lstm``) against ``hybrid-no-lstm`` (constant velocity), and
-``hybrid-lstm-ade`` (``hybrid`` with the ``lstm-ade`` predictor) against both; runs paired by
-position set and repetition, a paired t-test per metric.
+``hybrid-lstm-ade`` and ``hybrid-lstm-track`` (``hybrid`` with the ``lstm-ade`` or the
+``lstm-track`` predictor) against both; runs paired by position set and repetition, a paired
+t-test per metric.
 
     python bench/predictor_pairs.py runs/predictor-motion results/predictor-motion/pairs.md
     python bench/predictor_pairs.py STORE OUT.md --pair hybrid:hybrid-no-lstm
@@ -22,6 +23,8 @@ PAIRS = (
     ("hybrid", "hybrid-no-lstm"),
     ("hybrid-lstm-ade", "hybrid-no-lstm"),
     ("hybrid-lstm-ade", "hybrid"),
+    ("hybrid-lstm-track", "hybrid-no-lstm"),
+    ("hybrid-lstm-track", "hybrid"),
 )
 """Default pairs (first against second), each kept when the store holds both methods."""
 
