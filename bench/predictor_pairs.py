@@ -63,6 +63,10 @@ def main() -> None:
     lines = [
         "# Predictors in hybrid, per target motion (paired by position set and repetition)",
         "",
+        "`hybrid` predicts with `lstm`, `hybrid-no-lstm` with constant velocity, "
+        "`hybrid-lstm-ade` and `hybrid-lstm-track` with `lstm-ade` and `lstm-track`. "
+        "Differences are first minus second, mean ± standard error; p from a paired t-test.",
+        "",
     ]
     for first, second in pairs:
         lines += [

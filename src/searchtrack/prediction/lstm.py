@@ -18,6 +18,9 @@ Without them, a network trained as the spec says for as long as our CPU budget a
 epochs over 80 000 samples) was worse than constant velocity on both held-out test sets (see
 ``searchtrack/data/predictors/README.md``).
 
+A third, off by default and on in ``lstm-ade`` and ``lstm-track``: ``heading_frame`` turns
+each history so that its heading points along +x, and the prediction back.
+
 Inference is written in numpy (float32) from the trained weights, so that loading and running
 a predictor never imports torch; for 10 targets it takes about as long as a single-threaded
 ``torch.inference_mode`` forward pass, a few hundred microseconds (``bench/bench_prediction.py``).

@@ -21,7 +21,7 @@ class LSTMNet(nn.Module):
 
     Takes (B, 10, 2) histories already shifted to their last point; returns (B, 15, 2) in the
     same local frame [m]. Mirrors :class:`~searchtrack.prediction.lstm.LSTMPredictor`
-    (velocity inputs and constant-velocity residual as the architecture says).
+    (velocity inputs, constant-velocity residual and heading frame as the architecture says).
     """
 
     def __init__(self, arch: LSTMArchitecture) -> None:
