@@ -204,6 +204,30 @@ def test_robustness_report_from_a_tiny_sweep(tmp_path):
     ]
     assert all(" at p_cf=0.9, mission time 1 agents × 1 targets " in x for x in lines)
     assert all("largest increase over nominal" in x for x in lines)
+    assert all("(nominal " in x and "nan" not in x for x in lines)
+
+
+def test_robustness_summary_without_nominal_runs_compares_with_nothing(tmp_path):
+    spec = build_sweep(
+        {
+            "name": "tiny-levels-only",
+            "envs": ["open"],
+            "agents": [1],
+            "targets": [1],
+            "position_sets": 1,
+            "reps": 1,
+            "methods": ["nearest-frontier"],
+            "scenario": {"cap_s": 3.0},
+            "factors": [{"label": "p_cf", "key": "comm.loss_prob", "values": [0.5, 0.9]}],
+            "nominal": False,
+        },
+        "tiny-levels-only",
+    )
+    run_sweep(spec, tmp_path, workers=1, progress=False)
+    report, _ = write_report(tmp_path, "md", figures=False)
+    (line,) = [x for x in report.summary if x.startswith("robustness")]
+    assert " at p_cf=0.9, mission time 1 agents × 1 targets " in line
+    assert "nominal" not in line and "nan" not in line
 
 
 def test_predictor_and_lstm_vs_kf_sweeps_report(tmp_path):

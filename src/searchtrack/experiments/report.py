@@ -776,7 +776,9 @@ def _robustness_summary(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list
             for (a, t, level), value in means.items():
                 if level == top:
                     base = nominal.get((a, t), math.nan)
-                    at_top.append(f"{a} agents × {t} targets {value:.1f} s (nominal {base:.1f})")
+                    # A sweep without nominal runs has nothing to compare with.
+                    versus = "" if math.isnan(base) else f" (nominal {base:.1f})"
+                    at_top.append(f"{a} agents × {t} targets {value:.1f} s{versus}")
             line = f"robustness{where}: at {f}={_level(top)}, mission time " + ", ".join(at_top)
             rise = pd.Series(
                 {k: v - nominal.get(k[:2], math.nan) for k, v in means.items()}, dtype=float
