@@ -20,20 +20,21 @@ import itertools
 
 import numpy as np
 
-from searchtrack.prediction.base import DT_S, FUTURE_STEPS, PAST_STEPS, rotation_matrices
+from searchtrack.prediction.base import DT_S, FUTURE_STEPS, PAST_STEPS
 from searchtrack.prediction.constant_velocity import ConstantVelocityPredictor
 from searchtrack.prediction.datasets import load_tracks, make_windows, normalise_windows
+from searchtrack.prediction.lstm import heading_cos_sin, heading_weights, turn
 from searchtrack.prediction.registry import CV_VARIANTS
 
 SPEED_BINS_MPS = (0.0, 0.2, 0.6, 1.0, 1.4, np.inf)
 
 
 def heading_frame(windows: np.ndarray) -> np.ndarray:
-    """Normalised windows turned so the last 6 points' least-squares velocity is along +x."""
+    """Normalised windows turned as the ``heading_frame`` LSTMs turn their histories: the
+    heading (the last 6 points' least-squares velocity) along +x."""
     local = normalise_windows(windows)
-    v = ConstantVelocityPredictor(6).velocities(local[:, :PAST_STEPS])
-    turn = rotation_matrices(-np.arctan2(v[:, 1], v[:, 0]))
-    return np.einsum("nij,nwj->nwi", turn, local)
+    cos, sin = heading_cos_sin(local[:, :PAST_STEPS], heading_weights())
+    return turn(local, cos, -sin)
 
 
 def train_and_predict(train: np.ndarray, test: np.ndarray, epochs: int, seed: int) -> np.ndarray:
@@ -97,9 +98,8 @@ def main() -> None:
         for name, steps in (("cv", PAST_STEPS), *CV_VARIANTS.items()):
             cv_pred = ConstantVelocityPredictor(steps).predict(test[:, :PAST_STEPS])
             errors[name].append(np.linalg.norm(cv_pred - future, axis=-1))
-        span_s = 5 * DT_S
-        speeds.append(np.linalg.norm(test[:, PAST_STEPS - 1] - test[:, PAST_STEPS - 6], axis=-1))
-        speeds[-1] = speeds[-1] / span_s
+        moved = test[:, PAST_STEPS - 1] - test[:, PAST_STEPS - 6]  # over the last second
+        speeds.append(np.linalg.norm(moved, axis=-1) / (5 * DT_S))
     err = {name: np.concatenate(parts) for name, parts in errors.items()}
     speed = np.concatenate(speeds)
     best = min((n for n in err if n != "network"), key=lambda n: err[n].mean())

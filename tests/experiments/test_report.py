@@ -167,22 +167,25 @@ def test_rank_marks_and_degenerate_pairs():
     assert (paired_test(cap, cap).t, paired_test(cap, cap).p) == (0.0, 1.0)
 
 
+def _tiny_robustness_sweep(folder, name: str, **overrides) -> None:
+    """Run a tiny sweep over the message loss (p_cf 0.5 and 0.9, nearest-frontier, 1 target,
+    3 s cap) into ``folder``; ``overrides`` replace its grid's entries."""
+    grid = {
+        "name": name,
+        "envs": ["open", "city1"],
+        "agents": [1, 2],
+        "targets": [1],
+        "position_sets": 1,
+        "reps": 2,
+        "methods": ["nearest-frontier"],
+        "scenario": {"cap_s": 3.0},
+        "factors": [{"label": "p_cf", "key": "comm.loss_prob", "values": [0.5, 0.9]}],
+    }
+    run_sweep(build_sweep({**grid, **overrides}, name), folder, workers=1, progress=False)
+
+
 def test_robustness_report_from_a_tiny_sweep(tmp_path):
-    spec = build_sweep(
-        {
-            "name": "tiny-robustness",
-            "envs": ["open", "city1"],
-            "agents": [1, 2],
-            "targets": [1],
-            "position_sets": 1,
-            "reps": 2,
-            "methods": ["nearest-frontier"],
-            "scenario": {"cap_s": 3.0},
-            "factors": [{"label": "p_cf", "key": "comm.loss_prob", "values": [0.5, 0.9]}],
-        },
-        "tiny-robustness",
-    )
-    run_sweep(spec, tmp_path, workers=1, progress=False)
+    _tiny_robustness_sweep(tmp_path, "tiny-robustness")
     report, written = write_report(tmp_path, "md")
     # One table per env and method: curves are never pooled across maps.
     for env in ("open", "city1"):
@@ -208,22 +211,9 @@ def test_robustness_report_from_a_tiny_sweep(tmp_path):
 
 
 def test_robustness_summary_without_nominal_runs_compares_with_nothing(tmp_path):
-    spec = build_sweep(
-        {
-            "name": "tiny-levels-only",
-            "envs": ["open"],
-            "agents": [1],
-            "targets": [1],
-            "position_sets": 1,
-            "reps": 1,
-            "methods": ["nearest-frontier"],
-            "scenario": {"cap_s": 3.0},
-            "factors": [{"label": "p_cf", "key": "comm.loss_prob", "values": [0.5, 0.9]}],
-            "nominal": False,
-        },
-        "tiny-levels-only",
+    _tiny_robustness_sweep(
+        tmp_path, "tiny-levels-only", envs=["open"], agents=[1], reps=1, nominal=False
     )
-    run_sweep(spec, tmp_path, workers=1, progress=False)
     report, _ = write_report(tmp_path, "md", figures=False)
     (line,) = [x for x in report.summary if x.startswith("robustness")]
     assert " at p_cf=0.9, mission time 1 agents × 1 targets " in line

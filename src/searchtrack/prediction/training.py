@@ -261,18 +261,19 @@ def training_windows(
             train, val = split_tracks(name, config.val_fraction, rng)
         else:
             train = load_tracks(name)
-        idx = subsample_index(
-            len(window_starts(train, spec.stride)), config.max_train_windows.get(name), rng
-        )
+        starts = window_starts(train, spec.stride)
+        idx = subsample_index(len(starts), config.max_train_windows.get(name), rng)
         if validation is not None and config.val_fraction > 0:
             val_windows = make_windows(val, spec.stride)
             if config.annotation_noise_m is not None:
-                val_windows = _with_annotation_noise(
-                    val_windows, _phases(val, spec), config.annotation_noise_m, rng
+                val_phases = _phases(window_starts(val, spec.stride), spec)
+                val_windows = val_windows.copy()
+                val_windows[:, :PAST_STEPS] += _draw_annotation_noise(
+                    val_phases, config.annotation_noise_m, rng
                 )
             validation.append(val_windows)
         w = make_windows(train, spec.stride)
-        p = _phases(train, spec)
+        p = _phases(starts, spec)
         if idx is not None:
             w, p = w[idx], p[idx]
         counts[name] = len(w)
@@ -292,9 +293,9 @@ def training_windows(
     return rotate_windows(windows, config.n_rotations), counts
 
 
-def _phases(tracks: list[np.ndarray], spec: DatasetSpec) -> np.ndarray:
-    """Per window of ``tracks``: the phase :func:`annotation_noise` needs."""
-    starts = window_starts(tracks, spec.stride)
+def _phases(starts: np.ndarray, spec: DatasetSpec) -> np.ndarray:
+    """Per window of a set (its :func:`window_starts`): the phase :func:`annotation_noise`
+    needs."""
     if spec.sample_factor == 1:
         return np.full(len(starts), -1)
     if spec.sample_factor != 2:
@@ -302,14 +303,13 @@ def _phases(tracks: list[np.ndarray], spec: DatasetSpec) -> np.ndarray:
     return starts % 2
 
 
-def _with_annotation_noise(
-    windows: np.ndarray, phases: np.ndarray, sigma_max_m: float, rng: np.random.Generator
+def _draw_annotation_noise(
+    phases: np.ndarray, sigma_max_m: float, rng: np.random.Generator
 ) -> np.ndarray:
-    """``windows`` (world frame) with annotation noise on their observed part."""
-    out = windows.copy()
-    sigmas = rng.uniform(0.0, sigma_max_m, len(windows))
-    out[:, :PAST_STEPS] += annotation_noise(phases, sigmas, rng)
-    return out
+    """Annotation noise (M, PAST_STEPS, 2) [m] for windows of these phases, each with its own
+    spread drawn uniformly in [0, ``sigma_max_m``]."""
+    sigmas = rng.uniform(0.0, sigma_max_m, len(phases))
+    return annotation_noise(phases, sigmas, rng)
 
 
 def _as_tracked(windows: np.ndarray, config: TrainConfig, rng: np.random.Generator) -> np.ndarray:
@@ -445,12 +445,10 @@ def train_predictor(
                     idx = order[start : start + config.batch_size]
                     x, y = past[idx], future[idx]
                     if config.annotation_noise_m is not None:
-                        sigmas = rng.uniform(0.0, config.annotation_noise_m, len(idx))
-                        noise = torch.from_numpy(
-                            annotation_noise(window_phases[idx.numpy()], sigmas, rng).astype(
-                                np.float32
-                            )
+                        drawn = _draw_annotation_noise(
+                            window_phases[idx.numpy()], config.annotation_noise_m, rng
                         )
+                        noise = torch.from_numpy(drawn.astype(np.float32))
                         # Shift to the noisy last point again: the net sees what it would.
                         x = x + noise - noise[:, -1:]
                         y = y - noise[:, -1:]
