@@ -13,7 +13,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel
 
@@ -66,6 +66,7 @@ scenario_dicts = st.fixed_dictionaries({}, optional=_fields(Scenario)) | st.buil
 
 @SETTINGS
 @given(scenario_dicts)
+@example({"map": {"\n": None}})  # once printed a key with its newline, breaking the line
 def test_scenario_build_gives_a_scenario_or_our_error(data):
     try:
         sc = Scenario.build(data)

@@ -708,13 +708,22 @@ def deep_merge(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
 def describe_validation_error(exc: ValidationError) -> str:
     """The first problem of a pydantic error, as 'where: what'."""
     err = exc.errors()[0]
-    where = ".".join(str(p) for p in err["loc"])
+    # A key may hold any text; escape what would break the line (a newline shows as \\n).
+    where = ".".join(_one_line(str(p)) for p in err["loc"])
     if err["type"] == "extra_forbidden":
         return f"unknown key '{where}'"
     msg = err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
+    msg = " ".join(msg.split())
     return f"{where}: {msg}" if where else msg
+
+
+def _one_line(text: str) -> str:
+    """``text`` with its control and line-breaking characters written as escapes."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def dump_toml(data: dict[str, Any]) -> str:
