@@ -67,6 +67,8 @@ scenario_dicts = st.fixed_dictionaries({}, optional=_fields(Scenario)) | st.buil
 @SETTINGS
 @given(scenario_dicts)
 @example({"map": {"\n": None}})  # once printed a key with its newline, breaking the line
+@example({"method": {"params": {"": None}}})  # once written as TOML that could not be read
+@example({"method": {"params": {"a b": 'x\ny\x7f"', "c.d": {"": [1.5, float("inf")]}}}})
 def test_scenario_build_gives_a_scenario_or_our_error(data):
     try:
         sc = Scenario.build(data)

@@ -21,7 +21,9 @@ Example (TOML)::
 
 from __future__ import annotations
 
+import json
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -453,6 +455,27 @@ class MethodSpec(_Spec):
     name: str = "nearest-frontier"
     params: dict[str, Any] = Field(default_factory=dict)
 
+    @field_validator("params")
+    @classmethod
+    def _writable(cls, params: dict[str, Any]) -> dict[str, Any]:
+        # Each scenario is written beside its results as TOML, which has no null, and a NaN
+        # would not compare equal to itself once read back.
+        def check(value: Any, where: str) -> None:
+            if value is None:
+                raise ValueError(f"'{where}' is null; leave the key out for the default")
+            if isinstance(value, float) and math.isnan(value):
+                raise ValueError(f"'{where}' is NaN")
+            if isinstance(value, dict):
+                for k, v in value.items():
+                    check(v, f"{where}.{_one_line(str(k))}")
+            elif isinstance(value, list | tuple):
+                for i, v in enumerate(value):
+                    check(v, f"{where}[{i}]")
+
+        for k, v in params.items():
+            check(v, _one_line(str(k)))
+        return params
+
 
 class Scenario(_Spec):
     """One mission's full configuration. Build it in code or with :meth:`from_toml`."""
@@ -563,6 +586,8 @@ class Scenario(_Spec):
     def to_toml(self) -> str:
         """The scenario as TOML text (written beside results so a run can be repeated)."""
         data = self.model_dump(mode="json", exclude_none=True)
+        # JSON mode turns an infinite parameter into null; TOML can write it as it is.
+        data["method"]["params"] = self.method.params
         if self.cap_s is None:
             data["cap_s"] = "none"  # TOML has no null
         return dump_toml(data)
@@ -726,6 +751,15 @@ def _one_line(text: str) -> str:
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _toml_string(text: str) -> str:
+    """``text`` as a TOML basic string: JSON's escapes are TOML's, bar DEL, which TOML wants
+    escaped too."""
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
 def dump_toml(data: dict[str, Any]) -> str:
     """Write a nested dict of scalars, lists and dicts as TOML (the subset scenarios use)."""
 
@@ -737,13 +771,16 @@ def dump_toml(data: dict[str, Any]) -> str:
         if isinstance(v, list | tuple):
             return "[" + ", ".join(scalar(x) for x in v) + "]"
         if isinstance(v, dict):
-            return "{" + ", ".join(f"{k} = {scalar(x)}" for k, x in v.items()) + "}"
-        s = str(v).replace("\\", "\\\\").replace('"', '\\"')
-        return f'"{s}"'
+            return "{" + ", ".join(f"{key(k)} = {scalar(x)}" for k, x in v.items()) + "}"
+        return _toml_string(str(v))
 
-    lines = [f"{k} = {scalar(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    def key(k: Any) -> str:
+        k = str(k)
+        return k if k and _BARE_KEY.fullmatch(k) else _toml_string(k)
+
+    lines = [f"{key(k)} = {scalar(v)}" for k, v in data.items() if not isinstance(v, dict)]
     for k, v in data.items():
         if isinstance(v, dict):
-            lines.append(f"\n[{k}]")
-            lines += [f"{kk} = {scalar(vv)}" for kk, vv in v.items()]
+            lines.append(f"\n[{key(k)}]")
+            lines += [f"{key(kk)} = {scalar(vv)}" for kk, vv in v.items()]
     return "\n".join(lines) + "\n"
