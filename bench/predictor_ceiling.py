@@ -4,7 +4,11 @@ A small network is trained *on the test scene itself* (k folds by whole track: e
 windows are predicted by a network that was trained on the other folds' tracks) and scored
 against the constant-velocity variants on the same windows. It sees what the shipped
 predictors see, the 10 observed points, turned so that the least-squares velocity over the
-last 6 points points along +x, and learns a correction to ``cv-k6``; its loss is the ADE.
+last 6 points points along +x, and learns a correction to ``cv-k6`` (``--base`` picks another
+window); its loss is the ADE.
+A least-squares linear map from the same history to the future, fitted on the same folds, is
+scored beside it ("linear"): every constant velocity is such a map, so where it is no better
+than the best of them, no extrapolation is.
 
 No shipped predictor may train on a test scene; this only bounds what one that never sees the
 scene could reach from the history alone. It also splits the errors by the walker's speed,
@@ -37,13 +41,16 @@ def heading_frame(windows: np.ndarray) -> np.ndarray:
     return turn(local, cos, -sin)
 
 
-def train_and_predict(train: np.ndarray, test: np.ndarray, epochs: int, seed: int) -> np.ndarray:
-    """Futures of ``test`` (heading frame) from a network fitted to ``train`` (heading frame)."""
+def train_and_predict(
+    train: np.ndarray, test: np.ndarray, epochs: int, seed: int, base_steps: int = 6
+) -> np.ndarray:
+    """Futures of ``test`` (heading frame) from a network fitted to ``train`` (heading frame),
+    as a correction to the constant velocity fitted over the last ``base_steps`` points."""
     import torch
 
-    cv6 = ConstantVelocityPredictor(6)
+    base = ConstantVelocityPredictor(base_steps)
     x = torch.tensor(train[:, : PAST_STEPS - 1].reshape(len(train), -1), dtype=torch.float32)
-    y = torch.tensor(train[:, PAST_STEPS:] - cv6.predict(train[:, :PAST_STEPS]))
+    y = torch.tensor(train[:, PAST_STEPS:] - base.predict(train[:, :PAST_STEPS]))
     y = y.to(torch.float32)
     torch.manual_seed(seed)
     width = 128
@@ -68,7 +75,21 @@ def train_and_predict(train: np.ndarray, test: np.ndarray, epochs: int, seed: in
     xt = torch.tensor(test[:, : PAST_STEPS - 1].reshape(len(test), -1), dtype=torch.float32)
     with torch.no_grad():
         out = net(xt).view(-1, FUTURE_STEPS, 2).numpy().astype(np.float64)
-    return out + cv6.predict(test[:, :PAST_STEPS])
+    return out + base.predict(test[:, :PAST_STEPS])
+
+
+def fit_linear(train: np.ndarray, test: np.ndarray) -> np.ndarray:
+    """Futures of ``test`` from the least-squares linear map (with an offset) of the turned
+    history to the future, fitted to ``train``: what a linear extrapolation can reach at best,
+    constant velocity of any window length being one such map."""
+
+    def design(w: np.ndarray) -> np.ndarray:
+        flat = w[:, : PAST_STEPS - 1].reshape(len(w), -1)
+        return np.concatenate([flat, np.ones((len(w), 1))], axis=1)
+
+    target = train[:, PAST_STEPS:].reshape(len(train), -1)
+    coef = np.linalg.lstsq(design(train), target, rcond=None)[0]
+    return (design(test) @ coef).reshape(len(test), FUTURE_STEPS, 2)
 
 
 def main() -> None:
@@ -79,13 +100,19 @@ def main() -> None:
     ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--epochs", type=int, default=60)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--base",
+        type=int,
+        default=6,
+        help="points of the constant velocity the network corrects (2: the last step)",
+    )
     args = ap.parse_args()
     import torch
 
     torch.set_num_threads(1)
     tracks = load_tracks(args.scene)
     fold = np.random.default_rng(args.seed).integers(0, args.folds, len(tracks))
-    errors: dict[str, list[np.ndarray]] = {"network": []}
+    errors: dict[str, list[np.ndarray]] = {"network": [], "linear": []}
     errors.update({name: [] for name in ("cv", *CV_VARIANTS)})
     speeds = []
     folded = list(zip(tracks, fold, strict=True))
@@ -93,8 +120,9 @@ def main() -> None:
         train = heading_frame(make_windows([t for t, f in folded if f != k]))
         test = heading_frame(make_windows([t for t, f in folded if f == k]))
         future = test[:, PAST_STEPS:]
-        pred = train_and_predict(train, test, args.epochs, args.seed + k)
+        pred = train_and_predict(train, test, args.epochs, args.seed + k, args.base)
         errors["network"].append(np.linalg.norm(pred - future, axis=-1))
+        errors["linear"].append(np.linalg.norm(fit_linear(train, test) - future, axis=-1))
         for name, steps in (("cv", PAST_STEPS), *CV_VARIANTS.items()):
             cv_pred = ConstantVelocityPredictor(steps).predict(test[:, :PAST_STEPS])
             errors[name].append(np.linalg.norm(cv_pred - future, axis=-1))
@@ -102,12 +130,13 @@ def main() -> None:
         speeds.append(np.linalg.norm(moved, axis=-1) / (5 * DT_S))
     err = {name: np.concatenate(parts) for name, parts in errors.items()}
     speed = np.concatenate(speeds)
-    best = min((n for n in err if n != "network"), key=lambda n: err[n].mean())
+    best = min((n for n in err if n not in ("network", "linear")), key=lambda n: err[n].mean())
     print(f"{args.scene}: {len(speed)} windows, {args.folds} folds by track, in-scene network")
     for name, e in err.items():
         print(f"  {name:10s} ADE {e.mean():.4f}  FDE {e[:, -1].mean():.4f}")
     gain = 1 - err["network"].mean() / err[best].mean()
-    print(f"  network against the best constant velocity ({best}): {gain:.1%} lower ADE")
+    side = "lower" if gain >= 0 else "higher"
+    print(f"  network against the best constant velocity ({best}): {abs(gain):.1%} {side} ADE")
     print("by speed over the last second [m/s]: share, ADE network / best CV, share of all error")
     total = err[best].mean(axis=1).sum()
     for lo, hi in itertools.pairwise(SPEED_BINS_MPS):

@@ -226,3 +226,22 @@ def test_annotation_noise_and_the_ade_loss_train_and_reproduce():
 def test_annotation_noise_and_track_histories_exclude_each_other():
     with pytest.raises(ValidationError, match="exclude each other"):
         TrainConfig(annotation_noise_m=0.1, track_noise_m=0.1)
+
+
+def test_a_clean_share_leaves_that_share_of_windows_without_annotation_noise():
+    config = TrainConfig(
+        **{**TINY, "max_train_windows": {"zara01": 64}},
+        annotation_noise_m=0.1,
+        annotation_clean_share=0.5,
+        val_fraction=0.3,
+    )
+    held: list[np.ndarray] = []
+    training_windows(config, np.random.default_rng(config.seed), held)
+    clean_held: list[np.ndarray] = []
+    clean = config.model_copy(update={"annotation_noise_m": None, "annotation_clean_share": 0.0})
+    training_windows(clean, np.random.default_rng(clean.seed), clean_held)
+    moved = np.abs(held[0] - clean_held[0]).max(axis=(1, 2)) > 0
+    # About half of the validation windows (a few hundred) are left exactly as recorded.
+    assert 0.35 < 1 - moved.mean() < 0.65
+    with pytest.raises(ValidationError, match="needs annotation_noise_m"):
+        TrainConfig(annotation_clean_share=0.5)

@@ -115,6 +115,9 @@ class TrainConfig(BaseModel):
     [0, ``annotation_noise_m``] [m] for that window, on recorded samples, interpolated
     midpoints taking the mean; the future stays as recorded. The validation windows get such
     noise once. None: no augmentation."""
+    annotation_clean_share: float = Field(0.0, ge=0, lt=1)
+    """With ``annotation_noise_m``: the share of windows, drawn afresh each batch, left without
+    the noise, so that the network also sees smooth (spline-fitted, as in UCY) histories."""
     loss: Literal["mse", "ade"] = "mse"
     """What training minimises: the mean squared error per coordinate [m²] (SPEC §7), or the
     ADE itself, the mean Euclidean distance over the future points [m], whose minimiser is
@@ -149,6 +152,8 @@ class TrainConfig(BaseModel):
             raise ValueError("patience needs a validation split (val_fraction > 0)")
         if self.annotation_noise_m is not None and self.track_noise_m is not None:
             raise ValueError("annotation_noise_m and track_noise_m exclude each other")
+        if self.annotation_clean_share > 0 and self.annotation_noise_m is None:
+            raise ValueError("annotation_clean_share needs annotation_noise_m")
         return self
 
     @property
@@ -268,9 +273,7 @@ def training_windows(
             if config.annotation_noise_m is not None:
                 val_phases = _phases(window_starts(val, spec.stride), spec)
                 val_windows = val_windows.copy()
-                val_windows[:, :PAST_STEPS] += _draw_annotation_noise(
-                    val_phases, config.annotation_noise_m, rng
-                )
+                val_windows[:, :PAST_STEPS] += _draw_annotation_noise(val_phases, config, rng)
             validation.append(val_windows)
         w = make_windows(train, spec.stride)
         p = _phases(starts, spec)
@@ -304,11 +307,17 @@ def _phases(starts: np.ndarray, spec: DatasetSpec) -> np.ndarray:
 
 
 def _draw_annotation_noise(
-    phases: np.ndarray, sigma_max_m: float, rng: np.random.Generator
+    phases: np.ndarray, config: TrainConfig, rng: np.random.Generator
 ) -> np.ndarray:
     """Annotation noise (M, PAST_STEPS, 2) [m] for windows of these phases, each with its own
-    spread drawn uniformly in [0, ``sigma_max_m``]."""
-    sigmas = rng.uniform(0.0, sigma_max_m, len(phases))
+    spread drawn uniformly in [0, ``annotation_noise_m``], a share
+    ``annotation_clean_share`` of them none."""
+    assert config.annotation_noise_m is not None
+    share = config.annotation_clean_share
+    # One uniform draw per window either way: below the share it leaves the window clean,
+    # above it maps onto [0, annotation_noise_m] (with no share, exactly the draw itself).
+    u = rng.uniform(0.0, 1.0, len(phases))
+    sigmas = np.maximum(u - share, 0.0) * (config.annotation_noise_m / (1.0 - share))
     return annotation_noise(phases, sigmas, rng)
 
 
@@ -445,9 +454,7 @@ def train_predictor(
                     idx = order[start : start + config.batch_size]
                     x, y = past[idx], future[idx]
                     if config.annotation_noise_m is not None:
-                        drawn = _draw_annotation_noise(
-                            window_phases[idx.numpy()], config.annotation_noise_m, rng
-                        )
+                        drawn = _draw_annotation_noise(window_phases[idx.numpy()], config, rng)
                         noise = torch.from_numpy(drawn.astype(np.float32))
                         # Shift to the noisy last point again: the net sees what it would.
                         x = x + noise - noise[:, -1:]

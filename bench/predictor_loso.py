@@ -1,0 +1,105 @@
+"""Leave one scene out: how a predictor's training recipe does on a pedestrian scene it has
+never seen.
+
+For each named ETH/UCY training scene, the preset is trained again without that scene (its
+validation tracks come from the other training sets, as always) and scored on every window of
+the scene left out, against the constant-velocity variants on the same windows. hotel is never
+trained on, so the shipped weights already answer for it (``searchtrack eval-predictors
+--max-windows 0``).
+
+A trained model is written to ``OUT/<preset>-without-<scene>.{npz,json}`` and reused when it
+is already there, so an interrupted run resumes and the table can be rebuilt without training.
+The table goes to stdout and ``OUT/loso.json``.
+
+    python bench/predictor_loso.py --preset lstm-ade --out /tmp/loso --workers 2
+
+Each training takes about 12 minutes on one core (``lstm-ade``, 60 epochs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from searchtrack.prediction.datasets import dataset_windows
+from searchtrack.prediction.lstm import LSTMPredictor
+from searchtrack.prediction.registry import CV_VARIANTS, load_predictor
+from searchtrack.prediction.training import PRESETS, TrainConfig, evaluate_on, train_predictor
+
+SCENES = ("eth", "univ", "zara01", "zara03", "uni_examples")
+"""The ETH/UCY scenes the presets train on, each of which can be left out."""
+
+CV_NAMES = ("cv", *CV_VARIANTS)
+
+
+def config_without(preset: str, scene: str, out: Path, overrides: dict) -> TrainConfig:
+    """``preset`` (with ``overrides``) trained without ``scene``, written under ``out``."""
+    base = PRESETS[preset].model_copy(update=overrides)
+    if scene not in base.train_sets:
+        raise SystemExit(f"{preset} does not train on {scene}")
+    return base.model_copy(
+        update={
+            "train_sets": tuple(s for s in base.train_sets if s != scene),
+            "test_sets": (scene,),
+            "output": out / f"{preset}-without-{scene}",
+            "progress": False,
+        }
+    )
+
+
+def score(config: TrainConfig, scene: str) -> dict:
+    """Train (unless its weights are there) and score on every window of ``scene``."""
+    assert config.output is not None
+    weights = config.output.with_suffix(".npz")
+    if not weights.exists():
+        train_predictor(config)
+    windows = dataset_windows(scene)
+    out = {
+        "windows": len(windows),
+        "network": evaluate_on(LSTMPredictor.from_file(weights), windows),
+    }
+    for name in CV_NAMES:
+        out[name] = evaluate_on(load_predictor(name), windows)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--preset", default="lstm-ade", choices=sorted(PRESETS))
+    ap.add_argument("--scene", action="append", choices=SCENES, help="default: all five")
+    ap.add_argument("--out", type=Path, required=True, help="folder for weights and loso.json")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--config", type=Path, help="JSON file of TrainConfig fields to override")
+    args = ap.parse_args()
+    overrides = json.loads(args.config.read_text()) if args.config else {}
+    scenes = tuple(args.scene or SCENES)
+    args.out.mkdir(parents=True, exist_ok=True)
+    configs = [config_without(args.preset, s, args.out, overrides) for s in scenes]
+    with ProcessPoolExecutor(args.workers) as pool:
+        results = dict(zip(scenes, pool.map(score, configs, scenes), strict=True))
+    (args.out / "loso.json").write_text(json.dumps(results, indent=1) + "\n")
+    print(f"{args.preset}, each scene left out of training; ADE / FDE [m] on all its windows")
+    print("| scene | windows | held out | best CV (ADE) | against it: ADE | FDE |")
+    print("|---|--:|--:|--:|--:|--:|")
+    for scene, r in results.items():
+        net = r["network"]
+        best = min(CV_NAMES, key=lambda n: r[n]["ade_mean"])
+        best_fde = min(r[n]["fde_mean"] for n in CV_NAMES)
+        cv = r[best]
+        print(
+            f"| {scene} | {r['windows']} | {net['ade_mean']:.3f} / {net['fde_mean']:.3f} "
+            f"| `{best}` {cv['ade_mean']:.3f} / {cv['fde_mean']:.3f} "
+            f"| {net['ade_mean'] / cv['ade_mean'] - 1:+.1%} "
+            f"| {net['fde_mean'] / best_fde - 1:+.1%} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
