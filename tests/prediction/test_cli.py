@@ -68,12 +68,16 @@ def test_eval_predictors_table():
         (["eval-predictors", "-p", "nope"], "unknown predictor 'nope'"),
         (["eval-predictors", "-t", "nope"], "unknown test set 'nope'"),
         (["train-predictor", "nope"], "unknown preset 'nope'"),
+        (["eval-predictors", "--max-windows", "-3"], "must not be negative"),
+        (["eval-predictors", "--seed", "-1", "-t", "hotel", "-p", "cv"], "must not be negative"),
+        (["train-predictor", "lstm", "--seed", "-1", "--epochs", "1"], "seed"),
     ],
 )
-def test_bad_names_exit_2_with_one_line(args, message):
+def test_bad_input_exits_2_with_one_line(args, message):
     result = runner.invoke(app, args)
     assert result.exit_code == 2
     assert message in result.output
+    assert len(result.output.strip().splitlines()) == 1
 
 
 def test_train_predictor_rejects_unknown_config_keys(tmp_path):

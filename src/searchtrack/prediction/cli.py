@@ -153,6 +153,8 @@ def eval_predictors_cmd(
     }
     for name in files:
         plan[name] = tuple(predictor) if predictor else DEFAULT_PLAN["hotel"]
+    if max_windows < 0 or seed < 0:
+        _fail("--max-windows and --seed must not be negative")
     if track_noise_m is not None and not (track_noise_m > 0 and 0 <= track_miss_prob < 1):
         _fail("--track-noise-m must be positive and --track-miss-prob in [0, 1)")
     try:

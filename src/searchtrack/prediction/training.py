@@ -122,7 +122,7 @@ class TrainConfig(BaseModel):
     """What training minimises: the mean squared error per coordinate [m²] (SPEC §7), or the
     ADE itself, the mean Euclidean distance over the future points [m], whose minimiser is
     the median future rather than the mean one."""
-    seed: int = 0
+    seed: int = Field(0, ge=0)
     threads: int = Field(1, ge=1)
     """torch CPU threads while training."""
     output: Path | None = None
