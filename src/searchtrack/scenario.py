@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import re
 import tomllib
 from pathlib import Path
@@ -766,8 +767,10 @@ def dump_toml(data: dict[str, Any]) -> str:
     def scalar(v: Any) -> str:
         if isinstance(v, bool):
             return "true" if v else "false"
-        if isinstance(v, int | float):
-            return repr(v)
+        if isinstance(v, numbers.Integral):  # numpy's integers too
+            return repr(int(v))
+        if isinstance(v, numbers.Real):
+            return repr(float(v))
         if isinstance(v, list | tuple):
             return "[" + ", ".join(scalar(x) for x in v) + "]"
         if isinstance(v, dict):
