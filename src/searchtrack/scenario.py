@@ -473,6 +473,18 @@ class MethodSpec(_Spec):
                 for i, v in enumerate(value):
                     check(v, f"{where}[{i}]")
 
+        def plain(value: Any) -> Any:
+            # As the TOML beside the results will read back: numpy scalars as Python numbers,
+            # tuples as lists.
+            if isinstance(value, np.generic):
+                return value.item()
+            if isinstance(value, dict):
+                return {k: plain(v) for k, v in value.items()}
+            if isinstance(value, list | tuple):
+                return [plain(v) for v in value]
+            return value
+
+        params = plain(params)
         for k, v in params.items():
             check(v, _one_line(str(k)))
         return params

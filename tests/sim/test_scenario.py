@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import math
+import re
+import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 from pydantic import ValidationError
 
@@ -328,7 +332,6 @@ def test_unreadable_and_malformed_toml_files(tmp_path):
 
 
 def test_radio_and_fault_keys_are_validated_and_round_trip():
-    import tomllib
 
     from searchtrack.errors import ConfigError
 
@@ -360,3 +363,28 @@ def test_radio_and_fault_keys_are_validated_and_round_trip():
     ):
         with pytest.raises(ConfigError, match=what):
             Scenario.build({"agents": {"count": 3}, **bad})
+
+
+def test_method_params_are_written_so_that_they_read_back_equal():
+    sc = Scenario.build(
+        {
+            "method": {
+                "name": "hybrid-plus",
+                "params": {
+                    "lead_max_s": np.float64(1.5),  # numpy scalars become Python numbers
+                    "count": np.int64(3),
+                    "radii": (np.float32(0.5), 2.0),  # tuples become lists
+                    "cap": float("inf"),
+                    "odd key": 'say "hi"\n',
+                },
+            }
+        }
+    )
+    assert sc.method.params["count"] == 3 and type(sc.method.params["count"]) is int
+    assert Scenario.build(tomllib.loads(sc.to_toml())) == sc
+    for bad, what in (
+        ({"x": None}, "'x' is null"),
+        ({"x": {"y": [1.0, math.nan]}}, "'x.y[1]' is NaN"),
+    ):
+        with pytest.raises(ConfigError, match=re.escape(what)):
+            Scenario.build({"method": {"params": bad}})
