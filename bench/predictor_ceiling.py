@@ -8,7 +8,7 @@ last 6 points points along +x, and learns a correction to ``cv-k6`` (``--base`` 
 window); its loss is the ADE.
 A least-squares linear map from the same history to the future, fitted on the same folds, is
 scored beside it ("linear"): every constant velocity is such a map, so where it is no better
-than the best of them, no extrapolation is.
+than the best of them, no linear extrapolation is.
 
 No shipped predictor may train on a test scene; this only bounds what one that never sees the
 scene could reach from the history alone. It also splits the errors by the walker's speed,
