@@ -9,7 +9,8 @@ trained on, so the shipped weights already answer for it (``searchtrack eval-pre
 
 A trained model is written to ``OUT/<preset>-without-<scene>.{npz,json}`` and reused when it
 is already there, so an interrupted run resumes and the table can be rebuilt without training.
-The table goes to stdout and ``OUT/loso.json``.
+The table goes to stdout and ``OUT/loso.json``. With ``--gp-windows N`` the network, the
+constant velocities and every GP kernel are also scored on a seeded subsample of N windows.
 
     python bench/predictor_loso.py --preset lstm-ade --out /tmp/loso --workers 2
 
@@ -21,27 +22,46 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import NoReturn
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+from pydantic import ValidationError
+
 from searchtrack.prediction.datasets import dataset_windows
 from searchtrack.prediction.lstm import LSTMPredictor
-from searchtrack.prediction.registry import CV_VARIANTS, load_predictor
-from searchtrack.prediction.training import PRESETS, TrainConfig, evaluate_on, train_predictor
+from searchtrack.prediction.registry import CV_VARIANTS, GP_KERNELS, load_predictor
+from searchtrack.prediction.training import (
+    PRESETS,
+    TrainConfig,
+    evaluate_on,
+    held_out_windows,
+    train_predictor,
+)
+from searchtrack.scenario import describe_validation_error
 
 SCENES = ("eth", "univ", "zara01", "zara03", "uni_examples")
 """The ETH/UCY scenes the presets train on, each of which can be left out."""
 
 CV_NAMES = ("cv", *CV_VARIANTS)
+GP_NAMES = tuple(f"gp-{k}" for k in GP_KERNELS)
+
+
+def fail(message: str) -> NoReturn:
+    """One line on stderr, exit code 2: bad input, as the package's commands do."""
+    print(f"error: {message}", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def config_without(preset: str, scene: str, out: Path, overrides: dict) -> TrainConfig:
     """``preset`` (with ``overrides``) trained without ``scene``, written under ``out``."""
-    base = PRESETS[preset].model_copy(update=overrides)
+    # Validated, unlike model_copy(update=...): a bad override is reported, not trained.
+    base = TrainConfig.model_validate({**PRESETS[preset].model_dump(), **overrides})
     if scene not in base.train_sets:
-        raise SystemExit(f"{preset} does not train on {scene}")
+        fail(f"{preset} does not train on {scene}")
     return base.model_copy(
         update={
             "train_sets": tuple(s for s in base.train_sets if s != scene),
@@ -52,19 +72,25 @@ def config_without(preset: str, scene: str, out: Path, overrides: dict) -> Train
     )
 
 
-def score(config: TrainConfig, scene: str) -> dict:
-    """Train (unless its weights are there) and score on every window of ``scene``."""
+def score(config: TrainConfig, scene: str, gp_windows: int = 0) -> dict:
+    """Train (unless its weights are there) and score on every window of ``scene``; with
+    ``gp_windows``, also the network, the constant velocities and every GP kernel on a seeded
+    subsample of that many windows (the GPs are too slow for all of them)."""
     assert config.output is not None
     weights = config.output.with_suffix(".npz")
     if not weights.exists():
         train_predictor(config)
+    network = LSTMPredictor.from_file(weights)
     windows = dataset_windows(scene)
-    out = {
-        "windows": len(windows),
-        "network": evaluate_on(LSTMPredictor.from_file(weights), windows),
-    }
+    out: dict = {"windows": len(windows), "network": evaluate_on(network, windows)}
     for name in CV_NAMES:
         out[name] = evaluate_on(load_predictor(name), windows)
+    if gp_windows:
+        sample = held_out_windows((scene,), gp_windows, 0)[scene]
+        sub = {"windows": len(sample), "network": evaluate_on(network, sample)}
+        for name in (*CV_NAMES, *GP_NAMES):
+            sub[name] = evaluate_on(load_predictor(name), sample)
+        out["subsample"] = sub
     return out
 
 
@@ -77,13 +103,23 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True, help="folder for weights and loso.json")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--config", type=Path, help="JSON file of TrainConfig fields to override")
+    ap.add_argument(
+        "--gp-windows",
+        type=int,
+        default=0,
+        help="also score every GP kernel on a seeded subsample of this many windows",
+    )
     args = ap.parse_args()
     overrides = json.loads(args.config.read_text()) if args.config else {}
     scenes = tuple(args.scene or SCENES)
     args.out.mkdir(parents=True, exist_ok=True)
-    configs = [config_without(args.preset, s, args.out, overrides) for s in scenes]
+    try:
+        configs = [config_without(args.preset, s, args.out, overrides) for s in scenes]
+    except ValidationError as exc:
+        fail(f"bad --config: {describe_validation_error(exc)}")
     with ProcessPoolExecutor(args.workers) as pool:
-        results = dict(zip(scenes, pool.map(score, configs, scenes), strict=True))
+        gp = [args.gp_windows] * len(scenes)
+        results = dict(zip(scenes, pool.map(score, configs, scenes, gp), strict=True))
     (args.out / "loso.json").write_text(json.dumps(results, indent=1) + "\n")
     print(f"{args.preset}, each scene left out of training; ADE / FDE [m] on all its windows")
     print("| scene | windows | held out | best CV (ADE) | against it: ADE | FDE |")
@@ -99,6 +135,15 @@ def main() -> None:
             f"| {net['ade_mean'] / cv['ade_mean'] - 1:+.1%} "
             f"| {net['fde_mean'] / best_fde - 1:+.1%} |"
         )
+    if args.gp_windows:
+        names = ("network", *CV_NAMES, *GP_NAMES)
+        print(f"\nADE / FDE [m] on a seeded subsample of {args.gp_windows} windows per scene")
+        print("| scene | " + " | ".join(names) + " |")
+        print("|---|" + "--:|" * len(names))
+        for scene, r in results.items():
+            sub = r["subsample"]
+            cells = (f"{sub[n]['ade_mean']:.3f} / {sub[n]['fde_mean']:.3f}" for n in names)
+            print(f"| {scene} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
