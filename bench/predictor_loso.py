@@ -32,8 +32,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 from pydantic import ValidationError
 
 from searchtrack.prediction.datasets import dataset_windows
+from searchtrack.prediction.evaluation import GP_NAMES
 from searchtrack.prediction.lstm import LSTMPredictor
-from searchtrack.prediction.registry import CV_VARIANTS, GP_KERNELS, load_predictor
+from searchtrack.prediction.registry import CV_VARIANTS, load_predictor
 from searchtrack.prediction.training import (
     PRESETS,
     TrainConfig,
@@ -47,7 +48,6 @@ SCENES = ("eth", "univ", "zara01", "zara03", "uni_examples")
 """The ETH/UCY scenes the presets train on, each of which can be left out."""
 
 CV_NAMES = ("cv", *CV_VARIANTS)
-GP_NAMES = tuple(f"gp-{k}" for k in GP_KERNELS)
 
 
 def fail(message: str) -> NoReturn:

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import numbers
 import re
 import tomllib
 from pathlib import Path
@@ -459,35 +458,23 @@ class MethodSpec(_Spec):
     @field_validator("params")
     @classmethod
     def _writable(cls, params: dict[str, Any]) -> dict[str, Any]:
-        # Each scenario is written beside its results as TOML, which has no null, and a NaN
-        # would not compare equal to itself once read back.
-        def check(value: Any, where: str) -> None:
+        # Each scenario is written beside its results as TOML and must read back equal: TOML
+        # has no null, a NaN is not equal to itself, and numpy scalars and tuples come back
+        # as Python numbers and lists, so they are turned into those here.
+        def plain(value: Any, where: str) -> Any:
             if value is None:
                 raise ValueError(f"'{where}' is null; leave the key out for the default")
+            if isinstance(value, np.generic):
+                value = value.item()
             if isinstance(value, float) and math.isnan(value):
                 raise ValueError(f"'{where}' is NaN")
             if isinstance(value, dict):
-                for k, v in value.items():
-                    check(v, f"{where}.{_one_line(str(k))}")
-            elif isinstance(value, list | tuple):
-                for i, v in enumerate(value):
-                    check(v, f"{where}[{i}]")
-
-        def plain(value: Any) -> Any:
-            # As the TOML beside the results will read back: numpy scalars as Python numbers,
-            # tuples as lists.
-            if isinstance(value, np.generic):
-                return value.item()
-            if isinstance(value, dict):
-                return {k: plain(v) for k, v in value.items()}
+                return {k: plain(v, f"{where}.{_one_line(str(k))}") for k, v in value.items()}
             if isinstance(value, list | tuple):
-                return [plain(v) for v in value]
+                return [plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
             return value
 
-        params = plain(params)
-        for k, v in params.items():
-            check(v, _one_line(str(k)))
-        return params
+        return {k: plain(v, _one_line(str(k))) for k, v in params.items()}
 
 
 class Scenario(_Spec):
@@ -779,10 +766,8 @@ def dump_toml(data: dict[str, Any]) -> str:
     def scalar(v: Any) -> str:
         if isinstance(v, bool):
             return "true" if v else "false"
-        if isinstance(v, numbers.Integral):  # numpy's integers too
-            return repr(int(v))
-        if isinstance(v, numbers.Real):
-            return repr(float(v))
+        if isinstance(v, int | float):
+            return repr(v)
         if isinstance(v, list | tuple):
             return "[" + ", ".join(scalar(x) for x in v) + "]"
         if isinstance(v, dict):
