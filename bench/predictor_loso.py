@@ -9,8 +9,11 @@ trained on, so the shipped weights already answer for it (``searchtrack eval-pre
 
 A trained model is written to ``OUT/<preset>-without-<scene>.{npz,json}`` and reused when it
 is already there, so an interrupted run resumes and the table can be rebuilt without training.
-The table goes to stdout and ``OUT/loso.json``. With ``--gp-windows N`` the network, the
-constant velocities and every GP kernel are also scored on a seeded subsample of N windows.
+The table goes to stdout and ``OUT/loso.json``. Each model is also scored wrapped as
+``lstm-online`` wraps ``lstm-ade`` (:class:`~searchtrack.prediction.online.OnlinePredictor`
+with ``cv-last``, learning from the scene's completed windows in time order). With
+``--gp-windows N`` the network, the constant velocities and every GP kernel are also scored on
+a seeded subsample of N windows.
 
     python bench/predictor_loso.py --preset lstm-ade --out /tmp/loso --workers 2
 
@@ -31,9 +34,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from pydantic import ValidationError
 
-from searchtrack.prediction.datasets import dataset_windows
-from searchtrack.prediction.evaluation import GP_NAMES
+from searchtrack.prediction.datasets import timed_tracks, timed_windows
+from searchtrack.prediction.evaluation import GP_NAMES, evaluate_online
 from searchtrack.prediction.lstm import LSTMPredictor
+from searchtrack.prediction.online import OnlinePredictor
 from searchtrack.prediction.registry import CV_VARIANTS, load_predictor
 from searchtrack.prediction.training import (
     PRESETS,
@@ -81,8 +85,10 @@ def score(config: TrainConfig, scene: str, gp_windows: int = 0) -> dict:
     if not weights.exists():
         train_predictor(config)
     network = LSTMPredictor.from_file(weights)
-    windows = dataset_windows(scene)
+    windows, ends = timed_windows(timed_tracks(scene))
     out: dict = {"windows": len(windows), "network": evaluate_on(network, windows)}
+    online = OnlinePredictor(network, load_predictor("cv-last"), "online")
+    out["online"] = evaluate_online(online, windows, ends, windows, ends)
     for name in CV_NAMES:
         out[name] = evaluate_on(load_predictor(name), windows)
     if gp_windows:
@@ -122,19 +128,22 @@ def main() -> None:
         results = dict(zip(scenes, pool.map(score, configs, scenes, gp), strict=True))
     (args.out / "loso.json").write_text(json.dumps(results, indent=1) + "\n")
     print(f"{args.preset}, each scene left out of training; ADE / FDE [m] on all its windows")
-    print("| scene | windows | held out | best CV (ADE) | against it: ADE | FDE |")
-    print("|---|--:|--:|--:|--:|--:|")
+    print(
+        "| scene | windows | best CV (ADE) | held out | against the best CV: ADE, FDE "
+        "| online | against the best CV: ADE, FDE |"
+    )
+    print("|---|--:|--:|--:|--:|--:|--:|")
     for scene, r in results.items():
-        net = r["network"]
         best = min(CV_NAMES, key=lambda n: r[n]["ade_mean"])
-        best_fde = min(r[n]["fde_mean"] for n in CV_NAMES)
-        cv = r[best]
-        print(
-            f"| {scene} | {r['windows']} | {net['ade_mean']:.3f} / {net['fde_mean']:.3f} "
-            f"| `{best}` {cv['ade_mean']:.3f} / {cv['fde_mean']:.3f} "
-            f"| {net['ade_mean'] / cv['ade_mean'] - 1:+.1%} "
-            f"| {net['fde_mean'] / best_fde - 1:+.1%} |"
-        )
+        best_ade, best_fde = r[best]["ade_mean"], min(r[n]["fde_mean"] for n in CV_NAMES)
+        cells = [f"`{best}` {best_ade:.3f} / {r[best]['fde_mean']:.3f}"]
+        for name in ("network", "online"):
+            m = r[name]
+            cells += [
+                f"{m['ade_mean']:.3f} / {m['fde_mean']:.3f}",
+                f"{m['ade_mean'] / best_ade - 1:+.1%}, {m['fde_mean'] / best_fde - 1:+.1%}",
+            ]
+        print(f"| {scene} | {r['windows']} | " + " | ".join(cells) + " |")
     if args.gp_windows:
         names = ("network", *CV_NAMES, *GP_NAMES)
         print(f"\nADE / FDE [m] on a seeded subsample of {args.gp_windows} windows per scene")

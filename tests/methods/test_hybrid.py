@@ -577,3 +577,34 @@ def test_a_reached_report_cell_is_not_dispatched_to_again_while_banned():
     hq.pose[winner] = heard
     hq.hq_banned[cell] = view.t
     assert dispatch(view, ask, searching, [])[winner] == cell
+
+
+def test_a_predictor_that_learns_online_is_each_agents_own():
+    """``lstm-online`` keeps what it learns, so no two parts of the team share one; each agent
+    teaches its own from the 5 s windows of the tracks it keeps."""
+    from searchtrack.methods.hybrid import WINDOW_STEPS
+
+    s = open_scenario(agents={"count": 3}, targets={"count": 3}, cap_s=120.0, seed=4).replace(
+        method={"name": "hybrid", "params": {"predictor": "lstm-online"}}
+    )
+    m = Mission(s)
+    shown: list[list[np.ndarray]] = [[] for _ in m.agents]
+    for a, agent in enumerate(m.agents):
+        learn = agent.predictor.observe
+
+        def spy(windows, a=a, learn=learn):
+            shown[a].append(np.array(windows))
+            learn(windows)
+
+        agent.predictor.observe = spy
+    m.run()
+    predictors = [agent.predictor for agent in m.agents] + [m.hq.predictor]
+    assert len({id(p) for p in predictors}) == len(predictors)
+    assert all(p.learns_online for p in predictors)
+    taught = [a for a in range(len(m.agents)) if shown[a]]
+    assert taught, "no agent kept a track for 5 s"
+    for a in taught:
+        seen = np.concatenate(shown[a])
+        assert seen.shape[1:] == (WINDOW_STEPS, 2)
+        assert m.agents[a].predictor.windows_seen == len(seen)
+    assert m.hq.predictor.windows_seen == 0

@@ -108,10 +108,16 @@ from searchtrack.planning.trajectories import (
     spread_distance,
     velocity_rollouts,
 )
+from searchtrack.prediction.base import FUTURE_STEPS
 from searchtrack.world.planner import cell_graph_for
 
 #: Steps of the predictor's input history.
 HISTORY_STEPS = 10
+#: Steps of a completed window shown to a predictor that learns online: a history and the
+#: predictor's horizon after it.
+WINDOW_STEPS = HISTORY_STEPS + FUTURE_STEPS
+#: Steps between the windows shown to a predictor that learns online.
+OBSERVE_EVERY = 5
 #: Plan label of an agent that tracks nothing.
 NO_TARGET = -(10**9)
 
@@ -205,6 +211,12 @@ class _HybridPart:
         sh = self._shared(ctx)
         self.graph = sh.graph
         self.predictor = sh.predictor
+        if self.predictor.learns_online:
+            # It keeps what it learns: each part gets its own, so nothing learned passes
+            # between agents outside the radio.
+            from searchtrack.prediction import load_predictor
+
+            self.predictor = load_predictor(self.params.predictor)
         self.evaluator = ExploreEvaluator(
             ctx.geometry, self.graph, ctx.team, ctx.belief.clamp,
             self.params.lookahead_s, self.params.sample_spacing_m,
@@ -330,6 +342,7 @@ class HybridAgent(_HybridPart, AgentPolicy):
         self.grid_label = NO_TARGET
         self.next_search_decision = 0.0
         self.history: dict[int, deque[np.ndarray]] = {}  # label -> recent positions
+        self.history_step: dict[int, int] = {}  # label -> step of its last position
         # Other agents' planned positions and targets, as in the last plan table from HQ.
         self.plans = ctx.start.copy()
         self.plan_labels = np.full(n, NO_TARGET, dtype=np.int64)
@@ -428,14 +441,32 @@ class HybridAgent(_HybridPart, AgentPolicy):
         return self._search(view)
 
     def _remember(self, view: AgentView) -> None:
-        """Keep the last positions of the agent's own tracks (the predictor's input)."""
+        """Keep the last positions of the agent's own tracks (the predictor's input).
+
+        A predictor that learns online keeps 5 s of each instead, and every
+        :data:`OBSERVE_EVERY` steps it is shown each track's last 5 s as a completed window
+        (the first 2 s as the history, the last 3 s as what followed)."""
         if view.belief.track_count() == 0:
             return
+        online = self.predictor.learns_online
+        keep = WINDOW_STEPS if online else HISTORY_STEPS
+        step = round(view.t / self.ctx.dt_s)
         for tr in view.belief.tracks():
             dq = self.history.get(tr.label)
-            if dq is None:
-                dq = self.history[tr.label] = deque(maxlen=HISTORY_STEPS)
+            if dq is None or (online and self.history_step.get(tr.label) != step - 1):
+                # Online, a window must be 5 s without a gap: a track missing for a step
+                # starts again.
+                dq = self.history[tr.label] = deque(maxlen=keep)
             dq.append(tr.position.copy())
+            self.history_step[tr.label] = step
+        if online and step % OBSERVE_EVERY == 0:
+            done = [
+                np.array(dq)
+                for label, dq in self.history.items()
+                if len(dq) == WINDOW_STEPS and self.history_step[label] == step
+            ]
+            if done:
+                self.predictor.observe(np.stack(done))  # type: ignore[attr-defined]
 
     def _pick_target(self, view: AgentView) -> Track | None:
         """The target this agent tracks now, if any (HQ's assignment, else its own detection)."""
@@ -491,8 +522,8 @@ class HybridAgent(_HybridPart, AgentPolicy):
         """Predicted positions (H, 2) of a tracked target over the horizon."""
         dt = self.ctx.dt_s
         hist = self.history.get(tr.label)
-        if hist is not None and len(hist) == HISTORY_STEPS:
-            past = np.array(hist)
+        if hist is not None and len(hist) >= HISTORY_STEPS:
+            past = np.array(hist)[-HISTORY_STEPS:]
         else:
             # A young track: its few estimates jump by metres; the filter's own velocity is the
             # better summary, so the history is drawn back along it.

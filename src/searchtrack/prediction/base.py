@@ -69,6 +69,10 @@ class Predictor(ABC):
 
     name: str = "predictor"
     """Registry name of the predictor (e.g. ``"cv"``, ``"lstm"``)."""
+    learns_online: bool = False
+    """Whether it learns from the scene as it goes (:mod:`searchtrack.prediction.online`): such
+    a predictor keeps state, so each user needs its own instance, and it is scored in time
+    order."""
 
     def predict(self, histories: np.ndarray) -> np.ndarray:
         """Predict the next positions of every target.

@@ -72,6 +72,12 @@ def read_eth_ucy_file(path: str | Path) -> list[np.ndarray]:
     Returns:
         One (T, 2) array [m] per contiguous stretch of each pedestrian, in file order of ids.
     """
+    return [track for _, track in read_eth_ucy_timed(path)]
+
+
+def read_eth_ucy_timed(path: str | Path) -> list[tuple[int, np.ndarray]]:
+    """The tracks of :func:`read_eth_ucy_file`, each with the time of its first point in steps
+    of DT_S from the file's frame 0 (ETH/UCY frames are 0.04 s apart)."""
     path = Path(path)
     try:
         table = np.loadtxt(path, dtype=np.float64, ndmin=2)
@@ -79,14 +85,17 @@ def read_eth_ucy_file(path: str | Path) -> list[np.ndarray]:
         raise ValueError(f"{path}: cannot read ETH/UCY table: {exc}") from None
     if table.shape[1] != 4:
         raise ValueError(f"{path}: expected 4 columns (frame ped_id x y); got {table.shape[1]}")
-    tracks: list[np.ndarray] = []
+    factor = round(ETH_UCY_DT_S / DT_S)
+    frames_per_step = ETH_UCY_FRAME_STEP / factor
+    tracks: list[tuple[int, np.ndarray]] = []
     for ped in np.unique(table[:, 1]):
         rows = table[table[:, 1] == ped]
         rows = rows[np.argsort(rows[:, 0], kind="stable")]
         breaks = np.flatnonzero(np.diff(rows[:, 0]) != ETH_UCY_FRAME_STEP) + 1
         for part in np.split(rows, breaks):
             if len(part) >= 2:
-                tracks.append(upsample_track(part[:, 2:4], factor=round(ETH_UCY_DT_S / DT_S)))
+                start = round(part[0, 0] / frames_per_step)
+                tracks.append((start, upsample_track(part[:, 2:4], factor=factor)))
     return tracks
 
 
@@ -208,6 +217,40 @@ def dataset_windows(name: str) -> np.ndarray:
     """All windows of a named data set at its stride, (M, WINDOW_STEPS, 2) [m], world frame."""
     spec = dataset_spec(name)
     return make_windows(load_tracks(name), spec.stride)
+
+
+def timed_tracks(name: str) -> list[tuple[int, np.ndarray]]:
+    """Tracks of a named data set, in :func:`load_tracks` order, each with the time of its
+    first point [steps of DT_S].
+
+    ETH/UCY scenes keep their recorded times; a scene of several files lays each file after
+    the one before. Data sets recorded without times (synthetic, drift) lay each track after
+    the one before, as if its targets were watched one at a time.
+    """
+    out: list[tuple[int, np.ndarray]] = []
+    offset = 0
+    if name in ETH_UCY_FILES:
+        for file in ETH_UCY_FILES[name]:
+            part = read_eth_ucy_timed(_data_dir("eth_ucy", file))
+            out.extend((offset + start, track) for start, track in part)
+            offset = max(start + len(track) for start, track in out) if out else offset
+        return out
+    for track in load_tracks(name):
+        out.append((offset, track))
+        offset += len(track)
+    return out
+
+
+def timed_windows(
+    tracks: Sequence[tuple[int, np.ndarray]], stride: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """Windows of :func:`make_windows` (same order) and the time of each one's last observed
+    point [steps of DT_S], (M,) int."""
+    bare = [track for _, track in tracks]
+    windows = make_windows(bare, stride)
+    ends = [start + _starts(len(track), stride) + PAST_STEPS - 1 for start, track in tracks]
+    end = np.concatenate(ends).astype(np.int64) if ends else np.zeros(0, dtype=np.int64)
+    return windows, end
 
 
 def split_windows(windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -17,27 +17,27 @@ from pathlib import Path
 import numpy as np
 
 from searchtrack.errors import ConfigError
-from searchtrack.prediction.base import DT_S, PAST_STEPS
+from searchtrack.prediction.base import DT_S, FUTURE_STEPS, PAST_STEPS, Predictor
 from searchtrack.prediction.datasets import (
+    DATASETS,
     DRIFT_TEST_SETS,
     PEDESTRIAN_TEST_SETS,
-    make_windows,
-    read_eth_ucy_file,
-    subsample,
+    read_eth_ucy_timed,
+    subsample_index,
+    timed_tracks,
+    timed_windows,
 )
 from searchtrack.prediction.gaussian_process import KERNELS
 from searchtrack.prediction.registry import CV_VARIANTS, load_predictor
-from searchtrack.prediction.training import evaluate_on, held_out_windows
+from searchtrack.prediction.training import evaluate_on
 
 DEFAULT_MAX_WINDOWS = 500
 """Windows per test set scored by default (seeded subsample)."""
 GP_NAMES = tuple(f"gp-{k}" for k in KERNELS)
 
+_LSTMS = ("lstm", "lstm-all", "lstm-track", "lstm-ade", "lstm-online")
 DEFAULT_PLAN: dict[str, tuple[str, ...]] = {
-    **{
-        name: ("lstm", "lstm-all", "lstm-track", "lstm-ade", "cv", *CV_VARIANTS, *GP_NAMES)
-        for name in PEDESTRIAN_TEST_SETS
-    },
+    **{name: (*_LSTMS, "cv", *CV_VARIANTS, *GP_NAMES) for name in PEDESTRIAN_TEST_SETS},
     **{name: ("lstm-drift", "cv", *GP_NAMES) for name in DRIFT_TEST_SETS},
 }
 """Test set → predictors scored on it: each LSTM on the test sets of its own domain; on
@@ -48,9 +48,10 @@ def tracked_windows(
     windows: np.ndarray,
     noise_m: float,
     miss_prob: float,
-    seed: int = 0,
+    seed: int | Sequence[int] = 0,
     process_noise: float = 0.5,
     speed_sigma_mps: float = 1.5,
+    whole: bool = False,
 ) -> np.ndarray:
     """``windows`` with each observed part replaced by what a Kalman track of it holds.
 
@@ -59,7 +60,9 @@ def tracked_windows(
     probability ``miss_prob`` (never the first: it starts the track); a constant-velocity
     Kalman filter (:mod:`searchtrack.belief.tracks`, white-acceleration density
     ``process_noise`` [m²/s³], initial speed std ``speed_sigma_mps``) runs over them, and its
-    position estimate at every step is the history. The future part is left as it was.
+    position estimate at every step is the history. The future part is left as it was, unless
+    ``whole``: then the filter runs on through it too (what a watcher learns the future was),
+    with the observed part as without ``whole``.
     """
     from searchtrack.belief.tracks import cv_matrices, kalman_update
 
@@ -87,7 +90,57 @@ def tracked_windows(
         if m.any():
             x[m], p[m] = kalman_update(x[m], p[m], z[m, k], r_var[m])
         out[:, k] = x[:, :2]
+    if whole:  # drawn after the observed part's draws, which stay as they were
+        after = windows[:, PAST_STEPS:]
+        z_after = after + rng.normal(0.0, noise_m, after.shape)
+        seen_after = rng.random(after.shape[:2]) >= miss_prob
+        for k in range(after.shape[1]):
+            x = x @ f.T
+            p = f @ p @ f.T + q
+            m = seen_after[:, k]
+            if m.any():
+                x[m], p[m] = kalman_update(x[m], p[m], z_after[m, k], r_var[m])
+            out[:, PAST_STEPS + k] = x[:, :2]
     return out
+
+
+def evaluate_online(
+    predictor: Predictor,
+    scored: np.ndarray,
+    scored_end: np.ndarray,
+    watched: np.ndarray,
+    watched_end: np.ndarray,
+) -> dict[str, float]:
+    """ADE/FDE summary of a predictor that learns online, as it would do watching the scene.
+
+    Time runs in steps of DT_S. Each window of ``scored`` is predicted at its last observed point
+    ``scored_end``; before that, the predictor observes every window of ``watched`` whose future
+    had ended by then (``watched_end`` + FUTURE_STEPS ≤ the time of prediction). ``watched`` is
+    what the watcher knows of the scene (every window, or its tracks' estimates of them);
+    ``scored`` are the windows scored, against their true futures. The predictor starts from
+    :meth:`reset`.
+    """
+    from searchtrack.prediction.metrics import summarise
+
+    if not predictor.learns_online:
+        raise ValueError(f"{predictor.name} does not learn online")
+    predictor.reset()  # type: ignore[attr-defined]
+    done = np.asarray(watched_end, dtype=np.int64) + FUTURE_STEPS
+    order = np.argsort(done, kind="stable")
+    done_sorted = done[order]
+    ends = np.asarray(scored_end, dtype=np.int64)
+    by_time = np.argsort(ends, kind="stable")
+    times, first = np.unique(ends[by_time], return_index=True)
+    predicted = np.empty((len(scored), FUTURE_STEPS, 2))
+    learned = 0
+    for t, lo, hi in zip(times, first, [*first[1:], len(by_time)], strict=True):
+        upto = int(np.searchsorted(done_sorted, t, side="right"))
+        if upto > learned:
+            predictor.observe(watched[order[learned:upto]])  # type: ignore[attr-defined]
+            learned = upto
+        rows = by_time[lo:hi]
+        predicted[rows] = predictor.predict(scored[rows, :PAST_STEPS])
+    return summarise(predicted, scored[:, PAST_STEPS:])
 
 
 def evaluate_predictors(
@@ -117,25 +170,42 @@ def evaluate_predictors(
     """
     plan = dict(DEFAULT_PLAN if plan is None else plan)
     files = dict(scene_files or {})
-    windows = held_out_windows(tuple(s for s in plan if s not in files), max_windows, seed)
+    # Every window of each test set, with the time of its last observed point, and the
+    # generator of its subsample.
+    scenes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    rngs: dict[str, np.random.Generator] = {}
+    for k, name in enumerate(s for s in plan if s not in files):
+        scenes[name] = timed_windows(timed_tracks(name), DATASETS[name].stride)
+        rngs[name] = np.random.default_rng([seed, k])
     for k, (name, path) in enumerate(files.items()):
-        rng = np.random.default_rng([seed, len(plan) + k])
         try:
-            tracks = read_eth_ucy_file(path)
+            tracks = read_eth_ucy_timed(path)
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
-        windows[name] = subsample(make_windows(tracks), max_windows, rng)
-        if len(windows[name]) == 0:
+        scenes[name] = timed_windows(tracks)
+        if len(scenes[name][0]) == 0:
             raise ConfigError(f"{path}: no track of at least 5 s (25 points at 0.2 s) to score")
-    if track_noise_m is not None:
-        windows = {
-            name: tracked_windows(w, track_noise_m, track_miss_prob, seed + k)
-            for k, (name, w) in enumerate(windows.items())
-        }
-    return {
-        test_set: {name: evaluate_on(load_predictor(name), windows[test_set]) for name in names}
-        for test_set, names in plan.items()
-    }
+        rngs[name] = np.random.default_rng([seed, len(plan) + k])
+    results: dict[str, dict[str, dict[str, float]]] = {}
+    for k, (test_set, (every, ends)) in enumerate(scenes.items()):
+        idx = subsample_index(len(every), max_windows, rngs[test_set])
+        idx = np.arange(len(every)) if idx is None else idx
+        scored, watched = every[idx], every
+        if track_noise_m is not None:
+            scored = tracked_windows(scored, track_noise_m, track_miss_prob, seed + k)
+        results[test_set] = {}
+        for name in plan[test_set]:
+            predictor = load_predictor(name)
+            if not predictor.learns_online:
+                results[test_set][name] = evaluate_on(predictor, scored)
+                continue
+            if track_noise_m is not None and watched is every:
+                # What a watcher knows of the scene: its tracks' estimates, future included.
+                watched = tracked_windows(
+                    every, track_noise_m, track_miss_prob, [seed, k, 1], whole=True
+                )
+            results[test_set][name] = evaluate_online(predictor, scored, ends[idx], watched, ends)
+    return results
 
 
 def results_table(results: dict[str, dict[str, dict[str, float]]], test_set: str):

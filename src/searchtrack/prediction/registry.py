@@ -29,6 +29,13 @@ GP_KERNELS = ("matern", "rbf", "rq", "exp", "linear")
 does not import scikit-learn."""
 
 
+def _online() -> Predictor:
+    from searchtrack.prediction.online import OnlinePredictor
+
+    fallback = _cv(CV_VARIANTS["cv-last"], "cv-last")()
+    return OnlinePredictor(_lstm("lstm-ade")(), fallback, "lstm-online")
+
+
 def _gp(kernel: str) -> Callable[[], Predictor]:
     def make() -> Predictor:
         from searchtrack.prediction.gaussian_process import GaussianProcessPredictor
@@ -59,6 +66,7 @@ PREDICTORS: dict[str, Callable[[], Predictor]] = {
     "lstm-track": _lstm("lstm-track"),
     "lstm-ade": _lstm("lstm-ade"),
     "lstm-drift": _lstm("lstm-drift"),
+    "lstm-online": _online,
     **{f"gp-{k}": _gp(k) for k in GP_KERNELS},
 }
 """Name → factory of every registered predictor."""

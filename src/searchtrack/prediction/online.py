@@ -1,0 +1,182 @@
+"""A predictor that adapts to the scene it watches, from what the people in it went on to do.
+
+A network trained on other scenes carries their habits with it. How often a standing person sets
+off within the next 3 s is the clearest case: 0.4 % of hotel's standing windows do, 28–40 % of
+the training scenes'. No amount of training elsewhere tells a scene's own rate, but watching the
+scene does: once a window's whole future has been seen (3 s after its last point), it shows how
+well each way of predicting did there. :class:`OnlinePredictor` learns from such completed
+windows alone, so it stays causal: a prediction made at time t uses only windows that ended by t.
+
+It wraps two experts, a base predictor (``lstm-ade``) and a fallback (``cv-last``), and learns two
+things per speed class (the speed over the last 0.6 s of a history, classes split at
+:data:`SPEED_EDGES_MPS`):
+
+1. **A scale per expert.** The displacement an expert predicts from the last observed point is
+   multiplied by a factor ``a`` fitted to the completed windows of that class, least squares
+   reweighted once by each step's error (one IRLS step: the fit then follows the L2 distance that
+   ADE measures, not its square), and drawn towards 1 by :attr:`prior_windows` windows' worth of
+   evidence. A class of people who wait learns ``a`` near 0 ("stays where seen"); one of people
+   who walk on learns ``a`` near 1.
+2. **A weighting over five candidates**: each expert scaled, each as it is, and the mean of the
+   two as they are. Their weights are exponential in minus :attr:`eta` times each candidate's
+   summed ADE over the class's completed windows (the exponentially weighted average forecaster,
+   whose loss stays close to the best candidate's), so that a scene where the last step beats the
+   network (the spline-annotated UCY scenes) moves its weight to the fallback.
+
+The speed classes, the prior, ``eta`` and the candidates were chosen on the five training scenes,
+each scored with a network trained without it (``bench/predictor_loso.py``), not on hotel.
+
+Before it has watched anything every candidate has the same weight and each scale is 1: the
+predictor is then the mean of the five candidates, i.e. a fixed blend of the two experts.
+
+In a mission each agent owns its own instance and feeds it windows cut from its own tracks'
+estimates (``hybrid``), so nothing it learns passes between agents outside the radio.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from searchtrack.prediction.base import DT_S, PAST_STEPS, PredictionInputError, Predictor
+from searchtrack.prediction.datasets import WINDOW_STEPS
+
+SPEED_EDGES_MPS = (0.1, 0.2, 0.4, 0.7, 1.0, 1.4)
+"""Edges [m/s] of the speed classes (speed over the last 0.6 s of a history)."""
+SPEED_SPAN_STEPS = 3
+"""Steps over which a history's speed is measured (0.6 s)."""
+N_CANDIDATES = 5
+"""Candidates weighted: base scaled, fallback scaled, base, fallback, their mean."""
+
+
+def history_speeds(histories: np.ndarray) -> np.ndarray:
+    """Speed [m/s] over the last :data:`SPEED_SPAN_STEPS` steps of each history, (N,)."""
+    step = histories[:, -1] - histories[:, -1 - SPEED_SPAN_STEPS]
+    return np.hypot(step[:, 0], step[:, 1]) / (SPEED_SPAN_STEPS * DT_S)
+
+
+class OnlinePredictor(Predictor):
+    """Two experts, rescaled and weighted per speed class from completed windows of the scene.
+
+    Args:
+        base: the first expert (its scale starts at 1).
+        fallback: the second expert.
+        name: registry name.
+        prior_windows: completed windows' worth of evidence each scale is drawn towards 1 by.
+        eta: how sharply the candidates' weights follow their summed ADE [1/m].
+        floor_m: the smallest step error of the reweighting [m] (a step predicted exactly
+            would otherwise weigh without bound).
+    """
+
+    learns_online = True
+
+    def __init__(
+        self,
+        base: Predictor,
+        fallback: Predictor,
+        name: str = "online",
+        prior_windows: float = 5.0,
+        eta: float = 1.0,
+        floor_m: float = 0.05,
+    ) -> None:
+        if not (prior_windows >= 0 and eta >= 0 and floor_m > 0):
+            raise ValueError("prior_windows and eta must be >= 0 and floor_m > 0")
+        self.base, self.fallback, self.name = base, fallback, name
+        self.prior_windows, self.eta = float(prior_windows), float(eta)
+        self.floor_m = float(floor_m)
+        self.edges = np.asarray(SPEED_EDGES_MPS, dtype=float)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the scene: every scale back to 1, every weight equal."""
+        n_classes = self.edges.size + 1
+        # Per class and expert: Σ g·x·y and Σ g·x·x of the reweighted least squares, and the
+        # completed windows counted.
+        self._num = np.zeros((n_classes, 2))
+        self._den = np.zeros((n_classes, 2))
+        self._seen = np.zeros(n_classes)
+        # Per class and candidate: summed ADE [m] over the completed windows.
+        self._loss = np.zeros((n_classes, N_CANDIDATES))
+
+    @property
+    def windows_seen(self) -> int:
+        """Completed windows learned from since the last :meth:`reset`."""
+        return int(self._seen.sum())
+
+    def scales(self) -> np.ndarray:
+        """Current scale of each expert per speed class, (classes, 2)."""
+        seen = self._seen[:, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_den = np.where(seen > 0, self._den / np.maximum(seen, 1), 0.0)
+            prior = self.prior_windows * mean_den
+            a = (self._num + prior) / (self._den + prior)
+        return np.where((seen > 0) & (self._den + prior > 0), a, 1.0)
+
+    def weights(self) -> np.ndarray:
+        """Current weight of each candidate per speed class, (classes, 5), rows summing to 1."""
+        rel = self._loss - self._loss.min(axis=1, keepdims=True)
+        w = np.exp(-self.eta * rel)
+        return w / w.sum(axis=1, keepdims=True)
+
+    def _classes(self, histories: np.ndarray) -> np.ndarray:
+        return np.searchsorted(self.edges, history_speeds(histories))
+
+    def _experts(self, histories: np.ndarray) -> np.ndarray:
+        """Each expert's predicted displacement from the last point, (N, 2, FUTURE_STEPS, 2)."""
+        last = histories[:, -1:, :]
+        return np.stack(
+            [self.base.predict(histories) - last, self.fallback.predict(histories) - last], axis=1
+        )
+
+    @staticmethod
+    def _candidates(disp: np.ndarray, scale: np.ndarray) -> np.ndarray:
+        """Candidate displacements (N, 5, FUTURE_STEPS, 2) from the experts' (N, 2, F, 2) and
+        their scales (N, 2)."""
+        scaled = disp * scale[:, :, None, None]
+        mean = disp.mean(axis=1, keepdims=True)
+        return np.concatenate([scaled, disp, mean], axis=1)
+
+    def _predict(self, histories: np.ndarray) -> np.ndarray:
+        k = self._classes(histories)
+        cands = self._candidates(self._experts(histories), self.scales()[k])
+        disp = np.einsum("nc,ncfd->nfd", self.weights()[k], cands)
+        return histories[:, -1:, :] + disp
+
+    def observe(self, windows: np.ndarray) -> None:
+        """Learn from completed windows (N, PAST_STEPS + FUTURE_STEPS, 2) [m]: a history and the
+        positions that followed it, DT_S apart.
+
+        The candidates are scored with the state from before this call, then the scales are
+        refitted, so a window never grades a fit it took part in.
+
+        Raises:
+            PredictionInputError: bad shape, type or non-finite values.
+        """
+        try:
+            arr = np.asarray(windows, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise PredictionInputError(f"windows must be a numeric array: {exc}") from None
+        if arr.ndim != 3 or arr.shape[1:] != (WINDOW_STEPS, 2):
+            raise PredictionInputError(
+                f"windows must have shape (N, {WINDOW_STEPS}, 2) [m]; got {arr.shape}"
+            )
+        if not np.isfinite(arr).all():
+            raise PredictionInputError("windows hold NaN or inf values")
+        if len(arr) == 0:
+            return
+        past = arr[:, :PAST_STEPS]
+        truth = arr[:, PAST_STEPS:] - past[:, -1:, :]  # (N, F, 2) displacement that followed
+        k = self._classes(past)
+        disp = self._experts(past)
+        scale = self.scales()[k]
+        cands = self._candidates(disp, scale)
+        ade = np.linalg.norm(cands - truth[:, None], axis=-1).mean(axis=-1)  # (N, 5)
+        np.add.at(self._loss, k, ade)
+        # One reweighted least-squares step per expert: each step weighs 1 / its error under
+        # the current scale (floored), so the fit follows the L2 distance.
+        err = np.linalg.norm(disp * scale[:, :, None, None] - truth[:, None], axis=-1)
+        g = 1.0 / np.maximum(err, self.floor_m)  # (N, 2, F)
+        num = np.einsum("nef,nefd,nfd->ne", g, disp, truth)
+        den = np.einsum("nef,nefd,nefd->ne", g, disp, disp)
+        np.add.at(self._num, k, num)
+        np.add.at(self._den, k, den)
+        np.add.at(self._seen, k, 1.0)

@@ -1,0 +1,195 @@
+"""The predictor that learns from the scene it watches (``lstm-online``), and how it is scored."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from searchtrack.prediction import (
+    DT_S,
+    FUTURE_STEPS,
+    PAST_STEPS,
+    ConstantVelocityPredictor,
+    PredictionInputError,
+    Predictor,
+    load_predictor,
+)
+from searchtrack.prediction.datasets import (
+    DATASETS,
+    ETH_UCY_FILES,
+    _data_dir,
+    dataset_windows,
+    read_eth_ucy_file,
+    read_eth_ucy_timed,
+    timed_tracks,
+    timed_windows,
+)
+from searchtrack.prediction.evaluation import evaluate_online, tracked_windows
+from searchtrack.prediction.online import OnlinePredictor, history_speeds
+
+WINDOW = PAST_STEPS + FUTURE_STEPS
+
+
+def walkers(n: int, speed: tuple[float, float], seed: int = 0) -> np.ndarray:
+    """n straight walkers (N, WINDOW, 2) at speeds drawn from ``speed`` [m/s]."""
+    rng = np.random.default_rng(seed)
+    heading = rng.uniform(-np.pi, np.pi, n)
+    v = rng.uniform(*speed, n)[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)
+    t = np.arange(WINDOW) * DT_S
+    return rng.uniform(-20, 20, (n, 1, 2)) + t[None, :, None] * v[:, None, :]
+
+
+def waiters(n: int, seed: int = 0) -> np.ndarray:
+    """n people who drift slowly (0.05–0.09 m/s) for 2 s, then stand still."""
+    w = walkers(n, (0.05, 0.09), seed)
+    w[:, PAST_STEPS:] = w[:, PAST_STEPS - 1 : PAST_STEPS]
+    return w
+
+
+def online(base: Predictor | None = None, fallback: Predictor | None = None) -> OnlinePredictor:
+    return OnlinePredictor(
+        base or ConstantVelocityPredictor(), fallback or ConstantVelocityPredictor(2)
+    )
+
+
+def error(pred: Predictor, windows: np.ndarray) -> float:
+    out = pred.predict(windows[:, :PAST_STEPS])
+    return float(np.linalg.norm(out - windows[:, PAST_STEPS:], axis=-1).mean())
+
+
+def test_before_watching_it_is_the_mean_of_its_two_experts():
+    hist = walkers(6, (0.3, 1.5))[:, :PAST_STEPS] + np.random.default_rng(1).normal(
+        0, 0.05, (6, PAST_STEPS, 2)
+    )
+    p = online()
+    expected = 0.5 * (p.base.predict(hist) + p.fallback.predict(hist))
+    np.testing.assert_allclose(p.predict(hist), expected, atol=1e-12)
+    assert p.windows_seen == 0
+    np.testing.assert_array_equal(p.scales(), 1.0)
+
+
+def test_it_learns_that_people_of_this_scene_wait_and_others_walk_on():
+    """A scene where slow drifters stop: after watching, slow histories are predicted to stay
+    put, while walkers (another speed class) are still extrapolated."""
+    p = online()
+    before_slow = error(p, waiters(50, seed=4))
+    for seed in range(10):  # a batch at a time, as a scene is watched
+        p.observe(np.concatenate([waiters(20, seed=10 + seed), walkers(20, (1.0, 1.3), seed)]))
+    assert p.windows_seen == 400
+    after_slow = error(p, waiters(50, seed=4))
+    assert after_slow < 0.2 * before_slow
+    k_slow = int(np.searchsorted(p.edges, 0.07))
+    assert p.scales()[k_slow].max() < 0.2  # "stays where it was seen"
+    assert error(p, walkers(50, (1.0, 1.3), seed=5)) < 1e-6  # CV is exact on straight lines
+
+
+def test_its_weight_moves_to_the_expert_that_does_better_here():
+    class Lagging(Predictor):
+        """Half the true speed: a poor expert on straight walkers."""
+
+        name = "lagging"
+
+        def _predict(self, histories):
+            return ConstantVelocityPredictor(2).predict(histories) * 0.5 + histories[:, -1:] * 0.5
+
+    p = online(base=Lagging())
+    test = walkers(40, (0.8, 1.2), seed=7)
+    blended = error(p, test)
+    for seed in range(10):
+        p.observe(walkers(40, (0.8, 1.2), seed=10 + seed))
+    assert error(p, test) < 0.05 * blended
+    k = int(np.searchsorted(p.edges, 1.0))
+    assert p.weights()[k, [1, 3]].sum() > 0.99  # the fallback, scaled or as it is
+
+
+def test_reset_forgets_and_observe_checks_its_input():
+    p = online()
+    p.observe(waiters(30))
+    assert p.windows_seen == 30
+    p.reset()
+    assert p.windows_seen == 0
+    np.testing.assert_array_equal(p.weights(), 1 / 5)
+    for bad in (np.zeros((3, PAST_STEPS, 2)), np.full((2, WINDOW, 2), np.nan), "windows"):
+        with pytest.raises(PredictionInputError):
+            p.observe(bad)
+    p.observe(np.zeros((0, WINDOW, 2)))
+    assert p.windows_seen == 0
+
+
+def test_history_speeds_use_the_last_0_6_s():
+    h = np.zeros((1, PAST_STEPS, 2))
+    h[0, -4:, 0] = [0.0, 0.1, 0.2, 0.3]
+    h[0, :-4, 0] = -5.0  # earlier motion does not count
+    assert history_speeds(h)[0] == pytest.approx(0.3 / 0.6)
+
+
+def test_scoring_online_is_causal():
+    """A window is shown to the predictor only once its whole future lies in the past."""
+
+    class Spy(OnlinePredictor):
+        def __init__(self):
+            super().__init__(ConstantVelocityPredictor(), ConstantVelocityPredictor(2), "spy")
+            self.watched_until = -1  # the latest point of any window shown so far
+            self.asked: list[tuple[int, int]] = []  # (time asked, watched_until then)
+
+        def observe(self, windows):
+            super().observe(windows)
+            self.watched_until = max(self.watched_until, int(windows[:, -1, 0].max()))
+
+        def _predict(self, histories):
+            self.asked.append((int(histories[:, -1, 0].max()), self.watched_until))
+            return super()._predict(histories)
+
+    # Window i ends its history at step i and its future at step i + 15; x holds the step.
+    n = 60
+    ends = np.arange(n)
+    windows = np.zeros((n, WINDOW, 2))
+    windows[:, :, 0] = ends[:, None] - (PAST_STEPS - 1) + np.arange(WINDOW)[None, :]
+    spy = Spy()
+    evaluate_online(spy, windows, ends, windows, ends)
+    assert [t for t, _ in spy.asked] == list(range(n))
+    assert all(seen <= t for t, seen in spy.asked)
+    assert spy.asked[-1][1] == n - 1  # ... and everything that had ended was shown
+    assert spy.windows_seen == n - FUTURE_STEPS  # the last ones end after the last question
+    with pytest.raises(ValueError, match="does not learn online"):
+        evaluate_online(ConstantVelocityPredictor(), windows, ends, windows, ends)
+
+
+def test_timed_windows_are_the_data_sets_windows_in_order():
+    for name in ("hotel", "univ", "synthetic-test"):
+        windows, ends = timed_windows(timed_tracks(name), DATASETS[name].stride)
+        np.testing.assert_array_equal(windows, dataset_windows(name))
+        assert ends.shape == (len(windows),) and ends.dtype == np.int64
+    # univ's two files do not overlap in time: the second starts after the first ends.
+    tracks = timed_tracks("univ")
+    n_first = len(read_eth_ucy_file(_data_dir("eth_ucy", ETH_UCY_FILES["univ"][0])))
+    first_end = max(s + len(t) for s, t in tracks[:n_first])
+    assert min(s for s, _ in tracks[n_first:]) >= first_end
+
+
+def test_read_timed_gives_each_stretch_its_start(tmp_path):
+    f = tmp_path / "scene.txt"
+    rows = [(0, 1, 0.0, 0.0), (10, 1, 0.4, 0.0), (40, 1, 9.0, 0.0), (50, 1, 9.4, 0.0)]
+    rows += [(20, 2, 1.0, 1.0), (30, 2, 1.0, 1.4)]
+    f.write_text("".join(f"{a}\t{b}\t{c}\t{d}\n" for a, b, c, d in rows))
+    timed = read_eth_ucy_timed(f)
+    # Frames are 0.04 s: frame 40 is step 8 (0.2 s each); each stretch upsampled to 0.2 s.
+    assert [s for s, _ in timed] == [0, 8, 4]
+    assert all(len(t) == 3 for _, t in timed)
+    for (_, a), b in zip(timed, read_eth_ucy_file(f), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_tracking_the_whole_window_keeps_the_history_as_it_was():
+    w = dataset_windows("hotel")[:200]
+    part = tracked_windows(w, 0.2, 0.2, seed=3)
+    whole = tracked_windows(w, 0.2, 0.2, seed=3, whole=True)
+    np.testing.assert_array_equal(whole[:, :PAST_STEPS], part[:, :PAST_STEPS])
+    assert not np.array_equal(whole[:, PAST_STEPS:], w[:, PAST_STEPS:])
+    assert np.abs(whole[:, PAST_STEPS:] - w[:, PAST_STEPS:]).mean() < 0.5
+
+
+def test_lstm_online_is_registered_and_new_each_time():
+    a, b = load_predictor("lstm-online"), load_predictor("lstm-online")
+    assert a.learns_online and a is not b and a.name == "lstm-online"
+    assert not load_predictor("lstm-ade").learns_online
