@@ -1,7 +1,9 @@
 """Inference time of every predictor for a batch of 10 targets (median over many calls).
 
 Run: ``python bench/bench_prediction.py [--targets 10] [--calls 2000] [--threads 1]``.
-GP predictors fit two GPs per target on every call, so they get far fewer calls.
+GP predictors fit two GPs per target on every call, so they get far fewer calls. A predictor that
+learns online (``lstm-online``) is timed after it has watched 200 windows, and its ``observe()``
+of a batch of completed windows is timed too.
 """
 
 from __future__ import annotations
@@ -11,15 +13,21 @@ import time
 
 import numpy as np
 
-from searchtrack.prediction import DT_S, PAST_STEPS, available_predictors, load_predictor
+from searchtrack.prediction import (
+    DT_S,
+    FUTURE_STEPS,
+    PAST_STEPS,
+    available_predictors,
+    load_predictor,
+)
 
 
-def histories(n: int, seed: int = 0) -> np.ndarray:
-    """n random walkers at about 1 m/s."""
+def histories(n: int, seed: int = 0, steps: int = PAST_STEPS) -> np.ndarray:
+    """n random walkers at about 1 m/s, ``steps`` points each."""
     rng = np.random.default_rng(seed)
-    heading = rng.uniform(-np.pi, np.pi, (n, 1)) + np.cumsum(rng.normal(0, 0.1, (n, PAST_STEPS)), 1)
-    steps = np.stack([np.cos(heading), np.sin(heading)], -1) * DT_S
-    return np.cumsum(steps, axis=1)
+    heading = rng.uniform(-np.pi, np.pi, (n, 1)) + np.cumsum(rng.normal(0, 0.1, (n, steps)), 1)
+    step = np.stack([np.cos(heading), np.sin(heading)], -1) * DT_S
+    return np.cumsum(step, axis=1)
 
 
 def median_call_s(fn, calls: int) -> float:
@@ -63,6 +71,12 @@ def main() -> None:
     for name in available_predictors():
         p = load_predictor(name)
         calls = args.gp_calls if name.startswith("gp-") else args.calls
+        if p.learns_online:
+            windows = histories(200, seed=1, steps=PAST_STEPS + FUTURE_STEPS)
+            p.observe(windows)  # type: ignore[attr-defined]
+            batch = windows[: args.targets]
+            t = median_call_s(lambda p=p, b=batch: p.observe(b), calls)  # type: ignore[attr-defined]
+            print(f"  {name:<12} {t * 1e6:10.1f} µs   observe() of {args.targets} windows")
         t = median_call_s(lambda p=p: p.predict(hist), calls)
         print(f"  {name:<12} {t * 1e6:10.1f} µs   ({calls} calls)")
     try:

@@ -193,3 +193,25 @@ def test_lstm_online_is_registered_and_new_each_time():
     a, b = load_predictor("lstm-online"), load_predictor("lstm-online")
     assert a.learns_online and a is not b and a.name == "lstm-online"
     assert not load_predictor("lstm-ade").learns_online
+
+
+def test_a_predictors_sweep_scores_it_as_eval_predictors_does(tmp_path):
+    """The sweep's runs watch the whole scene too: the same figures as eval-predictors."""
+    from searchtrack.experiments.spec import build_sweep
+    from searchtrack.experiments.store import ResultStore
+    from searchtrack.experiments.sweep import run_sweep
+    from searchtrack.prediction.evaluation import evaluate_predictors
+
+    names = ["cv-k6", "lstm-online"]
+    spec = build_sweep(
+        {"kind": "predictors", "test_sets": ["hotel"], "predictors": names, "max_windows": 80},
+        "p",
+    )
+    run_sweep(spec, tmp_path / "p", workers=1, progress=False)
+    rows = ResultStore(tmp_path / "p", create=False).rows()
+    swept = {r["labels"]["predictor"]: r["metrics"] for r in rows if r["status"] == "ok"}
+    direct = evaluate_predictors({"hotel": tuple(names)}, max_windows=80)["hotel"]
+    for name in names:
+        for key, value in direct[name].items():
+            # (BLAS may sum in another order under the sweep's thread settings)
+            assert swept[name][key] == pytest.approx(value, rel=1e-6)

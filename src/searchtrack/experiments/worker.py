@@ -159,26 +159,40 @@ def _lstm_vs_kf(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str
 
 @cache
 def _windows(test_set: str, max_windows: int, seed: int, index: int):
+    """Every window of ``test_set``, the time of each one's last observed point, and the
+    indices of the scored subsample."""
     import numpy as np
 
-    from searchtrack.prediction.datasets import dataset_windows, subsample
+    from searchtrack.prediction.datasets import (
+        DATASETS,
+        subsample_index,
+        timed_tracks,
+        timed_windows,
+    )
 
+    every, ends = timed_windows(timed_tracks(test_set), DATASETS[test_set].stride)
     # The same subsample as eval-predictors: generator [seed, position of the set in the plan].
     rng = np.random.default_rng([seed, index])
-    return subsample(dataset_windows(test_set), max_windows or None, rng)
+    idx = subsample_index(len(every), max_windows or None, rng)
+    return every, ends, np.arange(len(every)) if idx is None else idx
 
 
 def _predictor(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str, Any]:
     del wall_limit_s  # an evaluation over fixed windows: it always ends
+    from searchtrack.prediction.evaluation import evaluate_online
     from searchtrack.prediction.registry import load_predictor
     from searchtrack.prediction.training import evaluate_on
 
-    windows = _windows(
+    every, ends, idx = _windows(
         payload["test_set"], int(payload["max_windows"]), int(payload["seed"]), payload["index"]
     )
+    predictor = load_predictor(payload["predictor"])
     t0 = time.perf_counter()
-    scores = dict(evaluate_on(load_predictor(payload["predictor"]), windows))
-    scores["n_windows"] = len(windows)
+    if predictor.learns_online:  # as eval-predictors scores it: watching the whole scene
+        scores = dict(evaluate_online(predictor, every[idx], ends[idx], every, ends))
+    else:
+        scores = dict(evaluate_on(predictor, every[idx]))
+    scores["n_windows"] = len(idx)
     scores["wall_time_s"] = time.perf_counter() - t0
     return scores
 
