@@ -1,7 +1,7 @@
 """The predictor-motion tables (``results/predictor-motion/pairs.md``): per map and target
 motion, ``hybrid`` (the shipped ``lstm``) against ``hybrid-no-lstm`` (constant velocity), and
-``hybrid-lstm-ade`` and ``hybrid-lstm-track`` (``hybrid`` with the ``lstm-ade`` or the
-``lstm-track`` predictor) against both; runs paired by position set and repetition, a paired
+``hybrid-lstm-ade``, ``hybrid-lstm-track`` and ``hybrid-lstm-online`` (``hybrid`` with the
+``lstm-ade``, ``lstm-track`` or ``lstm-online`` predictor) against both; runs paired by position set and repetition, a paired
 t-test per metric.
 
     python bench/predictor_pairs.py runs/predictor-motion results/predictor-motion/pairs.md
@@ -25,6 +25,8 @@ PAIRS = (
     ("hybrid-lstm-ade", "hybrid"),
     ("hybrid-lstm-track", "hybrid-no-lstm"),
     ("hybrid-lstm-track", "hybrid"),
+    ("hybrid-lstm-online", "hybrid-no-lstm"),
+    ("hybrid-lstm-online", "hybrid-lstm-ade"),
 )
 """Default pairs (first against second), each kept when the store holds both methods."""
 
@@ -64,7 +66,8 @@ def main() -> None:
         "# Predictors in hybrid, per target motion (paired by position set and repetition)",
         "",
         "`hybrid` predicts with `lstm`, `hybrid-no-lstm` with constant velocity, "
-        "`hybrid-lstm-ade` and `hybrid-lstm-track` with `lstm-ade` and `lstm-track`. "
+        "`hybrid-lstm-ade`, `hybrid-lstm-track` and `hybrid-lstm-online` with `lstm-ade`, "
+        "`lstm-track` and `lstm-online`. "
         "Differences are first minus second, mean ± standard error; p from a paired t-test.",
         "",
     ]

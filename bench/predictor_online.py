@@ -1,0 +1,80 @@
+"""What makes ``lstm-online`` work: the same online learner with other experts, or without its
+weighting, on every window of hotel and of each training scene left out.
+
+Rows, each against the best constant velocity of each metric on the same windows:
+
+- ``online``: ``OnlinePredictor(network, cv-last)``, as ``lstm-online`` (for hotel the shipped
+  ``lstm-ade``; for a training scene the model ``bench/predictor_loso.py`` trained without it);
+- ``no network``: ``OnlinePredictor(cv-k6, cv-last)``;
+- ``eta 0``: the five candidates always weighed equally (the scales still learn).
+
+    python bench/predictor_online.py --models /tmp/loso [--scene hotel --scene zara01]
+
+``--models`` is a folder of ``predictor_loso.py`` (``lstm-ade-without-<scene>.npz``); scenes
+without a model there are skipped, hotel never needs one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from searchtrack.prediction import ConstantVelocityPredictor, Predictor, load_predictor
+from searchtrack.prediction.datasets import ETH_UCY_FILES, timed_tracks, timed_windows
+from searchtrack.prediction.evaluation import evaluate_online
+from searchtrack.prediction.lstm import LSTMPredictor
+from searchtrack.prediction.online import OnlinePredictor
+from searchtrack.prediction.registry import CV_VARIANTS
+from searchtrack.prediction.training import evaluate_on
+
+
+def network_for(scene: str, models: Path | None) -> Predictor | None:
+    if scene == "hotel":
+        return load_predictor("lstm-ade")
+    path = None if models is None else models / f"lstm-ade-without-{scene}.npz"
+    return LSTMPredictor.from_file(path) if path is not None and path.exists() else None
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--models", type=Path, help="folder of predictor_loso.py's models")
+    ap.add_argument("--scene", action="append", choices=sorted(ETH_UCY_FILES))
+    args = ap.parse_args()
+    if args.models is not None and not args.models.is_dir():
+        print(f"error: --models {args.models}: no such folder", file=sys.stderr)
+        raise SystemExit(2)
+    print("ADE, FDE against the best constant velocity; every window of the scene")
+    print("| scene | best CV (ADE / FDE) | online | no network | eta 0 |")
+    print("|---|--:|--:|--:|--:|")
+    for scene in args.scene or ("hotel", "eth", "univ", "zara01", "zara03", "uni_examples"):
+        network = network_for(scene, args.models)
+        if network is None:
+            continue
+        windows, ends = timed_windows(timed_tracks(scene))
+        cvs = [evaluate_on(load_predictor(n), windows) for n in ("cv", *CV_VARIANTS)]
+        best_ade = min(m["ade_mean"] for m in cvs)
+        best_fde = min(m["fde_mean"] for m in cvs)
+        rows = {
+            "online": OnlinePredictor(network, ConstantVelocityPredictor(2)),
+            "no network": OnlinePredictor(
+                ConstantVelocityPredictor(6), ConstantVelocityPredictor(2)
+            ),
+            "eta 0": OnlinePredictor(network, ConstantVelocityPredictor(2), eta=0.0),
+        }
+        cells = []
+        for predictor in rows.values():
+            m = evaluate_online(predictor, windows, ends, windows, ends)
+            cells.append(
+                f"{m['ade_mean'] / best_ade - 1:+.1%}, {m['fde_mean'] / best_fde - 1:+.1%}"
+            )
+        print(f"| {scene} | {best_ade:.3f} / {best_fde:.3f} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
