@@ -1,8 +1,8 @@
 """The predictor-motion tables (``results/predictor-motion/pairs.md``): per map and target
 motion, ``hybrid`` (the shipped ``lstm``) against ``hybrid-no-lstm`` (constant velocity), and
 ``hybrid-lstm-ade``, ``hybrid-lstm-track`` and ``hybrid-lstm-online`` (``hybrid`` with the
-``lstm-ade``, ``lstm-track`` or ``lstm-online`` predictor) against both; runs paired by position set and repetition, a paired
-t-test per metric.
+``lstm-ade``, ``lstm-track`` or ``lstm-online`` predictor) against both; runs paired by
+position set and repetition, a paired t-test per metric.
 
     python bench/predictor_pairs.py runs/predictor-motion results/predictor-motion/pairs.md
     python bench/predictor_pairs.py STORE OUT.md --pair hybrid:hybrid-no-lstm

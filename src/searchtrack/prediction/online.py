@@ -96,6 +96,7 @@ class OnlinePredictor(Predictor):
         self._seen = np.zeros(n_classes)
         # Per class and candidate: summed ADE [m] over the completed windows.
         self._loss = np.zeros((n_classes, N_CANDIDATES))
+        self._cached: tuple[np.ndarray, np.ndarray] | None = None  # (scales, weights)
 
     @property
     def windows_seen(self) -> int:
@@ -136,9 +137,12 @@ class OnlinePredictor(Predictor):
         return np.concatenate([scaled, disp, mean], axis=1)
 
     def _predict(self, histories: np.ndarray) -> np.ndarray:
+        if self._cached is None:  # the state changes only when it observes
+            self._cached = (self.scales(), self.weights())
+        scales, weights = self._cached
         k = self._classes(histories)
-        cands = self._candidates(self._experts(histories), self.scales()[k])
-        disp = np.einsum("nc,ncfd->nfd", self.weights()[k], cands)
+        cands = self._candidates(self._experts(histories), scales[k])
+        disp = np.einsum("nc,ncfd->nfd", weights[k], cands)
         return histories[:, -1:, :] + disp
 
     def observe(self, windows: np.ndarray) -> None:
@@ -163,6 +167,7 @@ class OnlinePredictor(Predictor):
             raise PredictionInputError("windows hold NaN or inf values")
         if len(arr) == 0:
             return
+        self._cached = None
         past = arr[:, :PAST_STEPS]
         truth = arr[:, PAST_STEPS:] - past[:, -1:, :]  # (N, F, 2) displacement that followed
         k = self._classes(past)
