@@ -23,11 +23,12 @@ things per speed class (the speed over the last 0.6 s of a history, classes spli
    whose loss stays close to the best candidate's), so that a scene where the last step beats the
    network (the spline-annotated UCY scenes) moves its weight to the fallback.
 
-The speed classes, the prior, ``eta`` and the candidates were chosen on the five training scenes,
-each scored with a network trained without it (``bench/predictor_loso.py``), not on hotel.
+The candidates and their weighting were chosen by their average over the five training scenes,
+each scored with a network trained without it (``bench/predictor_loso.py``); hotel was looked at
+too while comparing (``src/searchtrack/data/predictors/README.md`` says what each variant gave).
 
 Before it has watched anything every candidate has the same weight and each scale is 1: the
-predictor is then the mean of the five candidates, i.e. a fixed blend of the two experts.
+predictor is then the mean of its two experts.
 
 In a mission each agent owns its own instance and feeds it windows cut from its own tracks'
 estimates (``hybrid``), so nothing it learns passes between agents outside the radio.
