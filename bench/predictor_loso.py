@@ -11,7 +11,7 @@ A trained model is written to ``OUT/<preset>-without-<scene>.{npz,json}`` and re
 is already there, so an interrupted run resumes and the table can be rebuilt without training.
 The table goes to stdout and ``OUT/loso.json``. Each model is also scored wrapped as
 ``lstm-online`` wraps ``lstm-ade`` (:class:`~searchtrack.prediction.online.OnlinePredictor`
-with ``cv-last``, learning from the scene's completed windows in time order). With
+with ``cv-last`` and ``cv``, learning from the scene's completed windows in time order). With
 ``--gp-windows N`` the network, the constant velocities and every GP kernel are also scored on
 a seeded subsample of N windows.
 
@@ -87,7 +87,7 @@ def score(config: TrainConfig, scene: str, gp_windows: int = 0) -> dict:
     network = LSTMPredictor.from_file(weights)
     windows, ends = timed_windows(timed_tracks(scene))
     out: dict = {"windows": len(windows), "network": evaluate_on(network, windows)}
-    online = OnlinePredictor(network, load_predictor("cv-last"), "online")
+    online = OnlinePredictor((network, load_predictor("cv-last"), load_predictor("cv")), "online")
     out["online"] = evaluate_online(online, windows, ends, windows, ends)
     for name in CV_NAMES:
         out[name] = evaluate_on(load_predictor(name), windows)

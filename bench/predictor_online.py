@@ -1,14 +1,19 @@
 """What makes ``lstm-online`` work: the same online learner with other experts, or without its
 weighting, on every window of hotel and of each training scene left out.
 
-Rows, each against the best constant velocity of each metric on the same windows:
+Columns, each against the best constant velocity of each metric on the same windows:
 
-- ``online``: ``OnlinePredictor(network, cv-last)``, as ``lstm-online`` (for hotel the shipped
-  ``lstm-ade``; for a training scene the model ``bench/predictor_loso.py`` trained without it);
-- ``no network``: ``OnlinePredictor(cv-k6, cv-last)``;
-- ``eta 0``: the five candidates always weighed equally (the scales still learn).
+- ``online``: ``OnlinePredictor([network, cv-last, cv])``, as ``lstm-online`` (for hotel the
+  shipped ``lstm-ade``; for a training scene the model ``bench/predictor_loso.py`` trained
+  without it);
+- ``without cv``: ``OnlinePredictor([network, cv-last])``;
+- ``no network``: ``OnlinePredictor([cv-k6, cv-last, cv])``;
+- ``eta 0``: as ``online``, the candidates always weighed equally (the scales still learn).
 
-    python bench/predictor_online.py --models /tmp/loso [--scene hotel --scene zara01]
+With ``--track-noise-m`` the histories scored are Kalman tracks (``eval-predictors``' way, its
+seeds), and so is what the learner is shown.
+
+    python bench/predictor_online.py --models /tmp/loso [--scene hotel] [--track-noise-m 0.1]
 
 ``--models`` is a folder of ``predictor_loso.py`` (``lstm-ade-without-<scene>.npz``); scenes
 without a model there are skipped, hotel never needs one.
@@ -25,7 +30,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from searchtrack.prediction import ConstantVelocityPredictor, Predictor, load_predictor
 from searchtrack.prediction.datasets import ETH_UCY_FILES, timed_tracks, timed_windows
-from searchtrack.prediction.evaluation import evaluate_online
+from searchtrack.prediction.evaluation import evaluate_online, tracked_windows
 from searchtrack.prediction.lstm import LSTMPredictor
 from searchtrack.prediction.online import OnlinePredictor
 from searchtrack.prediction.registry import CV_VARIANTS
@@ -45,31 +50,42 @@ def main() -> None:
     )
     ap.add_argument("--models", type=Path, help="folder of predictor_loso.py's models")
     ap.add_argument("--scene", action="append", choices=sorted(ETH_UCY_FILES))
+    ap.add_argument("--track-noise-m", type=float, help="score on Kalman-track histories")
+    ap.add_argument("--track-miss-prob", type=float, default=0.2)
     args = ap.parse_args()
+    noise, miss = args.track_noise_m, args.track_miss_prob
+    if noise is not None and not (noise > 0 and 0 <= miss < 1):
+        print("error: --track-noise-m must be positive and --track-miss-prob in [0, 1)")
+        raise SystemExit(2)
     if args.models is not None and not args.models.is_dir():
         print(f"error: --models {args.models}: no such folder", file=sys.stderr)
         raise SystemExit(2)
-    print("ADE, FDE against the best constant velocity; every window of the scene")
-    print("| scene | best CV (ADE / FDE) | online | no network | eta 0 |")
-    print("|---|--:|--:|--:|--:|")
+    histories = "true" if noise is None else f"Kalman-track ({noise} m, {miss:.0%} missed)"
+    print(f"ADE, FDE against the best constant velocity; every window, {histories} histories")
+    print("| scene | best CV (ADE / FDE) | online | without cv | no network | eta 0 |")
+    print("|---|--:|--:|--:|--:|--:|")
     for scene in args.scene or ("hotel", "eth", "univ", "zara01", "zara03", "uni_examples"):
         network = network_for(scene, args.models)
         if network is None:
             continue
         windows, ends = timed_windows(timed_tracks(scene))
+        watched = windows
+        if noise is not None:
+            watched = tracked_windows(windows, noise, miss, [0, 0, 1], whole=True)
+            windows = tracked_windows(windows, noise, miss, 0)
         cvs = [evaluate_on(load_predictor(n), windows) for n in ("cv", *CV_VARIANTS)]
         best_ade = min(m["ade_mean"] for m in cvs)
         best_fde = min(m["fde_mean"] for m in cvs)
+        last, fit = ConstantVelocityPredictor(2), ConstantVelocityPredictor()
         rows = {
-            "online": OnlinePredictor(network, ConstantVelocityPredictor(2)),
-            "no network": OnlinePredictor(
-                ConstantVelocityPredictor(6), ConstantVelocityPredictor(2)
-            ),
-            "eta 0": OnlinePredictor(network, ConstantVelocityPredictor(2), eta=0.0),
+            "online": OnlinePredictor([network, last, fit]),
+            "without cv": OnlinePredictor([network, last]),
+            "no network": OnlinePredictor([ConstantVelocityPredictor(6), last, fit]),
+            "eta 0": OnlinePredictor([network, last, fit], eta=0.0),
         }
         cells = []
         for predictor in rows.values():
-            m = evaluate_online(predictor, windows, ends, windows, ends)
+            m = evaluate_online(predictor, windows, ends, watched, ends)
             cells.append(
                 f"{m['ade_mean'] / best_ade - 1:+.1%}, {m['fde_mean'] / best_fde - 1:+.1%}"
             )

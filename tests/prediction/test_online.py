@@ -48,7 +48,7 @@ def waiters(n: int, seed: int = 0) -> np.ndarray:
 
 def online(base: Predictor | None = None, fallback: Predictor | None = None) -> OnlinePredictor:
     return OnlinePredictor(
-        base or ConstantVelocityPredictor(), fallback or ConstantVelocityPredictor(2)
+        [base or ConstantVelocityPredictor(), fallback or ConstantVelocityPredictor(2)]
     )
 
 
@@ -62,7 +62,7 @@ def test_before_watching_it_is_the_mean_of_its_two_experts():
         0, 0.05, (6, PAST_STEPS, 2)
     )
     p = online()
-    expected = 0.5 * (p.base.predict(hist) + p.fallback.predict(hist))
+    expected = 0.5 * (p.experts[0].predict(hist) + p.experts[1].predict(hist))
     np.testing.assert_allclose(p.predict(hist), expected, atol=1e-12)
     assert p.windows_seen == 0
     np.testing.assert_array_equal(p.scales(), 1.0)
@@ -128,7 +128,7 @@ def test_scoring_online_is_causal():
 
     class Spy(OnlinePredictor):
         def __init__(self):
-            super().__init__(ConstantVelocityPredictor(), ConstantVelocityPredictor(2), "spy")
+            super().__init__([ConstantVelocityPredictor(), ConstantVelocityPredictor(2)], "spy")
             self.watched_until = -1  # the latest point of any window shown so far
             self.asked: list[tuple[int, int]] = []  # (time asked, watched_until then)
 
@@ -192,6 +192,10 @@ def test_tracking_the_whole_window_keeps_the_history_as_it_was():
 def test_lstm_online_is_registered_and_new_each_time():
     a, b = load_predictor("lstm-online"), load_predictor("lstm-online")
     assert a.learns_online and a is not b and a.name == "lstm-online"
+    assert [e.name for e in a.experts] == ["lstm-ade", "cv-last", "cv"]
+    assert a.n_candidates == 7 and a.weights().shape == (len(a.edges) + 1, 7)
+    with pytest.raises(ValueError, match="two experts"):
+        OnlinePredictor([ConstantVelocityPredictor()])
     assert not load_predictor("lstm-ade").learns_online
 
 

@@ -7,9 +7,9 @@ scene does: once a window's whole future has been seen (3 s after its last point
 well each way of predicting did there. :class:`OnlinePredictor` learns from such completed
 windows alone, so it stays causal: a prediction made at time t uses only windows that ended by t.
 
-It wraps two experts, a base predictor (``lstm-ade``) and a fallback (``cv-last``), and learns two
-things per speed class (the speed over the last 0.6 s of a history, classes split at
-:data:`SPEED_EDGES_MPS`):
+It wraps a few experts (``lstm-online``: the network ``lstm-ade``, the last step ``cv-last`` and
+the least-squares ``cv``, which noisy track histories suit best), and learns two things per speed
+class (the speed over the last 0.6 s of a history, classes split at :data:`SPEED_EDGES_MPS`):
 
 1. **A scale per expert.** The displacement an expert predicts from the last observed point is
    multiplied by a factor ``a`` fitted to the completed windows of that class, least squares
@@ -17,24 +17,28 @@ things per speed class (the speed over the last 0.6 s of a history, classes spli
    ADE measures, not its square), and drawn towards 1 by :attr:`prior_windows` windows' worth of
    evidence. A class of people who wait learns ``a`` near 0 ("stays where seen"); one of people
    who walk on learns ``a`` near 1.
-2. **A weighting over five candidates**: each expert scaled, each as it is, and the mean of the
-   two as they are. Their weights are exponential in minus :attr:`eta` times each candidate's
-   summed ADE over the class's completed windows (the exponentially weighted average forecaster,
-   whose loss stays close to the best candidate's), so that a scene where the last step beats the
-   network (the spline-annotated UCY scenes) moves its weight to the fallback.
+2. **A weighting over the candidates**: each expert scaled, each as it is, and the mean of the
+   first two as they are. Their weights are exponential in minus :attr:`eta` times each
+   candidate's summed ADE over the class's completed windows (the exponentially weighted average
+   forecaster, whose loss stays close to the best candidate's), so that a scene where the last
+   step beats the network (the spline-annotated UCY scenes) moves its weight there, and one seen
+   through noisy tracks to the least-squares fit.
 
-The candidates and their weighting were chosen by their average over the five training scenes,
-each scored with a network trained without it (``bench/predictor_loso.py``); hotel was looked at
-too while comparing (``src/searchtrack/data/predictors/README.md`` says what each variant gave).
+The experts, candidates and weighting were chosen by their average over the five training scenes,
+each scored with a network trained without it (``bench/predictor_loso.py``), on true and on
+Kalman-track histories; hotel was looked at too while comparing
+(``src/searchtrack/data/predictors/README.md`` says what each variant gave).
 
 Before it has watched anything every candidate has the same weight and each scale is 1: the
-predictor is then the mean of its two experts.
+predictor is then a fixed blend of its experts.
 
 In a mission each agent owns its own instance and feeds it windows cut from its own tracks'
 estimates (``hybrid``), so nothing it learns passes between agents outside the radio.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -45,8 +49,6 @@ SPEED_EDGES_MPS = (0.1, 0.2, 0.4, 0.7, 1.0, 1.4)
 """Edges [m/s] of the speed classes (speed over the last 0.6 s of a history)."""
 SPEED_SPAN_STEPS = 3
 """Steps over which a history's speed is measured (0.6 s)."""
-N_CANDIDATES = 5
-"""Candidates weighted: base scaled, fallback scaled, base, fallback, their mean."""
 
 
 def history_speeds(histories: np.ndarray) -> np.ndarray:
@@ -56,11 +58,11 @@ def history_speeds(histories: np.ndarray) -> np.ndarray:
 
 
 class OnlinePredictor(Predictor):
-    """Two experts, rescaled and weighted per speed class from completed windows of the scene.
+    """Experts rescaled and weighted per speed class from completed windows of the scene.
 
     Args:
-        base: the first expert (its scale starts at 1).
-        fallback: the second expert.
+        experts: at least two predictors; the candidates are each scaled, each as it is, and
+            the mean of the first two.
         name: registry name.
         prior_windows: completed windows' worth of evidence each scale is drawn towards 1 by.
         eta: how sharply the candidates' weights follow their summed ADE [1/m].
@@ -72,16 +74,17 @@ class OnlinePredictor(Predictor):
 
     def __init__(
         self,
-        base: Predictor,
-        fallback: Predictor,
+        experts: Sequence[Predictor],
         name: str = "online",
         prior_windows: float = 5.0,
         eta: float = 1.0,
         floor_m: float = 0.05,
     ) -> None:
+        if len(experts) < 2:
+            raise ValueError("need at least two experts")
         if not (prior_windows >= 0 and eta >= 0 and floor_m > 0):
             raise ValueError("prior_windows and eta must be >= 0 and floor_m > 0")
-        self.base, self.fallback, self.name = base, fallback, name
+        self.experts, self.name = tuple(experts), name
         self.prior_windows, self.eta = float(prior_windows), float(eta)
         self.floor_m = float(floor_m)
         self.edges = np.asarray(SPEED_EDGES_MPS, dtype=float)
@@ -89,15 +92,20 @@ class OnlinePredictor(Predictor):
 
     def reset(self) -> None:
         """Forget the scene: every scale back to 1, every weight equal."""
-        n_classes = self.edges.size + 1
+        n_classes, n_experts = self.edges.size + 1, len(self.experts)
         # Per class and expert: Σ g·x·y and Σ g·x·x of the reweighted least squares, and the
         # completed windows counted.
-        self._num = np.zeros((n_classes, 2))
-        self._den = np.zeros((n_classes, 2))
+        self._num = np.zeros((n_classes, n_experts))
+        self._den = np.zeros((n_classes, n_experts))
         self._seen = np.zeros(n_classes)
         # Per class and candidate: summed ADE [m] over the completed windows.
-        self._loss = np.zeros((n_classes, N_CANDIDATES))
+        self._loss = np.zeros((n_classes, self.n_candidates))
         self._cached: tuple[np.ndarray, np.ndarray] | None = None  # (scales, weights)
+
+    @property
+    def n_candidates(self) -> int:
+        """Candidates weighted: each expert scaled, each as it is, the mean of the first two."""
+        return 2 * len(self.experts) + 1
 
     @property
     def windows_seen(self) -> int:
@@ -105,7 +113,7 @@ class OnlinePredictor(Predictor):
         return int(self._seen.sum())
 
     def scales(self) -> np.ndarray:
-        """Current scale of each expert per speed class, (classes, 2)."""
+        """Current scale of each expert per speed class, (classes, experts)."""
         seen = self._seen[:, None]
         with np.errstate(invalid="ignore", divide="ignore"):
             mean_den = np.where(seen > 0, self._den / np.maximum(seen, 1), 0.0)
@@ -114,7 +122,8 @@ class OnlinePredictor(Predictor):
         return np.where((seen > 0) & (self._den + prior > 0), a, 1.0)
 
     def weights(self) -> np.ndarray:
-        """Current weight of each candidate per speed class, (classes, 5), rows summing to 1."""
+        """Current weight of each candidate per speed class, (classes, candidates), rows
+        summing to 1."""
         rel = self._loss - self._loss.min(axis=1, keepdims=True)
         w = np.exp(-self.eta * rel)
         return w / w.sum(axis=1, keepdims=True)
@@ -122,19 +131,17 @@ class OnlinePredictor(Predictor):
     def _classes(self, histories: np.ndarray) -> np.ndarray:
         return np.searchsorted(self.edges, history_speeds(histories))
 
-    def _experts(self, histories: np.ndarray) -> np.ndarray:
-        """Each expert's predicted displacement from the last point, (N, 2, FUTURE_STEPS, 2)."""
+    def _displacements(self, histories: np.ndarray) -> np.ndarray:
+        """Each expert's predicted displacement from the last point, (N, E, FUTURE_STEPS, 2)."""
         last = histories[:, -1:, :]
-        return np.stack(
-            [self.base.predict(histories) - last, self.fallback.predict(histories) - last], axis=1
-        )
+        return np.stack([e.predict(histories) - last for e in self.experts], axis=1)
 
     @staticmethod
     def _candidates(disp: np.ndarray, scale: np.ndarray) -> np.ndarray:
-        """Candidate displacements (N, 5, FUTURE_STEPS, 2) from the experts' (N, 2, F, 2) and
-        their scales (N, 2)."""
+        """Candidate displacements (N, 2E + 1, FUTURE_STEPS, 2) from the experts' (N, E, F, 2)
+        and their scales (N, E)."""
         scaled = disp * scale[:, :, None, None]
-        mean = disp.mean(axis=1, keepdims=True)
+        mean = disp[:, :2].mean(axis=1, keepdims=True)
         return np.concatenate([scaled, disp, mean], axis=1)
 
     def _predict(self, histories: np.ndarray) -> np.ndarray:
@@ -142,7 +149,7 @@ class OnlinePredictor(Predictor):
             self._cached = (self.scales(), self.weights())
         scales, weights = self._cached
         k = self._classes(histories)
-        cands = self._candidates(self._experts(histories), scales[k])
+        cands = self._candidates(self._displacements(histories), scales[k])
         disp = np.einsum("nc,ncfd->nfd", weights[k], cands)
         return histories[:, -1:, :] + disp
 
@@ -172,15 +179,15 @@ class OnlinePredictor(Predictor):
         past = arr[:, :PAST_STEPS]
         truth = arr[:, PAST_STEPS:] - past[:, -1:, :]  # (N, F, 2) displacement that followed
         k = self._classes(past)
-        disp = self._experts(past)
+        disp = self._displacements(past)
         scale = self.scales()[k]
         cands = self._candidates(disp, scale)
-        ade = np.linalg.norm(cands - truth[:, None], axis=-1).mean(axis=-1)  # (N, 5)
+        ade = np.linalg.norm(cands - truth[:, None], axis=-1).mean(axis=-1)  # (N, candidates)
         np.add.at(self._loss, k, ade)
         # One reweighted least-squares step per expert: each step weighs 1 / its error under
         # the current scale (floored), so the fit follows the L2 distance.
         err = np.linalg.norm(disp * scale[:, :, None, None] - truth[:, None], axis=-1)
-        g = 1.0 / np.maximum(err, self.floor_m)  # (N, 2, F)
+        g = 1.0 / np.maximum(err, self.floor_m)  # (N, E, F)
         num = np.einsum("nef,nefd,nfd->ne", g, disp, truth)
         den = np.einsum("nef,nefd,nefd->ne", g, disp, disp)
         np.add.at(self._num, k, num)

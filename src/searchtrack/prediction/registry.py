@@ -32,8 +32,10 @@ does not import scikit-learn."""
 def _online() -> Predictor:
     from searchtrack.prediction.online import OnlinePredictor
 
-    fallback = _cv(CV_VARIANTS["cv-last"], "cv-last")()
-    return OnlinePredictor(_lstm("lstm-ade")(), fallback, "lstm-online")
+    last_step = _cv(CV_VARIANTS["cv-last"], "cv-last")()
+    return OnlinePredictor(
+        (_lstm("lstm-ade")(), last_step, ConstantVelocityPredictor()), "lstm-online"
+    )
 
 
 def _gp(kernel: str) -> Callable[[], Predictor]:
