@@ -80,7 +80,8 @@ def main() -> None:
             "|---|---|---|--:|--:|--:|--:|--:|",
         ]
         for (env, motion), by_method in sorted(runs.items()):
-            lines += _rows(env, motion, by_method[first], by_method[second])
+            if by_method.get(first) and by_method.get(second):  # a cell both were run in
+                lines += _rows(env, motion, by_method[first], by_method[second])
         lines.append("")
     with open(args.out, "w") as f:
         f.write("\n".join(lines))
