@@ -219,3 +219,25 @@ def test_a_predictors_sweep_scores_it_as_eval_predictors_does(tmp_path):
         for key, value in direct[name].items():
             # (BLAS may sum in another order under the sweep's thread settings)
             assert swept[name][key] == pytest.approx(value, rel=1e-6)
+
+
+def test_on_noisy_histories_the_weight_moves_to_the_least_squares_fit():
+    """Three experts: on jittery histories of straight walkers the last step is far off and the
+    fit over the whole window is not; the candidates built on the fit take the weight."""
+    rng = np.random.default_rng(3)
+
+    def noisy(n: int, seed: int) -> np.ndarray:
+        w = walkers(n, (1.0, 1.3), seed)
+        w[:, :PAST_STEPS] += rng.normal(0, 0.1, (n, PAST_STEPS, 2))
+        return w
+
+    p = OnlinePredictor(
+        [ConstantVelocityPredictor(6), ConstantVelocityPredictor(2), ConstantVelocityPredictor()]
+    )
+    for seed in range(10):
+        p.observe(noisy(40, 20 + seed))
+    k = int(np.searchsorted(p.edges, 1.15))
+    w = p.weights()[k]
+    assert w.shape == (7,) and w[[2, 5]].sum() > 0.9  # cv, scaled or as it is
+    test = noisy(60, 99)
+    assert error(p, test) < 1.1 * error(ConstantVelocityPredictor(), test)
