@@ -30,17 +30,25 @@ def check_histories(histories: object) -> np.ndarray:
     Raises:
         PredictionInputError: the input is not numeric, not (N, 10, 2), or holds NaN/inf.
     """
+    return check_points(histories, PAST_STEPS, "histories")
+
+
+def check_points(values: object, steps: int, what: str) -> np.ndarray:
+    """Return ``values`` as a float64 array of shape (N, steps, 2), or raise (``what`` names
+    them in the message).
+
+    Raises:
+        PredictionInputError: the input is not numeric, not (N, steps, 2), or holds NaN/inf.
+    """
     try:
-        arr = np.asarray(histories, dtype=np.float64)
+        arr = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise PredictionInputError(f"histories must be a numeric array: {exc}") from None
-    if arr.ndim != 3 or arr.shape[1:] != (PAST_STEPS, 2):
-        raise PredictionInputError(
-            f"histories must have shape (N, {PAST_STEPS}, 2) [m]; got {arr.shape}"
-        )
+        raise PredictionInputError(f"{what} must be a numeric array: {exc}") from None
+    if arr.ndim != 3 or arr.shape[1:] != (steps, 2):
+        raise PredictionInputError(f"{what} must have shape (N, {steps}, 2) [m]; got {arr.shape}")
     if not np.isfinite(arr).all():
         bad = int((~np.isfinite(arr)).any(axis=(1, 2)).sum())
-        raise PredictionInputError(f"histories hold NaN or inf values in {bad} of {len(arr)} rows")
+        raise PredictionInputError(f"{what} hold NaN or inf values in {bad} of {len(arr)} rows")
     return arr
 
 

@@ -42,7 +42,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from searchtrack.prediction.base import DT_S, PAST_STEPS, PredictionInputError, Predictor
+from searchtrack.prediction.base import DT_S, PAST_STEPS, Predictor, check_points
 from searchtrack.prediction.datasets import WINDOW_STEPS
 
 SPEED_EDGES_MPS = (0.1, 0.2, 0.4, 0.7, 1.0, 1.4)
@@ -163,16 +163,7 @@ class OnlinePredictor(Predictor):
         Raises:
             PredictionInputError: bad shape, type or non-finite values.
         """
-        try:
-            arr = np.asarray(windows, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise PredictionInputError(f"windows must be a numeric array: {exc}") from None
-        if arr.ndim != 3 or arr.shape[1:] != (WINDOW_STEPS, 2):
-            raise PredictionInputError(
-                f"windows must have shape (N, {WINDOW_STEPS}, 2) [m]; got {arr.shape}"
-            )
-        if not np.isfinite(arr).all():
-            raise PredictionInputError("windows hold NaN or inf values")
+        arr = check_points(windows, WINDOW_STEPS, "windows")
         if len(arr) == 0:
             return
         self._cached = None
