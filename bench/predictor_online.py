@@ -55,7 +55,10 @@ def main() -> None:
     args = ap.parse_args()
     noise, miss = args.track_noise_m, args.track_miss_prob
     if noise is not None and not (noise > 0 and 0 <= miss < 1):
-        print("error: --track-noise-m must be positive and --track-miss-prob in [0, 1)")
+        print(
+            "error: --track-noise-m must be positive and --track-miss-prob in [0, 1)",
+            file=sys.stderr,
+        )
         raise SystemExit(2)
     if args.models is not None and not args.models.is_dir():
         print(f"error: --models {args.models}: no such folder", file=sys.stderr)
