@@ -34,11 +34,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from pydantic import ValidationError
 
-from searchtrack.prediction.datasets import timed_tracks, timed_windows
+from searchtrack.prediction.datasets import dataset_timed_windows
 from searchtrack.prediction.evaluation import GP_NAMES, evaluate_online
 from searchtrack.prediction.lstm import LSTMPredictor
-from searchtrack.prediction.online import OnlinePredictor
-from searchtrack.prediction.registry import CV_VARIANTS, load_predictor
+from searchtrack.prediction.registry import CV_VARIANTS, load_predictor, online_around
 from searchtrack.prediction.training import (
     PRESETS,
     TrainConfig,
@@ -85,9 +84,9 @@ def score(config: TrainConfig, scene: str, gp_windows: int = 0) -> dict:
     if not weights.exists():
         train_predictor(config)
     network = LSTMPredictor.from_file(weights)
-    windows, ends = timed_windows(timed_tracks(scene))
+    windows, ends = dataset_timed_windows(scene)
     out: dict = {"windows": len(windows), "network": evaluate_on(network, windows)}
-    online = OnlinePredictor((network, load_predictor("cv-last"), load_predictor("cv")), "online")
+    online = online_around(network, "online")
     out["online"] = evaluate_online(online, windows, ends, windows, ends)
     for name in CV_NAMES:
         out[name] = evaluate_on(load_predictor(name), windows)

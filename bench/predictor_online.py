@@ -29,11 +29,11 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from searchtrack.prediction import ConstantVelocityPredictor, Predictor, load_predictor
-from searchtrack.prediction.datasets import ETH_UCY_FILES, timed_tracks, timed_windows
+from searchtrack.prediction.datasets import ETH_UCY_FILES, dataset_timed_windows
 from searchtrack.prediction.evaluation import evaluate_online, tracked_windows
 from searchtrack.prediction.lstm import LSTMPredictor
 from searchtrack.prediction.online import OnlinePredictor
-from searchtrack.prediction.registry import CV_VARIANTS
+from searchtrack.prediction.registry import CV_VARIANTS, online_around
 from searchtrack.prediction.training import evaluate_on
 
 
@@ -71,7 +71,7 @@ def main() -> None:
         network = network_for(scene, args.models)
         if network is None:
             continue
-        windows, ends = timed_windows(timed_tracks(scene))
+        windows, ends = dataset_timed_windows(scene)
         watched = windows
         if noise is not None:
             watched = tracked_windows(windows, noise, miss, [0, 0, 1], whole=True)
@@ -81,10 +81,10 @@ def main() -> None:
         best_fde = min(m["fde_mean"] for m in cvs)
         last, fit = ConstantVelocityPredictor(2), ConstantVelocityPredictor()
         rows = {
-            "online": OnlinePredictor([network, last, fit]),
+            "online": online_around(network),
             "without cv": OnlinePredictor([network, last]),
             "no network": OnlinePredictor([ConstantVelocityPredictor(6), last, fit]),
-            "eta 0": OnlinePredictor([network, last, fit], eta=0.0),
+            "eta 0": online_around(network, eta=0.0),
         }
         cells = []
         for predictor in rows.values():

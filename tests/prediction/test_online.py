@@ -15,14 +15,13 @@ from searchtrack.prediction import (
     load_predictor,
 )
 from searchtrack.prediction.datasets import (
-    DATASETS,
     ETH_UCY_FILES,
     _data_dir,
+    dataset_timed_windows,
     dataset_windows,
     read_eth_ucy_file,
     read_eth_ucy_timed,
     timed_tracks,
-    timed_windows,
 )
 from searchtrack.prediction.evaluation import evaluate_online, tracked_windows
 from searchtrack.prediction.online import OnlinePredictor, history_speeds
@@ -157,7 +156,7 @@ def test_scoring_online_is_causal():
 
 def test_timed_windows_are_the_data_sets_windows_in_order():
     for name in ("hotel", "univ", "synthetic-test"):
-        windows, ends = timed_windows(timed_tracks(name), DATASETS[name].stride)
+        windows, ends = dataset_timed_windows(name)
         np.testing.assert_array_equal(windows, dataset_windows(name))
         assert ends.shape == (len(windows),) and ends.dtype == np.int64
     # univ's two files do not overlap in time: the second starts after the first ends.

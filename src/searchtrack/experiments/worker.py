@@ -163,14 +163,9 @@ def _windows(test_set: str, max_windows: int, seed: int, index: int):
     indices of the scored subsample."""
     import numpy as np
 
-    from searchtrack.prediction.datasets import (
-        DATASETS,
-        subsample_index,
-        timed_tracks,
-        timed_windows,
-    )
+    from searchtrack.prediction.datasets import dataset_timed_windows, subsample_index
 
-    every, ends = timed_windows(timed_tracks(test_set), DATASETS[test_set].stride)
+    every, ends = dataset_timed_windows(test_set)
     # The same subsample as eval-predictors: generator [seed, position of the set in the plan].
     rng = np.random.default_rng([seed, index])
     idx = subsample_index(len(every), max_windows or None, rng)
@@ -179,19 +174,16 @@ def _windows(test_set: str, max_windows: int, seed: int, index: int):
 
 def _predictor(payload: dict[str, Any], wall_limit_s: float | None) -> dict[str, Any]:
     del wall_limit_s  # an evaluation over fixed windows: it always ends
-    from searchtrack.prediction.evaluation import evaluate_online
+    from searchtrack.prediction.evaluation import evaluate_in_scene
     from searchtrack.prediction.registry import load_predictor
-    from searchtrack.prediction.training import evaluate_on
 
     every, ends, idx = _windows(
         payload["test_set"], int(payload["max_windows"]), int(payload["seed"]), payload["index"]
     )
     predictor = load_predictor(payload["predictor"])
     t0 = time.perf_counter()
-    if predictor.learns_online:  # as eval-predictors scores it: watching the whole scene
-        scores = dict(evaluate_online(predictor, every[idx], ends[idx], every, ends))
-    else:
-        scores = dict(evaluate_on(predictor, every[idx]))
+    # As eval-predictors scores it (one that learns online watching the whole scene).
+    scores = dict(evaluate_in_scene(predictor, every[idx], ends[idx], every, ends))
     scores["n_windows"] = len(idx)
     scores["wall_time_s"] = time.perf_counter() - t0
     return scores

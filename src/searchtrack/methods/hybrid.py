@@ -342,7 +342,7 @@ class HybridAgent(_HybridPart, AgentPolicy):
         self.grid_label = NO_TARGET
         self.next_search_decision = 0.0
         self.history: dict[int, deque[np.ndarray]] = {}  # label -> recent positions
-        self.history_step: dict[int, int] = {}  # label -> step of its last position
+        self.history_step: dict[int, int] = {}  # label -> step of its last position (online)
         # Other agents' planned positions and targets, as in the last plan table from HQ.
         self.plans = ctx.start.copy()
         self.plan_labels = np.full(n, NO_TARGET, dtype=np.int64)
@@ -458,7 +458,8 @@ class HybridAgent(_HybridPart, AgentPolicy):
                 # starts again.
                 dq = self.history[tr.label] = deque(maxlen=keep)
             dq.append(tr.position.copy())
-            self.history_step[tr.label] = step
+            if online:
+                self.history_step[tr.label] = step
         if online and step % OBSERVE_EVERY == 0:
             done = [
                 np.array(dq)

@@ -231,14 +231,20 @@ def timed_tracks(name: str) -> list[tuple[int, np.ndarray]]:
     offset = 0
     if name in ETH_UCY_FILES:
         for file in ETH_UCY_FILES[name]:
-            part = read_eth_ucy_timed(_data_dir("eth_ucy", file))
-            out.extend((offset + start, track) for start, track in part)
-            offset = max(start + len(track) for start, track in out) if out else offset
+            part = [(offset + s, t) for s, t in read_eth_ucy_timed(_data_dir("eth_ucy", file))]
+            out.extend(part)
+            offset = max((s + len(t) for s, t in part), default=offset)
         return out
     for track in load_tracks(name):
         out.append((offset, track))
         offset += len(track)
     return out
+
+
+def dataset_timed_windows(name: str) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`dataset_windows` and the time of each window's last observed point [steps of
+    DT_S] (:func:`timed_tracks`)."""
+    return timed_windows(timed_tracks(name), dataset_spec(name).stride)
 
 
 def timed_windows(

@@ -19,12 +19,11 @@ import numpy as np
 from searchtrack.errors import ConfigError
 from searchtrack.prediction.base import DT_S, FUTURE_STEPS, PAST_STEPS, Predictor
 from searchtrack.prediction.datasets import (
-    DATASETS,
     DRIFT_TEST_SETS,
     PEDESTRIAN_TEST_SETS,
+    dataset_timed_windows,
     read_eth_ucy_timed,
     subsample_index,
-    timed_tracks,
     timed_windows,
 )
 from searchtrack.prediction.gaussian_process import KERNELS
@@ -143,6 +142,21 @@ def evaluate_online(
     return summarise(predicted, scored[:, PAST_STEPS:])
 
 
+def evaluate_in_scene(
+    predictor: Predictor,
+    scored: np.ndarray,
+    scored_end: np.ndarray,
+    watched: np.ndarray,
+    watched_end: np.ndarray,
+) -> dict[str, float]:
+    """ADE/FDE summary of ``predictor`` on the windows ``scored`` of one scene: a predictor
+    that learns online watching the scene as it goes (:func:`evaluate_online`, same
+    arguments), any other on those windows alone (:func:`evaluate_on`)."""
+    if not predictor.learns_online:
+        return evaluate_on(predictor, scored)
+    return evaluate_online(predictor, scored, scored_end, watched, watched_end)
+
+
 def evaluate_predictors(
     plan: Mapping[str, Sequence[str]] | None = None,
     max_windows: int | None = DEFAULT_MAX_WINDOWS,
@@ -175,7 +189,7 @@ def evaluate_predictors(
     scenes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     rngs: dict[str, np.random.Generator] = {}
     for k, name in enumerate(s for s in plan if s not in files):
-        scenes[name] = timed_windows(timed_tracks(name), DATASETS[name].stride)
+        scenes[name] = dataset_timed_windows(name)
         rngs[name] = np.random.default_rng([seed, k])
     for k, (name, path) in enumerate(files.items()):
         try:
@@ -190,21 +204,19 @@ def evaluate_predictors(
     for k, (test_set, (every, ends)) in enumerate(scenes.items()):
         idx = subsample_index(len(every), max_windows, rngs[test_set])
         idx = np.arange(len(every)) if idx is None else idx
-        scored, watched = every[idx], every
+        predictors = {name: load_predictor(name) for name in plan[test_set]}
+        scored, watched = every[idx], every  # what a watcher knows: every window as it was
         if track_noise_m is not None:
             scored = tracked_windows(scored, track_noise_m, track_miss_prob, seed + k)
-        results[test_set] = {}
-        for name in plan[test_set]:
-            predictor = load_predictor(name)
-            if not predictor.learns_online:
-                results[test_set][name] = evaluate_on(predictor, scored)
-                continue
-            if track_noise_m is not None and watched is every:
-                # What a watcher knows of the scene: its tracks' estimates, future included.
+            if any(p.learns_online for p in predictors.values()):
+                # ... or its tracks' estimates of them, futures included
                 watched = tracked_windows(
                     every, track_noise_m, track_miss_prob, [seed, k, 1], whole=True
                 )
-            results[test_set][name] = evaluate_online(predictor, scored, ends[idx], watched, ends)
+        results[test_set] = {
+            name: evaluate_in_scene(p, scored, ends[idx], watched, ends)
+            for name, p in predictors.items()
+        }
     return results
 
 

@@ -29,13 +29,17 @@ GP_KERNELS = ("matern", "rbf", "rq", "exp", "linear")
 does not import scikit-learn."""
 
 
-def _online() -> Predictor:
+def online_around(network: Predictor, name: str = "lstm-online", eta: float = 1.0) -> Predictor:
+    """``lstm-online``'s learner with ``network`` as its first expert (``lstm-online`` itself:
+    ``lstm-ade``), and ``cv-last`` and ``cv`` beside it."""
     from searchtrack.prediction.online import OnlinePredictor
 
     last_step = _cv(CV_VARIANTS["cv-last"], "cv-last")()
-    return OnlinePredictor(
-        (_lstm("lstm-ade")(), last_step, ConstantVelocityPredictor()), "lstm-online"
-    )
+    return OnlinePredictor((network, last_step, ConstantVelocityPredictor()), name, eta=eta)
+
+
+def _online() -> Predictor:
+    return online_around(_lstm("lstm-ade")())
 
 
 def _gp(kernel: str) -> Callable[[], Predictor]:
