@@ -253,3 +253,28 @@ def test_the_shared_world_is_read_only_to_methods():
     with pytest.raises(ValueError):
         ctx.map.occupied[0, 0] = False  # no walking through walls
     m.run()  # and the engine runs on the read-only world
+
+
+def test_each_builtin_name_is_registered_by_the_module_named_for_it():
+    from searchtrack.methods.base import _REGISTRY, builtin_module
+
+    for name in method_names():
+        module = builtin_module(name)
+        assert module is not None, name
+        # The "ours*" aliases are subclasses made in hybrid.
+        owners = {c.__module__ for c in _REGISTRY[name].__mro__}
+        assert f"searchtrack.methods.{module}" in owners, name
+    assert builtin_module("no-such-method") is None
+
+
+def test_building_one_method_imports_only_its_own_module():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from searchtrack.methods import make_method; "
+        "make_method('nearest-frontier'); "
+        "print(*(m in sys.modules for m in ('searchtrack.methods.hybrid', 'scipy.ndimage')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]

@@ -132,6 +132,28 @@ def test_inflation_blocks_cells_whose_centre_is_within_radius_of_an_obstacle_cor
     assert single_obstacle().inflated(0.3)[2, 2]
 
 
+def test_dilation_equals_scipy_binary_dilation():
+    from scipy import ndimage
+
+    from searchtrack.world.grid import dilated
+
+    rng = np.random.default_rng(3)
+    for shape, k, fill in (((9, 13), 1, 0.1), ((40, 31), 2, 0.05), ((5, 5), 3, 0.3)):
+        grid = rng.random(shape) < fill
+        off = np.arange(-k, k + 1)
+        disc = np.hypot(off[:, None], off[None, :]) <= k - 0.5 + rng.random()
+        for footprint in (disc, np.ones((2 * k + 1,) * 2, dtype=bool)):
+            np.testing.assert_array_equal(
+                dilated(grid, footprint), ndimage.binary_dilation(grid, structure=footprint)
+            )
+    city = load_env("city1")
+    off = np.arange(-3, 4)
+    disc = np.hypot(off[:, None], off[None, :]) < 2.6
+    np.testing.assert_array_equal(
+        dilated(city.occupied, disc), ndimage.binary_dilation(city.occupied, structure=disc)
+    )
+
+
 # ---------------------------------------------------------------------- line of sight
 def wall_map() -> OccupancyMap:
     """20x20 cells at 0.4 m; a one-cell wall at column 10, rows 0..14 (gap above)."""

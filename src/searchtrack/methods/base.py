@@ -37,6 +37,7 @@ Implementations are registered by name with :func:`register` and built with :fun
 
 from __future__ import annotations
 
+import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -387,7 +388,7 @@ def method_names() -> list[str]:
 
 def make_method(name: str, params: dict[str, Any] | None = None) -> Method[Any]:
     """Build method ``name`` with validated ``params``."""
-    _load_builtin()
+    _load_for(name)
     if name not in _REGISTRY:
         raise UnknownNameError("method", name, list(_REGISTRY))
     cls = _REGISTRY[name]
@@ -396,6 +397,42 @@ def make_method(name: str, params: dict[str, Any] | None = None) -> Method[Any]:
     except ValidationError as exc:
         raise ConfigError(f"method {name}: {describe_validation_error(exc)}") from None
     return cls(p)
+
+
+#: The module that registers each built-in method (``hybrid`` registers every ``hybrid-*`` and
+#: ``ours*`` name), so that building one imports only its own module: importing them all
+#: costs about a tenth of a second at the start of every process. A test checks it against the
+#: registry.
+BUILTIN_MODULES: dict[str, str] = {
+    "central-kf": "central_kf",
+    "exhaustive": "exhaustive",
+    "independent": "independent",
+    "nearest-frontier": "nearest_frontier",
+    "random": "random_frontier",
+    "rl-policy": "rl_policy",
+    "swarm": "swarm",
+}
+
+
+def builtin_module(name: str) -> str | None:
+    """The module of ``searchtrack.methods`` that registers built-in method ``name`` (None: not
+    a built-in name)."""
+    if name in BUILTIN_MODULES:
+        return BUILTIN_MODULES[name]
+    if name == "ours" or name.startswith(("hybrid", "ours-")):
+        return "hybrid"
+    return None
+
+
+def _load_for(name: str) -> None:
+    """Register ``name``: import its own module, or every built-in one when that does not."""
+    if name in _REGISTRY:
+        return
+    module = builtin_module(name)
+    if module is not None:
+        importlib.import_module(f"searchtrack.methods.{module}")
+    if name not in _REGISTRY:
+        _load_builtin()
 
 
 def _load_builtin() -> None:

@@ -56,7 +56,6 @@ from typing import ClassVar
 
 import numpy as np
 from pydantic import Field
-from scipy import ndimage
 
 from searchtrack.comms.messages import HQ, Message
 from searchtrack.methods.base import (
@@ -359,6 +358,8 @@ def _distance_field(ctx: MissionContext) -> tuple[np.ndarray, np.ndarray]:
     cache = ctx.map._cache
     if key not in cache:
         blocked = np.pad(ctx.planner.blocked, 1, constant_values=True)
+        from scipy import ndimage  # imported when first needed (a tenth of a second)
+
         dist = ndimage.distance_transform_edt(~blocked)[1:-1, 1:-1] * ctx.map.resolution_m
         gy, gx = np.gradient(dist)
         norm = np.maximum(np.hypot(gx, gy), 1e-9)

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
 from searchtrack.errors import MapError
 
@@ -120,7 +119,7 @@ class OccupancyMap:
                 gap_r = np.maximum(np.abs(off)[:, None] * res - res / 2, 0.0)
                 gap_c = np.maximum(np.abs(off)[None, :] * res - res / 2, 0.0)
                 footprint = np.hypot(gap_r, gap_c) < radius_m
-                grid = ndimage.binary_dilation(self.occupied, structure=footprint)
+                grid = dilated(self.occupied, footprint)
             grid.setflags(write=False)
             self._cache[key] = grid
         return self._cache[key]
@@ -130,6 +129,8 @@ class OccupancyMap:
         grid = self.occupied if grid is None else grid
         key = ("component", hash(np.packbits(grid).tobytes()), grid.shape)
         if key not in self._cache:
+            from scipy import ndimage  # only here: importing it costs a tenth of a second
+
             labels, n = ndimage.label(~grid, structure=np.ones((3, 3), dtype=bool))
             if n == 0:
                 raise MapError(f"{self.name}: the map has no free cell")
@@ -165,4 +166,19 @@ def _free_at(grid: np.ndarray, xy: np.ndarray, ox: float, oy: float, res: float)
         col = math.floor((xy[i, 0] - ox) / res)
         row = math.floor((xy[i, 1] - oy) / res)
         out[i] = 0 <= row < h and 0 <= col < w and not grid[row, col]
+    return out
+
+
+def dilated(grid: np.ndarray, footprint: np.ndarray) -> np.ndarray:
+    """``grid`` (H, W, bool) grown by a symmetric ``footprint`` (odd square, bool) centred on
+    each cell, outside the grid counting as free: what ``scipy.ndimage.binary_dilation(grid,
+    structure=footprint)`` gives, without importing scipy.ndimage on every start (a mission on
+    a cached map needs nothing else from it)."""
+    k = footprint.shape[0] // 2
+    h, w = grid.shape
+    padded = np.zeros((h + 2 * k, w + 2 * k), dtype=bool)
+    padded[k : k + h, k : k + w] = grid
+    out = np.zeros((h, w), dtype=bool)
+    for dr, dc in zip(*np.nonzero(footprint), strict=True):
+        out |= padded[dr : dr + h, dc : dc + w]
     return out

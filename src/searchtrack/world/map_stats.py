@@ -6,7 +6,6 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.planner import free_components
@@ -83,6 +82,8 @@ def mean_corridor_width(grid_map: OccupancyMap) -> float:
     than :data:`WIDTH_MAX_CELLS` on a coarser one whose cell is an obstacle where any of the
     cells it covers is (narrower by up to a coarse cell).
     """
+    from scipy import ndimage  # imported when first needed (a tenth of a second)
+
     occ = grid_map.occupied
     cells = occ.size
     grid: np.ndarray

@@ -13,8 +13,6 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
-from scipy import ndimage
-from scipy.sparse.csgraph import connected_components
 
 from searchtrack.errors import ConfigError
 from searchtrack.world.cache import cached_arrays
@@ -63,6 +61,11 @@ class GridPlanner:
     @staticmethod
     def _build_arrays(grid_map: OccupancyMap, blocked: np.ndarray) -> dict[str, np.ndarray]:
         """The graph of the free cells of ``blocked``, as arrays (see :meth:`__init__`)."""
+        # Needed only to build (a map in the disk cache is not built again); importing them
+        # takes a tenth of a second.
+        from scipy import ndimage
+        from scipy.sparse.csgraph import connected_components
+
         node_of, graph = free_space_graph(grid_map, blocked)
         rows, cols = np.nonzero(~blocked)
         # For every blocked cell, the nearest free cell: snaps points that fall in an inflated
@@ -252,6 +255,8 @@ def free_components(grid_map: OccupancyMap, radius_m: float) -> np.ndarray:
     main component). A map whose free space is connected for that robot has no label above 0.
     """
     free = ~grid_map.inflated(radius_m)
+    from scipy import ndimage  # imported when first needed (a tenth of a second)
+
     raw, n = ndimage.label(free, structure=_FOUR_NEIGHBOURS)
     labels = np.full(free.shape, -1, dtype=np.int64)
     if n == 0:

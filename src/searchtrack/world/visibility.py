@@ -24,7 +24,6 @@ from typing import cast
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
 from searchtrack.world.cache import cached_arrays
 from searchtrack.world.grid import OccupancyMap
@@ -333,6 +332,8 @@ class BeliefGeometry:
         cell_rc = np.stack(np.divmod(cell_flat, cols), axis=1)
         cell_index = np.full(self.shape, -1, dtype=np.int64)
         cell_index.ravel()[cell_flat] = np.arange(n_cells)
+        from scipy import ndimage  # imported when first needed (a tenth of a second)
+
         _, near = ndimage.distance_transform_edt(cell_index < 0, return_indices=True)
         counts = np.bincount(bflat, minlength=rows * cols)
         per_cell = (self.resolution_m / grid_map.resolution_m) ** 2
@@ -595,6 +596,8 @@ def distance_to_obstacles(grid_map: OccupancyMap) -> np.ndarray:
     key = ("edt",)
     if key not in grid_map._cache:
         if grid_map.occupied.any():
+            from scipy import ndimage  # imported when first needed (a tenth of a second)
+
             d = ndimage.distance_transform_edt(~grid_map.occupied) * grid_map.resolution_m
         else:
             d = np.full(grid_map.shape, np.inf)

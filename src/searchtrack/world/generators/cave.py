@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 from pydantic import Field, model_validator
-from scipy import ndimage
 
 from searchtrack.errors import ConfigError
 from searchtrack.world.generators.base import GeneratorParams, Layout, MapGenerator
@@ -71,6 +70,8 @@ class CaveGenerator(MapGenerator[CaveParams]):
 
     def layout(self, rng: np.random.Generator, details: np.random.Generator) -> Layout:
         """The rock from ``rng``; ``details`` is not used (a cave has no clutter)."""
+        from scipy import ndimage  # imported when first needed (a tenth of a second)
+
         del details
         p = self.params
         h, w = p.shape
@@ -114,6 +115,8 @@ class CaveGenerator(MapGenerator[CaveParams]):
 
     def _join(self, occ: np.ndarray) -> Layout:
         """Fill small caverns and dig tunnels from the others to the largest."""
+        from scipy import ndimage  # imported when first needed (a tenth of a second)
+
         p = self.params
         width = p.passage_cells(p.passage_m)
         small = p.min_cavern_m2 / p.resolution_m**2
