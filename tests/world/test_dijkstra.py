@@ -187,6 +187,31 @@ def test_goal_directed_paths_equal_dijkstras_bit_for_bit(located):
     assert 10 < reached <= 60
 
 
+def test_kept_goal_directed_searches_give_the_arrays_of_a_new_search(located):
+    class Counted:
+        def __init__(self) -> None:
+            self.n, self.searches = located.n, 0
+
+        def toward(self, source: int, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            self.searches += 1
+            return located.toward(source, goals)
+
+    rng = np.random.default_rng(8)
+    counted = Counted()
+    kept = KeptSearches(counted, keep_toward=3)  # type: ignore[arg-type]
+    asked = [(int(rng.integers(located.n)), rng.integers(located.n, size=1 + i)) for i in range(4)]
+    # Searched, searched, kept, kept, searched, searched (0 let go), searched again, kept.
+    for i in (0, 1, 0, 1, 2, 3, 0, 3):
+        source, goals = asked[i]
+        got_d, got_p = kept.toward(source, goals)
+        want_d, want_p = located.toward(source, goals)
+        np.testing.assert_array_equal(got_d, want_d)
+        np.testing.assert_array_equal(got_p, want_p)
+        assert got_p.dtype == want_p.dtype
+        got_d[:] = 0.0  # the caller's own arrays: the kept search is untouched
+    assert counted.searches == 5 and len(kept._toward) == 3
+
+
 def test_directed_staged_search_reaches_flagged_goals_beyond_the_limit(located):
     """Within the limit as before; a flagged goal beyond it gets the complete search's
     distance and path; the other goals beyond it stay unreached unless such a path passes

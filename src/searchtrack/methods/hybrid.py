@@ -109,6 +109,7 @@ from searchtrack.planning.trajectories import (
     velocity_rollouts,
 )
 from searchtrack.prediction.base import FUTURE_STEPS
+from searchtrack.world.dijkstra import KeptSearches
 from searchtrack.world.planner import cell_graph_for
 
 #: Steps of the predictor's input history.
@@ -350,6 +351,9 @@ class HybridAgent(_HybridPart, AgentPolicy):
         self.banned_until: dict[int, float] = {}
         # The last search bid: goals asked and the paths to them, for a goal assignment.
         self._bid: tuple[np.ndarray, Callable[[int], np.ndarray]] | None = None
+        # Its own last goal-directed searches (asked for travel times again from the same
+        # cell, it answers from them), made when first needed.
+        self._kept: KeptSearches | None = None
 
     # ------------------------------------------------------------------ messages
     def status(self, view: AgentView) -> list[Message]:
@@ -389,7 +393,9 @@ class HybridAgent(_HybridPart, AgentPolicy):
         """Road-map distances from the agent to ``goals`` (goal-directed searches: final for
         ``goals``, ``inf`` off their paths) and path(i) to ``goals[i]``."""
         start = int(self.ctx.geometry.nearest_index(view.pose))
-        dist, pred = self.graph.searches.toward(start, goals)
+        if self._kept is None:
+            self._kept = KeptSearches(self.graph.searches)
+        dist, pred = self._kept.toward(start, goals)
         pred = pred.astype(np.int64)
         pose = view.pose.copy()
         return dist, lambda i: self.graph.path(pose, pred, int(goals[i]))

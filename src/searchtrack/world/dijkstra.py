@@ -371,20 +371,46 @@ class ShortestPaths:
 
 
 class KeptSearches:
-    """The last few complete searches of one caller, by source node: a caller that asks again
-    from the same node (HQ planning from the poses it last heard) gets the kept one back.
+    """The last few searches of one caller: a caller that asks again from the same node (HQ
+    planning from the poses it last heard, an agent asked for travel times from the cell it
+    still stands in) gets the kept answer back, the same arrays as a new search would give.
 
     Owned by one caller, never shared: what it holds says where that caller searched from.
 
     Args:
         paths: the graph's searches.
-        budget_bytes: memory the kept searches may take.
+        budget_bytes: memory the kept complete searches may take.
+        keep_toward: goal-directed searches kept (:meth:`toward`; each holds only its paths).
     """
 
-    def __init__(self, paths: ShortestPaths, budget_bytes: int = 16 << 20) -> None:
+    def __init__(
+        self, paths: ShortestPaths, budget_bytes: int = 16 << 20, keep_toward: int = 8
+    ) -> None:
         self.paths = paths
         self.keep = int(min(64, max(2, budget_bytes // (12 * max(paths.n, 1)))))
+        self.keep_toward = int(keep_toward)
         self._kept: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._toward: OrderedDict[tuple[int, bytes], tuple[np.ndarray, ...]] = OrderedDict()
+
+    def toward(self, source: int, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`ShortestPaths.toward` from ``source`` to ``targets`` (new arrays), answered
+        from a kept search when the same source and targets were asked before."""
+        tgt = np.asarray(targets, dtype=np.int64).ravel()
+        key = (int(source), tgt.tobytes())
+        hit = self._toward.get(key)
+        if hit is None:
+            dist, pred = self.paths.toward(int(source), tgt)
+            on = np.flatnonzero(np.isfinite(dist) | (pred != NO_PRED))
+            self._toward[key] = (on, dist[on], pred[on])
+            while len(self._toward) > self.keep_toward:
+                self._toward.popitem(last=False)
+            return dist, pred
+        self._toward.move_to_end(key)
+        on, d, p = hit
+        dist = np.full(self.paths.n, np.inf)
+        pred = np.full(self.paths.n, NO_PRED, dtype=np.int32)
+        dist[on], pred[on] = d, p
+        return dist, pred
 
     def run(self, source: int) -> tuple[np.ndarray, np.ndarray]:
         """Complete search (no limit) from ``source``: distances and predecessors, read-only."""
