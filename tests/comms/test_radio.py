@@ -111,6 +111,8 @@ def test_publisher_loss_and_breakdown():
 def test_size_model():
     assert payload_bytes(np.zeros(3)) == 24
     assert payload_bytes(np.zeros(3, dtype=np.int64)) == 12
+    assert payload_bytes(np.zeros(2, dtype=np.float32)) == 16  # the model counts 8 per float
+    assert payload_bytes(np.zeros(5, dtype=bool)) == 20
     assert payload_bytes([1, 2.0]) == 12
     st = Status(0, HQ, np.zeros(2), 1, 3, -1, np.zeros(2))
     assert st.size_bytes() == HEADER_BYTES + 16 + 4 + 4 + 4 + 16

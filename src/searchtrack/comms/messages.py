@@ -51,9 +51,12 @@ _SCALAR_BYTES: dict[type, int] = {
 
 def payload_bytes(value: Any) -> int:
     """Size of ``value`` under the size model (floats 8, integers and booleans 4)."""
-    size = _SCALAR_BYTES.get(type(value))
+    kind = type(value)
+    size = _SCALAR_BYTES.get(kind)
     if size is not None:
         return size
+    if kind is np.ndarray:  # the commonest payload after scalars (kind "f": np.floating)
+        return (FLOAT_BYTES if value.dtype.kind == "f" else INT_BYTES) * value.size
     if value is None:
         return 0
     if isinstance(value, bool | int | np.integer | np.bool_):
@@ -97,7 +100,7 @@ class Message:
     def size_bytes(self) -> int:
         """Header plus payload, by the size model."""
         return HEADER_BYTES + sum(
-            payload_bytes(getattr(self, name)) for name in _payload_fields(type(self))
+            [payload_bytes(getattr(self, f)) for f in _payload_fields(type(self))]
         )
 
 
