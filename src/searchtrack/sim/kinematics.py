@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -41,6 +42,23 @@ def _any_closer(xy: np.ndarray, sep: float) -> bool:
             if math.hypot(xy[i, 0] - xy[j, 0], xy[i, 1] - xy[j, 1]) < sep:
                 return True
     return False
+
+
+#: Sidesteps tried in turn by a move that closes in on a too-near agent: (cos, sin) of the
+#: move turned by ±60° and ±120°.
+_SIDESTEPS = [
+    (float(np.cos(angle)), float(np.sin(angle)))
+    for angle in (np.pi / 3, -np.pi / 3, 2 * np.pi / 3, -2 * np.pi / 3)
+]
+
+
+@cache
+def _others(n: int) -> tuple[np.ndarray, ...]:
+    """For each of ``n`` agents, the indices of the other agents (in order)."""
+    rest = tuple(np.delete(np.arange(n), a) for a in range(n))
+    for r in rest:
+        r.setflags(write=False)
+    return rest
 
 
 class CommandedTeam(ABC):
@@ -163,21 +181,20 @@ class Kinematics(CommandedTeam):
         if not _any_closer(cand, sep):
             return cand
         final = cand.copy()
-        for a in range(n):
-            others = np.delete(final, a, axis=0)
+        for a, rest in enumerate(_others(n)):
+            others = final[rest]
             d_after = np.hypot(*(others - final[a]).T)
             if d_after.min() >= sep:
                 continue
             d_before = np.hypot(*(others - old[a]).T)
-            if np.all((d_after >= sep) | (d_after >= d_before - 1e-9)):
+            if ((d_after >= sep) | (d_after >= d_before - 1e-9)).all():
                 continue  # not closing in on anyone it is too near
             move = cand[a] - old[a]
             final[a] = old[a]
-            for angle in (np.pi / 3, -np.pi / 3, 2 * np.pi / 3, -2 * np.pi / 3):
-                c, s = np.cos(angle), np.sin(angle)
+            for c, s in _SIDESTEPS:
                 trial = old[a] + np.array([c * move[0] - s * move[1], s * move[0] + c * move[1]])
                 d_t = np.hypot(*(others - trial).T)
-                ok = np.all((d_t >= sep) | (d_t >= d_before - 1e-9))
+                ok = ((d_t >= sep) | (d_t >= d_before - 1e-9)).all()
                 if ok and self.planner.is_free(trial[None])[0]:
                     final[a] = trial
                     break
