@@ -277,6 +277,8 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "label": "with lead speed cap",
                 "params": {"lead_speed_cap": True},
             },
+            {"name": "hybrid-plus", "label": "lead 1 s", "params": {"lead_max_s": 1.0}},
+            {"name": "hybrid-plus", "label": "no lead", "params": {"lead_max_s": 0.0}},
             {"name": "hybrid", "label": "hybrid"},
         ],
         "reference": "hybrid-plus",
