@@ -106,6 +106,9 @@ def test_publisher_loss_and_breakdown():
     assert r.send([ping(0)] * 10, 0.0).all()  # others unaffected
     r.silent[2] = True
     assert not r.send([ping(2), Message(HQ, 2)], 0.0).any()  # neither sends nor hears
+    # ... also when only HQ sends in the batch (HQ's replies and assignments go alone).
+    assert r.send([Message(HQ, 2), Message(HQ, 1)], 0.0).tolist() == [False, True]
+    assert r.delivered[-1] == 1
 
 
 def test_size_model():

@@ -190,9 +190,11 @@ class Radio:
             nowhere = np.zeros((0, 2))
             ok = self.model.passes(src, nowhere, nowhere, t)
         agent = src >= 0
+        to_agent = dst >= 0
+        if to_agent.any():  # a broken-down agent hears nothing, whoever sends
+            ok[to_agent] &= ~self.silent[dst[to_agent]]
         if agent.any():
             ok[agent] &= ~self.silent[src[agent]]
-            ok[dst >= 0] &= ~self.silent[dst[dst >= 0]]
             flaky = agent & (self.publisher_loss[np.maximum(src, 0)] > 0)
             if flaky.any():
                 draw = self.fault_rng.random(int(flaky.sum()))
