@@ -254,9 +254,9 @@ def free_components(grid_map: OccupancyMap, radius_m: float) -> np.ndarray:
     largest; ties in the order their first cell comes in row-major order, as the planner's
     main component). A map whose free space is connected for that robot has no label above 0.
     """
-    free = ~grid_map.inflated(radius_m)
     from scipy import ndimage  # imported when first needed (a tenth of a second)
 
+    free = ~grid_map.inflated(radius_m)
     raw, n = ndimage.label(free, structure=_FOUR_NEIGHBOURS)
     labels = np.full(free.shape, -1, dtype=np.int64)
     if n == 0:

@@ -313,6 +313,8 @@ class BeliefGeometry:
     def _build_arrays(self) -> dict[str, np.ndarray]:
         """Compute every cached array from the map (needs only ``map``, ``shape`` and the
         arguments set)."""
+        from scipy import ndimage  # only to build (the disk cache keeps the result)
+
         grid_map = self.map
         rows, cols = self.shape
         # Map cells -> belief cells; pick per belief cell the free map cell nearest its centre.
@@ -332,8 +334,6 @@ class BeliefGeometry:
         cell_rc = np.stack(np.divmod(cell_flat, cols), axis=1)
         cell_index = np.full(self.shape, -1, dtype=np.int64)
         cell_index.ravel()[cell_flat] = np.arange(n_cells)
-        from scipy import ndimage  # imported when first needed (a tenth of a second)
-
         _, near = ndimage.distance_transform_edt(cell_index < 0, return_indices=True)
         counts = np.bincount(bflat, minlength=rows * cols)
         per_cell = (self.resolution_m / grid_map.resolution_m) ** 2
