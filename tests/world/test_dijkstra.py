@@ -192,24 +192,36 @@ def test_kept_goal_directed_searches_give_the_arrays_of_a_new_search(located):
         def __init__(self) -> None:
             self.n, self.searches = located.n, 0
 
-        def toward(self, source: int, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        def chain(self, source: int, goal: int) -> tuple[np.ndarray, np.ndarray]:
             self.searches += 1
-            return located.toward(source, goals)
+            return located.chain(source, goal)
 
     rng = np.random.default_rng(8)
+    n = located.n
     counted = Counted()
-    kept = KeptSearches(counted, keep_toward=3)  # type: ignore[arg-type]
-    asked = [(int(rng.integers(located.n)), rng.integers(located.n, size=1 + i)) for i in range(4)]
-    # Searched, searched, kept, kept, searched, searched (0 let go), searched again, kept.
-    for i in (0, 1, 0, 1, 2, 3, 0, 3):
-        source, goals = asked[i]
+    kept = KeptSearches(counted, keep_toward=2)  # type: ignore[arg-type]
+    sources = [int(s) for s in rng.integers(n, size=3)]
+    pool = rng.integers(n, size=6)
+    asked = [
+        (sources[0], pool[:3]),  # 3 searched
+        (sources[0], pool[[2, 0, 2]]),  # kept, in another order, one twice
+        (sources[0], pool[1:5]),  # 2 searched, 2 kept
+        (sources[1], np.array([sources[1], pool[5]])),  # the source itself: 2 searched
+        (sources[2], pool[:2]),  # 2 searched; sources[0] is let go
+        (sources[0], pool[:1]),  # searched again; sources[1] is let go
+        (sources[0], pool[:1]),  # kept
+    ]
+    for source, goals in asked:
         got_d, got_p = kept.toward(source, goals)
         want_d, want_p = located.toward(source, goals)
         np.testing.assert_array_equal(got_d, want_d)
         np.testing.assert_array_equal(got_p, want_p)
         assert got_p.dtype == want_p.dtype
-        got_d[:] = 0.0  # the caller's own arrays: the kept search is untouched
-    assert counted.searches == 5 and len(kept._toward) == 3
+        got_d[:] = 0.0  # the caller's own arrays: the kept paths are untouched
+    assert counted.searches == 3 + 0 + 2 + 2 + 2 + 1 + 0
+    assert len(kept._toward) == 2
+    with pytest.raises(ValueError, match="out of range"):
+        kept.toward(n, pool)
 
 
 def test_directed_staged_search_reaches_flagged_goals_beyond_the_limit(located):

@@ -369,6 +369,21 @@ class ShortestPaths:
             dist[nodes[:-1]] = d[:-1]
             pred[nodes[:-1]] = nodes[1:]
 
+    def chain(self, source: int, goal: int) -> tuple[np.ndarray, np.ndarray]:
+        """The shortest path from ``source`` to ``goal`` as its nodes from ``goal`` back to
+        ``source`` and their distances (both empty when out of reach); read-only."""
+        assert self.xy is not None
+        nodes, d = _astar(
+            self.indptr, self.indices, self.weights, self.xy, source, goal, np.inf,
+            _NO_FLAGS, self.octile,
+        )  # fmt: skip
+        nodes.flags.writeable = d.flags.writeable = False
+        return nodes, d
+
+
+#: Goals per source node whose paths :meth:`KeptSearches.toward` keeps.
+KEPT_GOALS = 64
+
 
 class KeptSearches:
     """The last few searches of one caller: a caller that asks again from the same node (HQ
@@ -380,7 +395,8 @@ class KeptSearches:
     Args:
         paths: the graph's searches.
         budget_bytes: memory the kept complete searches may take.
-        keep_toward: goal-directed searches kept (:meth:`toward`; each holds only its paths).
+        keep_toward: source nodes whose goal-directed paths are kept (:meth:`toward`; at most
+            :data:`KEPT_GOALS` goals each, only the paths' nodes and distances).
     """
 
     def __init__(
@@ -390,26 +406,41 @@ class KeptSearches:
         self.keep = int(min(64, max(2, budget_bytes // (12 * max(paths.n, 1)))))
         self.keep_toward = int(keep_toward)
         self._kept: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
-        self._toward: OrderedDict[tuple[int, bytes], tuple[np.ndarray, ...]] = OrderedDict()
+        # Per source node (the last keep_toward), per goal: its shortest path's nodes from the
+        # goal back to the source and their distances (empty: out of reach).
+        self._toward: OrderedDict[int, dict[int, tuple[np.ndarray, np.ndarray]]] = OrderedDict()
 
     def toward(self, source: int, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`ShortestPaths.toward` from ``source`` to ``targets`` (new arrays), answered
-        from a kept search when the same source and targets were asked before."""
+        """:meth:`ShortestPaths.toward` from ``source`` to ``targets`` (new arrays, equal to
+        it), with the path to each target searched only if it was not asked from ``source``
+        before: written in the order of ``targets``, each back to the first node that has a
+        distance already, as :meth:`ShortestPaths.toward` writes them."""
+        paths = self.paths
+        src = int(source)
         tgt = np.asarray(targets, dtype=np.int64).ravel()
-        key = (int(source), tgt.tobytes())
-        hit = self._toward.get(key)
-        if hit is None:
-            dist, pred = self.paths.toward(int(source), tgt)
-            on = np.flatnonzero(np.isfinite(dist) | (pred != NO_PRED))
-            self._toward[key] = (on, dist[on], pred[on])
+        if not 0 <= src < paths.n or (tgt.size and (tgt.min() < 0 or tgt.max() >= paths.n)):
+            raise ValueError(f"node out of range 0..{paths.n - 1}")
+        chains = self._toward.get(src)
+        if chains is None:
+            chains = self._toward[src] = {}
             while len(self._toward) > self.keep_toward:
                 self._toward.popitem(last=False)
-            return dist, pred
-        self._toward.move_to_end(key)
-        on, d, p = hit
-        dist = np.full(self.paths.n, np.inf)
-        pred = np.full(self.paths.n, NO_PRED, dtype=np.int32)
-        dist[on], pred[on] = d, p
+        else:
+            self._toward.move_to_end(src)
+        dist = np.full(paths.n, np.inf)
+        pred = np.full(paths.n, NO_PRED, dtype=np.int32)
+        dist[src] = 0.0
+        for k in dict.fromkeys(tgt.tolist()):
+            chain = chains.get(k)
+            if chain is None:
+                chain = chains[k] = paths.chain(src, k)
+                if len(chains) > KEPT_GOALS:
+                    del chains[next(iter(chains))]  # the first kept
+            nodes, d = chain
+            if nodes.size:
+                first = int(np.argmax(np.isfinite(dist[nodes])))  # the source, at the latest
+                dist[nodes[:first]] = d[:first]
+                pred[nodes[:first]] = nodes[1 : first + 1]
         return dist, pred
 
     def run(self, source: int) -> tuple[np.ndarray, np.ndarray]:
