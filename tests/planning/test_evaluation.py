@@ -154,3 +154,25 @@ def test_regains_equal_a_full_re_evaluation_after_assume_seen():
     part = ev.regains(1, belief, gp, gp.explore, changed)
     np.testing.assert_array_equal(part, full)
     assert not np.array_equal(full, gp.explore)  # something did change
+
+
+def test_cells_seen_is_the_union_of_the_footprints():
+    from searchtrack.planning.information import cells_seen
+    from searchtrack.world.visibility import geometry_for
+
+    geo = geometry_for(load_env("city2"), 1.0, 8.0, True)
+    rng = np.random.default_rng(11)
+    cut = geo.fp_ptr[1:] - geo.fp_ptr[:-1]
+    cut = np.minimum(cut, rng.integers(0, cut.max() + 1, size=cut.size))  # varied ranges
+    mark = np.zeros(geo.n_cells, dtype=bool)
+    for size in (1, 3, 16, 40):
+        cells = rng.integers(geo.n_cells, size=size)
+        cells[-1] = cells[0]  # a repeat
+        want = np.unique(
+            np.concatenate([geo.fp_cells[geo.fp_ptr[c] : geo.fp_ptr[c] + cut[c]] for c in cells])
+        )
+        got = cells_seen(geo.fp_ptr, geo.fp_cells, cut, cells, mark)
+        np.testing.assert_array_equal(got, want)
+        assert got.dtype == want.dtype and not mark.any()
+    empty = np.zeros(geo.n_cells, dtype=np.int64)
+    assert cells_seen(geo.fp_ptr, geo.fp_cells, empty, np.array([0, 5]), mark).size == 0

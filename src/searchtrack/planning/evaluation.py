@@ -27,7 +27,12 @@ import numpy as np
 from searchtrack.belief.kernels import frontier_flags, frontier_support
 from searchtrack.belief.search_grid import BeliefArrays, detection_increments, logit, relaxed
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
-from searchtrack.planning.information import candidates_touching, explore_gains, path_samples
+from searchtrack.planning.information import (
+    candidates_touching,
+    cells_seen,
+    explore_gains,
+    path_samples,
+)
 from searchtrack.planning.trajectories import heading_velocity
 from searchtrack.sensing.sensor import TeamParams
 from searchtrack.world.dijkstra import KeptSearches
@@ -148,6 +153,7 @@ class ExploreEvaluator:
         self.lookahead_s, self.spacing_m = float(lookahead_s), float(spacing_m)
         self.cut = geometry.range_cuts(team.range_m)
         self._stamp = np.zeros(geometry.n_cells, dtype=np.int64)
+        self._seen_mark = np.zeros(geometry.n_cells, dtype=bool)  # scratch of assume_seen
         self._epoch = 0
         self._miss_inc, _ = detection_increments(team.miss_prob, team.false_positive_prob)
         self._kept: KeptSearches | None = None  # this evaluator's own, made when first asked
@@ -270,11 +276,11 @@ class ExploreEvaluator:
         """
         if len(cells) == 0:
             return np.zeros(0, dtype=np.int64)
-        fp_ptr, cut = self.geometry.fp_ptr, self.cut[agent]
-        cells = np.unique(np.asarray(cells, dtype=np.int64))
-        seen = np.unique(
-            np.concatenate([self.geometry.fp_cells[fp_ptr[c] : fp_ptr[c] + cut[c]] for c in cells])
-        )
+        geo = self.geometry
+        seen = cells_seen(
+            geo.fp_ptr, geo.fp_cells, self.cut[agent], np.asarray(cells, dtype=np.int64),
+            self._seen_mark,
+        )  # fmt: skip
         lo, hi = self.clamp
         now = relaxed(
             belief.p_last[seen], belief.t_last[seen], t, belief.rate_per_s, belief.freeze_t

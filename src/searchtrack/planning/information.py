@@ -179,6 +179,32 @@ def candidates_touching(
     return out
 
 
+@njit(cache=True)
+def cells_seen(
+    fp_ptr: np.ndarray, fp_cells: np.ndarray, cut: np.ndarray, cells: np.ndarray, mark: np.ndarray
+) -> np.ndarray:
+    """The distinct cells in view from any of ``cells`` (each footprint cut at ``cut``), in
+    increasing order: ``np.unique`` of their footprints joined. ``mark`` (n_cells, bool, all
+    False) is scratch and is left all False."""
+    total = 0
+    for c in cells:
+        total += cut[c]
+    found = np.empty(total, dtype=np.int64)
+    count = 0
+    for c in cells:
+        base = fp_ptr[c]
+        for j in range(base, base + cut[c]):
+            v = fp_cells[j]
+            if not mark[v]:
+                mark[v] = True
+                found[count] = v
+                count += 1
+    out = np.sort(found[:count])
+    for v in out:
+        mark[v] = False
+    return out
+
+
 # ---------------------------------------------------------------------------- J_exploit
 
 
