@@ -28,7 +28,7 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from searchtrack.prediction import ConstantVelocityPredictor, Predictor, load_predictor
+from searchtrack.prediction import Predictor, load_predictor
 from searchtrack.prediction.datasets import ETH_UCY_FILES, dataset_timed_windows
 from searchtrack.prediction.evaluation import evaluate_online, tracked_windows
 from searchtrack.prediction.lstm import LSTMPredictor
@@ -79,11 +79,11 @@ def main() -> None:
         cvs = [evaluate_on(load_predictor(n), windows) for n in ("cv", *CV_VARIANTS)]
         best_ade = min(m["ade_mean"] for m in cvs)
         best_fde = min(m["fde_mean"] for m in cvs)
-        last, fit = ConstantVelocityPredictor(2), ConstantVelocityPredictor()
+        last, fit = load_predictor("cv-last"), load_predictor("cv")
         rows = {
             "online": online_around(network),
             "without cv": OnlinePredictor([network, last]),
-            "no network": OnlinePredictor([ConstantVelocityPredictor(6), last, fit]),
+            "no network": OnlinePredictor([load_predictor("cv-k6"), last, fit]),
             "eta 0": online_around(network, eta=0.0),
         }
         cells = []

@@ -164,15 +164,17 @@ def test_cells_seen_is_the_union_of_the_footprints():
     rng = np.random.default_rng(11)
     cut = geo.fp_ptr[1:] - geo.fp_ptr[:-1]
     cut = np.minimum(cut, rng.integers(0, cut.max() + 1, size=cut.size))  # varied ranges
-    mark = np.zeros(geo.n_cells, dtype=bool)
-    for size in (1, 3, 16, 40):
+    stamp, epoch = np.zeros(geo.n_cells, dtype=np.int64), 0
+    for size in (1, 3, 16, 40, 16):  # the stamp reused from call to call
         cells = rng.integers(geo.n_cells, size=size)
         cells[-1] = cells[0]  # a repeat
         want = np.unique(
             np.concatenate([geo.fp_cells[geo.fp_ptr[c] : geo.fp_ptr[c] + cut[c]] for c in cells])
         )
-        got = cells_seen(geo.fp_ptr, geo.fp_cells, cut, cells, mark)
+        got, new_epoch = cells_seen(geo.fp_ptr, geo.fp_cells, cut, cells, stamp, epoch)
         np.testing.assert_array_equal(got, want)
-        assert got.dtype == want.dtype and not mark.any()
+        assert got.dtype == want.dtype and new_epoch == epoch + 1
+        epoch = new_epoch
     empty = np.zeros(geo.n_cells, dtype=np.int64)
-    assert cells_seen(geo.fp_ptr, geo.fp_cells, empty, np.array([0, 5]), mark).size == 0
+    got, _ = cells_seen(geo.fp_ptr, geo.fp_cells, empty, np.array([0, 5]), stamp, epoch)
+    assert got.size == 0

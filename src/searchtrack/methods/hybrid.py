@@ -352,8 +352,8 @@ class HybridAgent(_HybridPart, AgentPolicy):
         # The last search bid: goals asked and the paths to them, for a goal assignment.
         self._bid: tuple[np.ndarray, Callable[[int], np.ndarray]] | None = None
         # Its own last goal-directed searches (asked for travel times again from the same
-        # cell, it answers from them), made when first needed.
-        self._kept: KeptSearches | None = None
+        # cell, it answers from them).
+        self._kept = KeptSearches(self.graph.searches)
 
     # ------------------------------------------------------------------ messages
     def status(self, view: AgentView) -> list[Message]:
@@ -393,8 +393,6 @@ class HybridAgent(_HybridPart, AgentPolicy):
         """Road-map distances from the agent to ``goals`` (goal-directed searches: final for
         ``goals``, ``inf`` off their paths) and path(i) to ``goals[i]``."""
         start = int(self.ctx.geometry.nearest_index(view.pose))
-        if self._kept is None:
-            self._kept = KeptSearches(self.graph.searches)
         dist, pred = self._kept.toward(start, goals)
         pred = pred.astype(np.int64)
         pose = view.pose.copy()

@@ -153,7 +153,6 @@ class ExploreEvaluator:
         self.lookahead_s, self.spacing_m = float(lookahead_s), float(spacing_m)
         self.cut = geometry.range_cuts(team.range_m)
         self._stamp = np.zeros(geometry.n_cells, dtype=np.int64)
-        self._seen_mark = np.zeros(geometry.n_cells, dtype=bool)  # scratch of assume_seen
         self._epoch = 0
         self._miss_inc, _ = detection_increments(team.miss_prob, team.false_positive_prob)
         self._kept: KeptSearches | None = None  # this evaluator's own, made when first asked
@@ -277,9 +276,9 @@ class ExploreEvaluator:
         if len(cells) == 0:
             return np.zeros(0, dtype=np.int64)
         geo = self.geometry
-        seen = cells_seen(
+        seen, self._epoch = cells_seen(
             geo.fp_ptr, geo.fp_cells, self.cut[agent], np.asarray(cells, dtype=np.int64),
-            self._seen_mark,
+            self._stamp, self._epoch,
         )  # fmt: skip
         lo, hi = self.clamp
         now = relaxed(

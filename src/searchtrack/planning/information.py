@@ -181,11 +181,17 @@ def candidates_touching(
 
 @njit(cache=True)
 def cells_seen(
-    fp_ptr: np.ndarray, fp_cells: np.ndarray, cut: np.ndarray, cells: np.ndarray, mark: np.ndarray
-) -> np.ndarray:
+    fp_ptr: np.ndarray,
+    fp_cells: np.ndarray,
+    cut: np.ndarray,
+    cells: np.ndarray,
+    stamp: np.ndarray,
+    epoch: int,
+) -> tuple[np.ndarray, int]:
     """The distinct cells in view from any of ``cells`` (each footprint cut at ``cut``), in
-    increasing order: ``np.unique`` of their footprints joined. ``mark`` (n_cells, bool, all
-    False) is scratch and is left all False."""
+    increasing order: ``np.unique`` of their footprints joined. ``stamp`` and ``epoch`` as in
+    :func:`explore_gains` (the returned epoch goes into the next call)."""
+    tag = epoch + 1
     total = 0
     for c in cells:
         total += cut[c]
@@ -195,14 +201,11 @@ def cells_seen(
         base = fp_ptr[c]
         for j in range(base, base + cut[c]):
             v = fp_cells[j]
-            if not mark[v]:
-                mark[v] = True
+            if stamp[v] != tag:
+                stamp[v] = tag
                 found[count] = v
                 count += 1
-    out = np.sort(found[:count])
-    for v in out:
-        mark[v] = False
-    return out
+    return np.sort(found[:count]), tag
 
 
 # ---------------------------------------------------------------------------- J_exploit

@@ -82,24 +82,17 @@ def tracked_windows(
     r_var = np.full(n, noise_m**2)
     out = windows.copy()
     out[:, 0] = x[:, :2]
-    for k in range(1, PAST_STEPS):
+    if whole:  # drawn after the observed part's draws, which stay as they were
+        after = windows[:, PAST_STEPS:]
+        z = np.concatenate([z, after + rng.normal(0.0, noise_m, after.shape)], axis=1)
+        seen = np.concatenate([seen, rng.random(after.shape[:2]) >= miss_prob], axis=1)
+    for k in range(1, z.shape[1]):
         x = x @ f.T
         p = f @ p @ f.T + q
         m = seen[:, k]
         if m.any():
             x[m], p[m] = kalman_update(x[m], p[m], z[m, k], r_var[m])
         out[:, k] = x[:, :2]
-    if whole:  # drawn after the observed part's draws, which stay as they were
-        after = windows[:, PAST_STEPS:]
-        z_after = after + rng.normal(0.0, noise_m, after.shape)
-        seen_after = rng.random(after.shape[:2]) >= miss_prob
-        for k in range(after.shape[1]):
-            x = x @ f.T
-            p = f @ p @ f.T + q
-            m = seen_after[:, k]
-            if m.any():
-                x[m], p[m] = kalman_update(x[m], p[m], z_after[m, k], r_var[m])
-            out[:, PAST_STEPS + k] = x[:, :2]
     return out
 
 

@@ -34,8 +34,8 @@ def online_around(network: Predictor, name: str = "lstm-online", eta: float = 1.
     ``lstm-ade``), and ``cv-last`` and ``cv`` beside it."""
     from searchtrack.prediction.online import OnlinePredictor
 
-    last_step = _cv(CV_VARIANTS["cv-last"], "cv-last")()
-    return OnlinePredictor((network, last_step, ConstantVelocityPredictor()), name, eta=eta)
+    experts = (network, load_predictor("cv-last"), load_predictor("cv"))
+    return OnlinePredictor(experts, name, eta=eta)
 
 
 def _online() -> Predictor:
