@@ -151,3 +151,54 @@ def test_refuted_reports_lower_reliability_and_weight():
     w = rb.weights()
     assert rb.reliability()[1] < 0.5 < rb.reliability()[0] + 1e-9
     assert w[1] < w[0]
+
+
+def _grid_index_at(n: int, res: float):
+    """index_at of an n × n free belief grid of cells ``res`` wide from the origin."""
+
+    def index_at(xy: np.ndarray) -> np.ndarray:
+        c = np.floor(np.asarray(xy) / res).astype(np.int64)
+        inside = (c >= 0).all(axis=-1) & (c < n).all(axis=-1)
+        return np.where(inside, c[..., 1] * n + c[..., 0], -1)
+
+    return index_at
+
+
+def test_share_seen_weighs_the_gaussian_over_the_cells_seen():
+    from searchtrack.belief.reports import _share_seen
+
+    n, res = 40, 1.0
+    index_at = _grid_index_at(n, res)
+    mean, var = np.array([20.0, 20.0]), 2.0
+    every = np.ones(n * n, dtype=bool)
+    assert _share_seen(mean, var, every, index_at, 0.25) == pytest.approx(1.0)
+    assert _share_seen(mean, var, ~every, index_at, 0.25) == 0.0
+    left = (np.arange(n * n) % n) < 20  # the cells west of the mean
+    assert _share_seen(mean, var, left, index_at, 0.25) == pytest.approx(0.5, abs=0.05)
+    # Off the free cells the Gaussian does not count: half of it off the grid, the other
+    # half all seen.
+    edge = np.array([0.0, 20.0])
+    assert _share_seen(edge, var, left, index_at, 0.25) == pytest.approx(1.0)
+
+
+def test_refute_mass_spares_a_hypothesis_seen_only_at_its_centre():
+    """Its centre's cell seen is enough for the default rule; with ``refute_mass`` the cells
+    seen must hold that share of its probability."""
+    n, res = 40, 1.0
+    index_at = _grid_index_at(n, res)
+    centre = np.array([20.5, 20.5])
+    only_centre = np.zeros(n * n, dtype=bool)
+    only_centre[index_at(centre[None])[0]] = True
+    around = np.zeros(n * n, dtype=bool)
+    xy = np.stack(np.meshgrid(np.arange(n) + 0.5, np.arange(n) + 0.5), axis=-1).reshape(-1, 2)
+    around[index_at(xy)] = np.hypot(*(xy - centre).T) < 6.0
+    for mass, seen, refuted in (
+        (None, only_centre, True),
+        (0.9, only_centre, False),
+        (0.9, around, True),
+    ):
+        rb = ReportBelief(np.array([1.0]), 0.2, refute_mass=mass)
+        rb.add_report(centre, 0, 0.0, np.zeros((0, 2)), np.zeros(0))
+        rb.refute_seen(seen, 2.0, index_at(rb.mean), index_at, 0.5 * res)
+        assert (len(rb.mean) == 0) is refuted
+        assert bool(rb.refuted[0] == 1.0) is refuted

@@ -12,10 +12,16 @@ the reporter's estimated reliability. Beyond the paper, reliability is learnt on
 of a Beta(1 + confirmed, 1 + refuted) posterior: a hypothesis is *confirmed* when an agent detects
 a target inside its gate, *refuted* when an agent sees its centre while it is still sharp and
 detects nothing there. Unreliable reporters (who sometimes report random places) thus lose weight.
+
+Seeing the centre is weak evidence: the centre's cell may lie at the edge of a view that leaves
+most of the Gaussian out, and a target a metre or two from where it was reported goes unseen.
+With ``refute_mass`` set, a sharp hypothesis whose centre was seen is refuted only if the cells
+seen hold at least that share of its probability (over its free cells within 3 σ).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +60,28 @@ class Hypotheses:
         )
 
 
+def _share_seen(
+    mean: np.ndarray,
+    var: float,
+    seen: np.ndarray,
+    index_at: Callable[[np.ndarray], np.ndarray],
+    spacing_m: float,
+) -> float:
+    """The share of an isotropic Gaussian (per-axis ``var``) within 3 σ of ``mean`` that lies
+    in ``seen`` belief cells, over the part of it that lies in free cells at all, weighed on a
+    square lattice of points ``spacing_m`` apart."""
+    half = 3.0 * np.sqrt(var)
+    ax = np.arange(-half, half + 1e-9, spacing_m)
+    dx, dy = np.meshgrid(ax, ax)
+    w = np.exp(-(dx**2 + dy**2) / (2.0 * var)).ravel()
+    cell = index_at(np.stack([mean[0] + dx.ravel(), mean[1] + dy.ravel()], axis=1))
+    free = cell >= 0
+    total = float(w[free].sum())
+    if total <= 0.0:
+        return 1.0
+    return float(w[free & seen[np.maximum(cell, 0)]].sum()) / total
+
+
 class ReportBelief:
     """HQ's report hypotheses and its estimate of each reporter's reliability.
 
@@ -64,6 +92,8 @@ class ReportBelief:
         max_std_m: a hypothesis is dropped once its std exceeds this [m].
         learn: fold the learnt reliability into the weights (False: trust from σ_e alone,
             the paper's w_e ∝ tr(Σ_e⁻¹)).
+        refute_mass: refute a hypothesis only when the cells seen hold this share of its
+            probability (None: when its centre's cell is seen).
     """
 
     def __init__(
@@ -73,8 +103,10 @@ class ReportBelief:
         gate_sigma: float = 3.0,
         max_std_m: float = 15.0,
         learn: bool = True,
+        refute_mass: float | None = None,
     ) -> None:
         self.learn = learn
+        self.refute_mass = refute_mass
         sig = np.asarray(reporter_sigma_m, dtype=float)
         self.sigma = sig
         info = 2.0 / np.maximum(sig**2, 1e-12)
@@ -149,16 +181,31 @@ class ReportBelief:
             np.add.at(self.confirmed, self.reporter[hit], 1.0)
             self._keep(~hit)
 
-    def refute_seen(self, seen: np.ndarray, t: float, cell_of: np.ndarray) -> None:
+    def refute_seen(
+        self,
+        seen: np.ndarray,
+        t: float,
+        cell_of: np.ndarray,
+        index_at: Callable[[np.ndarray], np.ndarray] | None = None,
+        spacing_m: float = 0.5,
+    ) -> None:
         """Agents saw belief cells ``seen`` (bool per cell) and detected nothing there:
-        hypotheses whose centre lies in a seen cell while still sharp (std < 3 m) are refuted.
+        hypotheses whose centre lies in a seen cell while still sharp (std < 3 m) are refuted
+        (with ``refute_mass``: if the cells seen also hold that share of their probability).
 
-        ``cell_of`` is the belief cell of each hypothesis centre (-1 outside the grid).
+        ``cell_of`` is the belief cell of each hypothesis centre (-1 outside the grid);
+        ``index_at`` gives the belief cell of points (-1: no free space), needed for
+        ``refute_mass``, which weighs the Gaussian on points ``spacing_m`` apart.
         """
         if not len(self.mean):
             return
-        sharp = self.var_now(t) < 9.0
+        var = self.var_now(t)
+        sharp = var < 9.0
         hit = sharp & (cell_of >= 0) & seen[np.maximum(cell_of, 0)]
+        if self.refute_mass is not None and index_at is not None:
+            for h in np.flatnonzero(hit):
+                share = _share_seen(self.mean[h], float(var[h]), seen, index_at, spacing_m)
+                hit[h] = share >= self.refute_mass
         if hit.any():
             np.add.at(self.refuted, self.reporter[hit], 1.0)
             self._keep(~hit)

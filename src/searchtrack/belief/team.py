@@ -84,6 +84,9 @@ class TeamPerception:
         time_varying: relax unseen cells (False: a static belief, as in central-kf).
         n_targets: number of targets if known to the team (stops relaxation of cells below 0.5
             once that many are detected), else None.
+        refute_mass: how much of a report hypothesis' probability the agents must have seen
+            to refute it (:class:`~searchtrack.belief.reports.ReportBelief`; None: its
+            centre's cell).
     """
 
     def __init__(
@@ -95,6 +98,7 @@ class TeamPerception:
         sharing: bool,
         time_varying: bool,
         n_targets: int | None,
+        refute_mass: float | None = None,
     ) -> None:
         self.geo = geometry
         self.params = params
@@ -115,6 +119,7 @@ class TeamPerception:
             scenario.targets.speed_mps,
             tr.gate_sigma,
             learn=scenario.reporters.learn_trust,
+            refute_mass=refute_mass,
         )
         self.hypotheses = [Hypotheses.empty(scenario.targets.speed_mps) for _ in range(self.n)]
         self.clear_trace = tr.clear_trace_m2
@@ -367,7 +372,13 @@ class TeamPerception:
         if agents.size and self.fusion == "evidence":
             self.grid.observe(np.full(cells.size, self.hq), cells, inc, t)
         if agents.size:
-            self.reports.refute_seen(seen, t, self.geo.index_at(self.reports.mean))
+            self.reports.refute_seen(
+                seen,
+                t,
+                self.geo.index_at(self.reports.mean),
+                self.geo.index_at,
+                0.5 * self.geo.resolution_m,
+            )
         self.hq_seen_by = {}
         for sender, k, z, v in self._ev_detections:
             if not ok[sender]:

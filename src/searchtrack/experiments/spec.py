@@ -279,6 +279,11 @@ PRESETS: dict[str, dict[str, Any]] = {
             },
             {"name": "hybrid-plus", "label": "lead 1 s", "params": {"lead_max_s": 1.0}},
             {"name": "hybrid-plus", "label": "no lead", "params": {"lead_max_s": 0.0}},
+            {
+                "name": "hybrid-plus",
+                "label": "refute by mass",
+                "params": {"refute_mass": 0.9},
+            },
             {"name": "hybrid", "label": "hybrid"},
         ],
         "reference": "hybrid-plus",

@@ -364,6 +364,12 @@ class Method(ABC, Generic[P]):
     def agent(self) -> AgentPolicy:
         """A fresh policy for one agent."""
 
+    def refute_mass(self) -> float | None:
+        """How much of a report hypothesis' probability the agents must have seen, with no
+        detection, for HQ's belief layer to refute it
+        (:class:`~searchtrack.belief.reports.ReportBelief`); None, the default: its centre."""
+        return None
+
     def hq(self) -> HQPolicy | None:
         """A fresh HQ policy, or None for a method without HQ."""
         return None

@@ -179,6 +179,10 @@ class HybridParams(MethodParams):
     # Report dispatch: before the search auction HQ sends to each report hypothesis the
     # searching agent that can reach it soonest (False: the paper's auction alone).
     dispatch_reports: bool = False
+    # HQ refutes a report hypothesis whose centre the agents saw, with no detection, only if
+    # the cells they saw hold this share of its probability (None: the centre's cell alone;
+    # see belief.reports).
+    refute_mass: float | None = Field(None, gt=0.0, le=1.0)
 
 
 class _Shared:
@@ -1127,6 +1131,9 @@ class HybridMethod(Method[HybridParams]):
 
     def agent(self) -> AgentPolicy:
         return HybridAgent(self.params, self._shared)
+
+    def refute_mass(self) -> float | None:
+        return self.params.refute_mass
 
     def hq(self) -> HQPolicy | None:
         return HybridHQ(self.params, self._shared)

@@ -258,6 +258,7 @@ class Mission:
             sharing=self.method.sharing,
             time_varying=time_varying,
             n_targets=n_known,
+            refute_mass=self.method.refute_mass(),
         )
         self.ctx = MissionContext(
             map=self.map,
