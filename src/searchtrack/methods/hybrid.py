@@ -1236,6 +1236,9 @@ class HybridPlus(HybridMethod):
 
     Tried and off too: ``lead_speed_cap`` (the close-in aim led by the track's velocity capped
     at s_o): in the ablation −1.7, −3.2 and +2.3 s, significant nowhere.
+    So is ``refute_mass`` (HQ refutes a report hypothesis only once the cells seen hold that
+    share of its probability, not as soon as its centre's cell is seen): −1.2, −2.4 and
+    +0.4 s, significant nowhere.
 
     Dropped again: a shorter goal commitment (``commit_s`` 3 s instead of the paper's 8 s),
     which paid before reports were dispatched and is faster nowhere since (the ablation).
