@@ -14,9 +14,12 @@ engine's ground truth on the side; nothing of it reaches the method.
   refutation, how far the nearest live target was from the hypothesis' centre.
 - **Tracking**: every step between a target's first detection and its clearing, by what the
   team held: detected that step, an agent's own track (not seen), HQ's track only, no track.
+- **Trust**, with ``--unreliable``: each reporter's estimated reliability at the end of a
+  mission, and the confirmations and refutations it got, reliable and unreliable ones apart.
 
     python bench/hybrid_phases.py --env city1 --agents 4 --targets 5 --seeds 30
     python bench/hybrid_phases.py --env city1 --set target_filter=true
+    python bench/hybrid_phases.py --env open --targets 10 --seeds 20 --unreliable 1
 """
 
 from __future__ import annotations
@@ -79,14 +82,15 @@ def _nearest_live(xy: np.ndarray, targets: np.ndarray, active: np.ndarray) -> tu
     return k, float(d[k])
 
 
-def one(job: tuple[str, int, int, str, dict[str, Any], int]) -> dict[str, Any]:
-    env, agents, targets, method, params, seed = job
+def one(job: tuple[str, int, int, str, dict[str, Any], int, int, float]) -> dict[str, Any]:
+    env, agents, targets, method, params, seed, unreliable, prob = job
     _LOG.update(merges=[], refuted=[])
     sc = Scenario.build(
         {
             "map": {"env": env},
             "agents": {"count": agents},
             "targets": {"count": targets},
+            "reporters": {"unreliable": unreliable, "unreliable_prob": prob},
             "seed": seed,
         }
     )
@@ -166,7 +170,14 @@ def one(job: tuple[str, int, int, str, dict[str, Any], int]) -> dict[str, Any]:
         for k in range(targets)
         if not np.isnan(m.clear_time[k]) and not np.isnan(m.first_detection[k])
     ]
+    rb = m.perception.reports
     return {
+        "trust": (
+            rb.reliability().tolist(),
+            m.reporters.unreliable.tolist(),
+            rb.confirmed.tolist(),
+            rb.refuted.tolist(),
+        ),
         "found": found,
         "hq_phase": dict(hq_phase),
         "merges": (merge_right, merge_wrong),
@@ -194,6 +205,8 @@ def main() -> None:
     )
     ap.add_argument("--seeds", type=int, default=30)
     ap.add_argument("--first-seed", type=int, default=500, help="tuning seeds by default")
+    ap.add_argument("--unreliable", type=int, default=0, help="unreliable reporters")
+    ap.add_argument("--unreliable-prob", type=float, default=0.5)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     params = {}
@@ -201,7 +214,19 @@ def main() -> None:
         key, _, value = item.partition("=")
         params[key] = json.loads(value)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    jobs = [(args.env, args.agents, args.targets, args.method, params, s) for s in seeds]
+    jobs = [
+        (
+            args.env,
+            args.agents,
+            args.targets,
+            args.method,
+            params,
+            s,
+            args.unreliable,
+            args.unreliable_prob,
+        )
+        for s in seeds
+    ]
     with Pool(args.workers, initializer=_hook) as pool:
         res = pool.map(one, jobs)
     print(
@@ -248,6 +273,15 @@ def main() -> None:
             f"  - {name} ({int(pick.sum())}), per target: "
             + ", ".join(f"{k} {v * dt / per:.1f} s" for k, v in total.most_common())
         )
+
+    if args.unreliable:
+        rel, bad, conf, ref = (np.array([r["trust"][i] for r in res]) for i in range(4))
+        bad = bad.astype(bool)
+        for name, pick in (("reliable", ~bad), ("unreliable", bad)):
+            print(
+                f"- {name} reporters at the end: reliability {rel[pick].mean():.3f}, "
+                f"confirmed {conf[pick].mean():.1f}, refuted {ref[pick].mean():.1f} per mission"
+            )
 
 
 if __name__ == "__main__":
