@@ -127,9 +127,13 @@ def test_staged_search_equals_the_two_searches_it_replaces(graph):
     assert 0 < cases < 120  # both branches were taken
 
 
-@pytest.fixture(scope="module", params=["lattice", "open", "walled", "city2", "city2-road-map"])
+@pytest.fixture(
+    scope="module",
+    params=["lattice", "open", "walled", "walled-landmarks", "city2", "city2-road-map"],
+)
 def located(request):
-    """Searches with node coordinates: two map grids and a belief-cell road map."""
+    """Searches with node coordinates: map grids (one with landmarks too) and a belief-cell
+    road map (which aims by landmarks)."""
     from searchtrack.world.planner import CellGraph
     from searchtrack.world.visibility import geometry_for
 
@@ -147,8 +151,11 @@ def located(request):
     if request.param == "open":  # nothing but ties: every mix of the same steps
         grid_map = OccupancyMap(np.zeros((30, 30), dtype=bool), resolution_m=1.0, name="open")
     else:
-        grid_map = _walled_map() if request.param == "walled" else load_env("city2")
+        grid_map = _walled_map() if request.param.startswith("walled") else load_env("city2")
     planner = GridPlanner(grid_map, 0.2)
+    if request.param == "walled-landmarks":
+        grid = planner.searches
+        return ShortestPaths(planner.graph, grid.xy, octile=True, landmarks=4)
     if request.param == "city2-road-map":
         return CellGraph(planner, geometry_for(grid_map, 1.0, 8.0, True)).searches
     return planner.searches
@@ -252,3 +259,49 @@ def test_directed_staged_search_reaches_flagged_goals_beyond_the_limit(located):
             else:
                 assert np.isinf(got_d[k])
     assert directed_cases > 5
+
+
+def test_landmark_bounds_never_exceed_the_distance():
+    from searchtrack.world.planner import ROAD_LANDMARKS, CellGraph
+    from searchtrack.world.visibility import geometry_for
+
+    grid_map = load_env("city2")
+    search = CellGraph(GridPlanner(grid_map, 0.2), geometry_for(grid_map, 1.0, 8.0, True)).searches
+    lm = search.landmark_distances
+    assert lm.shape == (search.n, ROAD_LANDMARKS) and not lm.flags.writeable
+    assert len({int(np.argmin(lm[:, k])) for k in range(ROAD_LANDMARKS)}) == ROAD_LANDMARKS
+    rng = np.random.default_rng(11)
+    for a in rng.integers(search.n, size=6):
+        d = search.run(np.array([a]), np.inf)[0]
+        both = np.isfinite(d)
+        bound = np.abs(lm[a] - lm[both]).max(axis=1)
+        assert (bound <= d[both] * (1 + 1e-12) + 1e-12).all()
+
+
+def test_landmarks_tell_apart_the_parts_of_a_graph():
+    """Two lattices with no edge between them: the landmarks lie in the larger one, and a goal
+    in the other part is out of reach, as a complete search says."""
+    import scipy.sparse as sp
+
+    def lattice(side: int, first: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        node = first + np.arange(side * side).reshape(side, side)
+        a = np.concatenate([node[:, :-1].ravel(), node[:-1, :].ravel()])
+        b = np.concatenate([node[:, 1:].ravel(), node[1:, :].ravel()])
+        xy = np.stack(np.divmod(np.arange(side * side), side), axis=1).astype(float)
+        return a, b, xy + 100.0 * (first > 0)
+
+    a1, b1, xy1 = lattice(4, 0)  # nodes 0..15: the smaller part holds node 0
+    a2, b2, xy2 = lattice(10, 16)
+    a, b = np.r_[a1, a2], np.r_[b1, b2]
+    n = 16 + 100
+    g = sp.csr_matrix((np.ones(2 * a.size), (np.r_[a, b], np.r_[b, a])), shape=(n, n))
+    search = ShortestPaths(g, np.vstack([xy1, xy2]), landmarks=3)
+    lm = search.landmark_distances
+    assert np.isinf(lm[:16]).all() and np.isfinite(lm[16:]).all()
+    for source, goal in ((3, 50), (50, 3), (20, 90), (1, 14)):
+        want = search.run([source], np.inf, predecessors=True, targets=[goal])
+        nodes, d = search.chain(source, goal)
+        assert bool(nodes.size) == bool(np.isfinite(want[0][goal]))
+        if nodes.size:
+            assert d[0] == want[0][goal]
+        assert search.path(source, goal).size == nodes.size

@@ -32,6 +32,7 @@ from numba import njit
 NO_PRED = -9999
 
 _NO_FLAGS = np.zeros(0, dtype=np.bool_)
+_NO_LANDMARKS = np.zeros((1, 0))
 
 
 @njit(cache=True, inline="always")
@@ -156,14 +157,24 @@ def _dijkstra(
 
 
 @njit(cache=True, inline="always")
-def _line(xy: np.ndarray, v: int, gx: float, gy: float, octile: bool) -> float:
+def _aim(
+    xy: np.ndarray, lm: np.ndarray, v: int, goal: int, gx: float, gy: float, octile: bool
+) -> float:
     """The heuristic: the straight line from ``v`` to the goal or, on a grid of 4- and
     diagonal steps, the octile distance (the shortest path of such steps with nothing in the
-    way); shrunk by 1e-9 so that rounding cannot make it exceed a path's length."""
+    way); or, where larger, the landmarks' bound |d(L, goal) − d(L, v)| (the distances from
+    landmark L are ``lm[:, L]``, by the triangle inequality; a landmark that does not reach
+    both says nothing). Shrunk by 1e-9 so that rounding cannot make it exceed a path's length."""
     dx, dy = abs(xy[v, 0] - gx), abs(xy[v, 1] - gy)
     if octile:
-        return (1.0 - 1e-9) * (max(dx, dy) + (np.sqrt(2.0) - 1.0) * min(dx, dy))
-    return (1.0 - 1e-9) * np.hypot(dx, dy)
+        h = max(dx, dy) + (np.sqrt(2.0) - 1.0) * min(dx, dy)
+    else:
+        h = np.hypot(dx, dy)
+    for k in range(lm.shape[1]):
+        a, b = lm[goal, k], lm[v, k]
+        if a < np.inf and b < np.inf:
+            h = max(h, abs(a - b))
+    return (1.0 - 1e-9) * h
 
 
 @njit(cache=True)
@@ -172,6 +183,7 @@ def _astar(
     indices: np.ndarray,
     weights: np.ndarray,
     xy: np.ndarray,
+    lm: np.ndarray,
     source: int,
     goal: int,
     limit: float,
@@ -187,15 +199,22 @@ def _astar(
     distance, in the same floating-point sums as Dijkstra's. Walking back, each node takes
     the neighbour Dijkstra would have given it: of those whose distance plus the edge equals
     its own, the one Dijkstra's queue settles first (the smallest distance, then the largest
-    index). So path and distances equal :func:`_dijkstra`'s bit for bit. Needs a symmetric
-    graph whose edge weights are at least the heuristic's distances of their nodes.
+    index). So path and distances equal :func:`_dijkstra`'s bit for bit, whatever the
+    heuristic, as long as it never exceeds an edge's weight plus its value at the far end
+    (consistent): the line and the octile distance on a symmetric graph whose edge weights are
+    at least those distances of their nodes, and the landmarks' bound on any graph. A goal
+    in another part of the graph than the source (a landmark reaches just one of them) is out
+    of reach at once, instead of after a search of the source's whole part.
     """
     n = indptr.size - 1
+    if lm.shape[1] and (lm[source, 0] < np.inf) != (lm[goal, 0] < np.inf):
+        # A landmark reaches one and not the other: they lie in different parts of the graph.
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
     gx, gy = xy[goal, 0], xy[goal, 1]
     g = np.full(n, np.inf)
     heap = np.empty((indices.size + 1, 2))
     g[source] = 0.0
-    _push(heap, 0, _line(xy, source, gx, gy, octile), float(source))
+    _push(heap, 0, _aim(xy, lm, source, goal, gx, gy, octile), float(source))
     size = 1
     while size:
         f = heap[0, 0]
@@ -205,7 +224,7 @@ def _astar(
         size -= 1
         if size:
             _pop_last_into_root(heap, size)
-        if g[v] + _line(xy, v, gx, gy, octile) < f:
+        if g[v] + _aim(xy, lm, v, goal, gx, gy, octile) < f:
             continue  # stale: v was reached more cheaply after this entry was queued
         d = g[v]
         for e in range(indptr[v], indptr[v + 1]):
@@ -213,7 +232,7 @@ def _astar(
             nv = d + weights[e]
             if nv <= limit and g[j] > nv:
                 g[j] = nv
-                _push(heap, size, nv + _line(xy, j, gx, gy, octile), float(j))
+                _push(heap, size, nv + _aim(xy, lm, j, goal, gx, gy, octile), float(j))
                 size += 1
     if not np.isfinite(g[goal]):
         return np.zeros(0, dtype=np.int64), np.zeros(0)
@@ -244,9 +263,15 @@ class ShortestPaths:
         octile: the nodes are grid cells joined by 4- and diagonal steps, each weighing at
             least the octile distance it covers (the map grid's graph): the goal-directed
             searches then aim by the octile distance, a much closer bound than the line.
+        landmarks: how many landmark nodes the goal-directed searches also aim by (ALT:
+            the complete distances from each, found at the first such search, bound the
+            distance between any two nodes by the triangle inequality). Far fewer nodes are
+            visited round buildings, where the line says little; the paths are the same.
     """
 
-    def __init__(self, graph, xy: np.ndarray | None = None, octile: bool = False) -> None:
+    def __init__(
+        self, graph, xy: np.ndarray | None = None, octile: bool = False, landmarks: int = 0
+    ) -> None:
         self.indptr = np.asarray(graph.indptr)
         self.indices = np.asarray(graph.indices)
         self.weights = np.asarray(graph.data, dtype=float)
@@ -256,6 +281,44 @@ class ShortestPaths:
         if self.xy is not None:
             if self.xy.shape != (self.n, 2):
                 raise ValueError(f"xy must be ({self.n}, 2), got {self.xy.shape}")
+        self.n_landmarks = max(int(landmarks), 0)
+        self._landmarks: np.ndarray | None = None
+
+    def _in_largest_part(self) -> np.ndarray:
+        """Complete distances from a node of the graph's largest connected part: searches from
+        the first node no search has reached yet, until no part left can be larger."""
+        covered = np.zeros(self.n, dtype=bool)
+        best, best_size, start = np.zeros(0), 0, 0
+        while True:
+            d = self.run(np.array([start]), np.inf)[0]
+            reached = np.isfinite(d)
+            covered |= reached
+            if int(reached.sum()) > best_size:
+                best, best_size = d, int(reached.sum())
+            if self.n - int(covered.sum()) <= best_size:
+                return best
+            start = int(np.argmax(~covered))
+
+    @property
+    def landmark_distances(self) -> np.ndarray:
+        """(n, L) complete distances from each of L landmarks (a node's side by side; read-only,
+        found on first use). The
+        landmarks lie in the largest connected part of the graph, spread by farthest points:
+        the first is the node farthest from a node there, each next one the node farthest from
+        those chosen."""
+        if self._landmarks is None:
+            rows: list[np.ndarray] = []
+            if self.n_landmarks and self.n:
+                near = self._in_largest_part()
+                for _ in range(self.n_landmarks):
+                    node = int(np.argmax(np.where(np.isfinite(near), near, -1.0)))
+                    d = self.run(np.array([node]), np.inf)[0]
+                    rows.append(d)
+                    near = d if len(rows) == 1 else np.minimum(near, d)
+            out = np.ascontiguousarray(np.array(rows).T) if rows else _NO_LANDMARKS
+            out.flags.writeable = False
+            self._landmarks = out
+        return self._landmarks
 
     def run(
         self,
@@ -334,8 +397,8 @@ class ShortestPaths:
         if not (0 <= source < self.n and 0 <= goal < self.n):
             raise ValueError(f"node out of range 0..{self.n - 1}")
         nodes, _ = _astar(
-            self.indptr, self.indices, self.weights, self.xy, source, goal, float(limit_m),
-            _NO_FLAGS, self.octile,
+            self.indptr, self.indices, self.weights, self.xy, self.landmark_distances, source,
+            goal, float(limit_m), _NO_FLAGS, self.octile,
         )  # fmt: skip
         return nodes[::-1].copy()
 
@@ -362,8 +425,8 @@ class ShortestPaths:
         node that has a distance there already (its chain there is Dijkstra's)."""
         assert self.xy is not None
         nodes, d = _astar(
-            self.indptr, self.indices, self.weights, self.xy, source, goal, np.inf,
-            np.isfinite(dist), self.octile,
+            self.indptr, self.indices, self.weights, self.xy, self.landmark_distances, source,
+            goal, np.inf, np.isfinite(dist), self.octile,
         )  # fmt: skip
         if nodes.size:
             dist[nodes[:-1]] = d[:-1]
@@ -374,8 +437,8 @@ class ShortestPaths:
         ``source`` and their distances (both empty when out of reach); read-only."""
         assert self.xy is not None
         nodes, d = _astar(
-            self.indptr, self.indices, self.weights, self.xy, source, goal, np.inf,
-            _NO_FLAGS, self.octile,
+            self.indptr, self.indices, self.weights, self.xy, self.landmark_distances, source,
+            goal, np.inf, _NO_FLAGS, self.octile,
         )  # fmt: skip
         nodes.flags.writeable = d.flags.writeable = False
         return nodes, d

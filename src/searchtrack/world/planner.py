@@ -296,6 +296,12 @@ def path_length(path: np.ndarray) -> float:
     return float(np.hypot(*np.diff(path, axis=0).T).sum())
 
 
+#: Landmarks of the road map's goal-directed searches (:class:`ShortestPaths`): their
+#: distances take 8 complete searches at a map's first goal-directed search (about 0.3 s and
+#: 8 MB on the 130 000 nodes of ``berlin-large``).
+ROAD_LANDMARKS = 8
+
+
 class CellGraph:
     """Shortest paths between belief cells: a coarse, fast road map for agents' decisions.
 
@@ -332,8 +338,9 @@ class CellGraph:
     @cached_property
     def searches(self) -> ShortestPaths:
         """Shortest-path searches on :attr:`graph`, goal-directed ones included (the edge
-        weights are the straight-line distances between the cells' points)."""
-        return ShortestPaths(self.graph, self.geometry.cell_xy)
+        weights are the straight-line distances between the cells' points), which aim by
+        :data:`ROAD_LANDMARKS` landmarks as well as the line."""
+        return ShortestPaths(self.graph, self.geometry.cell_xy, landmarks=ROAD_LANDMARKS)
 
     def distances(
         self,
