@@ -3,7 +3,8 @@
 Runs one short mission per (agents, targets) pair on one map and splits the wall time of a step
 into the engine (targets, motion, sensing, beliefs, HQ fusion, radio) and the method (agents'
 decisions, HQ's ticks, of which HQ's auctions are reported separately), after a warm-up mission
-that pays compilation and map set-up.
+that pays compilation and map set-up (and the road map's landmarks, which a sweep worker finds
+once per map).
 
     python bench/bench_scale.py [--env berlin-large] [--method hybrid] [--agents 8,16,32,64]
                                 [--targets 10,50,100] [--sim-s 20]
@@ -21,6 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from searchtrack import Scenario
 from searchtrack.sim.engine import Mission
+from searchtrack.world.planner import cell_graph_for
 
 
 def _timed(obj, name: str, acc: dict[str, float], key: str) -> None:
@@ -83,6 +85,10 @@ def main() -> None:
 
     t0 = time.perf_counter()
     run(args.env, args.method, agents[0], targets[0], 2.0)  # set-up and compilation
+    # What a sweep worker pays once per map: the road map's landmarks (found at its first
+    # goal-directed search, which a 2 s mission may not make).
+    m = Mission(Scenario.build({"map": {"env": args.env}, "cap_s": 1.0}))
+    getattr(cell_graph_for(m.planner, m.geometry).searches, "landmark_distances", None)
     warm = time.perf_counter() - t0
     print(f"{args.method} on {args.env}, {args.sim_s:.0f} s missions; warm-up {warm:.1f} s")
     print("| agents | targets | RTF | engine ms/step | method ms/step | of which HQ ms/step |")

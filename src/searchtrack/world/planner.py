@@ -296,10 +296,12 @@ def path_length(path: np.ndarray) -> float:
     return float(np.hypot(*np.diff(path, axis=0).T).sum())
 
 
-#: Landmarks of the road map's goal-directed searches (:class:`ShortestPaths`): their
-#: distances take 8 complete searches at a map's first goal-directed search (about 0.3 s and
-#: 8 MB on the 130 000 nodes of ``berlin-large``).
-ROAD_LANDMARKS = 8
+#: Landmarks of the road map's goal-directed searches (:class:`ShortestPaths`). Their
+#: distances take 17 complete searches at a map's first goal-directed search: about 35 ms and
+#: 1 MB on a city map, 0.7 s and 17 MB on the 130 000 nodes of ``berlin-large``. Against 8
+#: landmarks, 16 cut the goal-directed searches of ``hybrid-plus``'s report dispatch with 64
+#: agents there by a further 30 %; on the city maps they make no difference.
+ROAD_LANDMARKS = 16
 
 
 class CellGraph:
