@@ -33,6 +33,7 @@ NO_PRED = -9999
 
 _NO_FLAGS = np.zeros(0, dtype=np.bool_)
 _NO_LANDMARKS = np.zeros((1, 0))
+_NO_LANDMARKS.flags.writeable = False  # read-only, as landmark distances are: one compilation
 
 
 @njit(cache=True, inline="always")
@@ -302,10 +303,9 @@ class ShortestPaths:
     @property
     def landmark_distances(self) -> np.ndarray:
         """(n, L) complete distances from each of L landmarks (a node's side by side; read-only,
-        found on first use). The
-        landmarks lie in the largest connected part of the graph, spread by farthest points:
-        the first is the node farthest from a node there, each next one the node farthest from
-        those chosen."""
+        found on first use). The landmarks lie in the largest connected part of the graph,
+        spread by farthest points: the first is the node farthest from a node there, each next
+        one the node farthest from those chosen."""
         if self._landmarks is None:
             rows: list[np.ndarray] = []
             if self.n_landmarks and self.n:
