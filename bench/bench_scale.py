@@ -88,7 +88,7 @@ def main() -> None:
     # What a sweep worker pays once per map: the road map's landmarks (found at its first
     # goal-directed search, which a 2 s mission may not make).
     m = Mission(Scenario.build({"map": {"env": args.env}, "cap_s": 1.0}))
-    getattr(cell_graph_for(m.planner, m.geometry).searches, "landmark_distances", None)
+    _ = cell_graph_for(m.planner, m.geometry).searches.landmark_distances
     warm = time.perf_counter() - t0
     print(f"{args.method} on {args.env}, {args.sim_s:.0f} s missions; warm-up {warm:.1f} s")
     print("| agents | targets | RTF | engine ms/step | method ms/step | of which HQ ms/step |")

@@ -36,6 +36,7 @@ from searchtrack import Scenario
 from searchtrack.belief import reports as report_belief
 from searchtrack.methods.base import make_method
 from searchtrack.sim.engine import Mission
+from searchtrack.world.planner import path_length
 
 #: A dispatched agent's goal this close to a hypothesis counts as sent to it [m].
 NEAR_M = 8.0
@@ -72,10 +73,6 @@ def _hook() -> None:
     cls.refute_seen = refute_seen  # type: ignore[method-assign]
 
 
-def _path_length(path: np.ndarray) -> float:
-    return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
-
-
 def _nearest_live(xy: np.ndarray, targets: np.ndarray, active: np.ndarray) -> tuple[int, float]:
     d = np.where(active, np.hypot(*(targets - xy).T), np.inf)
     k = int(np.argmin(d))
@@ -108,17 +105,18 @@ def one(job: tuple[str, int, int, str, dict[str, Any], int, int, float]) -> dict
     while not m.done:
         m.step()
         xy, active = m.targets.positions, m.targets.active
-        for r in m.reports[seen_reports:]:
-            if not r.lost and r.target >= 0 and r.target not in first_report:
+        new_reports = [r for r in m.reports[seen_reports:] if not r.lost]
+        seen_reports = len(m.reports)
+        for r in new_reports:
+            if r.target >= 0 and r.target not in first_report:
                 first_report[r.target] = r.t
                 paths = [m.planner.shortest_path(a, xy[r.target]) for a in m.agent_xy]
-                dist = min(_path_length(p) if len(p) else np.inf for p in paths)
+                dist = min(path_length(p) if len(p) else np.inf for p in paths)
                 bound[r.target] = max(dist - range_m, 0.0) / speed
-        seen_reports = len(m.reports)
         for t, mean in _LOG["merges"]:
             # The merged hypothesis followed the target nearest its mean before the merge.
             k, _ = _nearest_live(mean, xy, active)
-            last = [r for r in m.reports if not r.lost and abs(r.t - t) < 1e-9]
+            last = [r for r in new_reports if abs(r.t - t) < 1e-9]
             if last and last[-1].target >= 0:
                 merge_right += int(last[-1].target == k)
                 merge_wrong += int(last[-1].target != k)
@@ -132,30 +130,36 @@ def one(job: tuple[str, int, int, str, dict[str, Any], int, int, float]) -> dict
             hyp = m.perception.reports.snapshot(m.t)
             sent = getattr(m.hq, "hq_search_assign", {})
             goals = [m.geometry.cell_xy[g] for g in sent.values()]
+            # Each hypothesis follows the live target nearest it, if that lies within 3 σ + 3 m.
+            owner = []
+            for h in range(len(hyp)):
+                k, d = _nearest_live(hyp.mean[h], xy, active)
+                owner.append(k if d < 3.0 * np.sqrt(hyp.var[h]) + 3.0 else -1)
             for k in first_report:
                 if not np.isnan(m.first_detection[k]) or not active[k]:
                     continue
-                mine = [
-                    h
-                    for h in range(len(hyp))
-                    if _nearest_live(hyp.mean[h], xy, active)[0] == k
-                    and np.hypot(*(hyp.mean[h] - xy[k])) < 3.0 * np.sqrt(hyp.var[h]) + 3.0
-                ]
+                mine = [h for h in range(len(hyp)) if owner[h] == k]
                 if not mine:
                     hq_phase["no hypothesis"] += 1
                 elif any(np.hypot(*(hyp.mean[h] - g)) < NEAR_M for h in mine for g in goals):
                     hq_phase["an agent sent"] += 1
                 else:
                     hq_phase["hypothesis, no one sent"] += 1
-        p = m.perception
-        for k in range(targets):
-            if np.isnan(m.first_detection[k]) or not np.isnan(m.clear_time[k]):
-                continue
+        tracking = [
+            k
+            for k in range(targets)
+            if not np.isnan(m.first_detection[k]) and np.isnan(m.clear_time[k])
+        ]
+        if tracking:
+            p = m.perception
+            own = {lab for a in range(agents) for lab, _, _ in p.tracks.live(a)}
+            hq_own = {lab for lab, _, _ in p.tracks.live(p.hq)}
+        for k in tracking:
             if k in detected_now:
                 what = "detected"
-            elif any(lab == k for a in range(agents) for lab, _, _ in p.tracks.live(a)):
+            elif k in own:
                 what = "an agent's track, not seen"
-            elif any(lab == k for lab, _, _ in p.tracks.live(p.hq)):
+            elif k in hq_own:
                 what = "HQ's track only"
             else:
                 what = "no track"

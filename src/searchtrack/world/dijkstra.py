@@ -287,7 +287,9 @@ class ShortestPaths:
 
     def _in_largest_part(self) -> np.ndarray:
         """Complete distances from a node of the graph's largest connected part: searches from
-        the first node no search has reached yet, until no part left can be larger."""
+        the first node no search has reached yet, until no part left can be larger. (Usually
+        one search, whose distances the farthest-point choice needs anyway; labelling the
+        parts with ``scipy.sparse.csgraph`` would import it into every process that plans.)"""
         covered = np.zeros(self.n, dtype=bool)
         best, best_size, start = np.zeros(0), 0, 0
         while True:
