@@ -7,8 +7,10 @@ per-call set-up (argument checks, conversions) costs as much as a small search. 
 same search with the same queue order: nodes leave the queue by increasing distance, ties by
 decreasing node index (scipy's Dijkstra, since its 2024 rewrite on a binary heap, keeps
 (−distance, index) pairs in a max-heap; the project requires a scipy that has it), an edge
-improves a node only when strictly shorter and within the limit, and stale queue entries are
-skipped. The distances and predecessors are therefore bit for bit those of
+improves a node only when strictly shorter and within the limit (scipy skips the stale
+entries this leaves in its queue; here a node whose distance improves moves up in an indexed
+heap, which settles the nodes in the same order). The distances and predecessors are therefore
+bit for bit those of
 ``dijkstra(graph, indices=sources, limit=limit, min_only=True, return_predecessors=True)``
 (the tests compare them on the built-in maps).
 
@@ -43,37 +45,44 @@ def _before(da: float, ia: float, db: float, ib: float) -> bool:
 
 
 @njit(cache=True, inline="always")
-def _push(heap: np.ndarray, size: int, d: float, node: float) -> None:
-    pos = size
+def _sift_up(
+    keys: np.ndarray, nodes: np.ndarray, where: np.ndarray, pos: int, d: float, v: int
+) -> None:
+    """Put node ``v`` with key ``d`` at heap position ``pos`` or above (an indexed heap:
+    ``where[node]`` is the node's position)."""
     while pos > 0:
         up = (pos - 1) >> 1
-        if not _before(d, node, heap[up, 0], heap[up, 1]):
+        if not _before(d, v, keys[up], nodes[up]):
             break
-        heap[pos, 0] = heap[up, 0]
-        heap[pos, 1] = heap[up, 1]
+        keys[pos] = keys[up]
+        nodes[pos] = nodes[up]
+        where[nodes[pos]] = pos
         pos = up
-    heap[pos, 0] = d
-    heap[pos, 1] = node
+    keys[pos] = d
+    nodes[pos] = v
+    where[v] = pos
 
 
 @njit(cache=True, inline="always")
-def _pop_last_into_root(heap: np.ndarray, size: int) -> None:
+def _sift_last_down(keys: np.ndarray, nodes: np.ndarray, where: np.ndarray, size: int) -> None:
     """With the root taken, sift the entry at ``size`` (the old last one) down from the root."""
-    ld, li = heap[size, 0], heap[size, 1]
+    ld, li = keys[size], nodes[size]
     pos = 0
     while True:
         c = 2 * pos + 1
         if c >= size:
             break
-        if c + 1 < size and _before(heap[c + 1, 0], heap[c + 1, 1], heap[c, 0], heap[c, 1]):
+        if c + 1 < size and _before(keys[c + 1], nodes[c + 1], keys[c], nodes[c]):
             c += 1
-        if not _before(heap[c, 0], heap[c, 1], ld, li):
+        if not _before(keys[c], nodes[c], ld, li):
             break
-        heap[pos, 0] = heap[c, 0]
-        heap[pos, 1] = heap[c, 1]
+        keys[pos] = keys[c]
+        nodes[pos] = nodes[c]
+        where[nodes[pos]] = pos
         pos = c
-    heap[pos, 0] = ld
-    heap[pos, 1] = li
+    keys[pos] = ld
+    nodes[pos] = li
+    where[li] = pos
 
 
 @njit(cache=True)
@@ -95,13 +104,17 @@ def _dijkstra(
     ``must`` (one flag per target) is — or, with ``directed``, some target is settled,
     whatever the flags (the caller then searches for the flagged ones beyond the limit
     itself); the returned flag says it ended within the limit (the caller masks what lies
-    beyond), else it ran on until every target was settled."""
+    beyond), else it ran on until every target was settled.
+
+    The queue is an indexed heap: each node in it once, at its current distance, moved up
+    when an edge improves it. Nodes leave it in the order of (distance, −index), the order
+    a queue with stale entries gives once those are skipped, so the arrays are the same."""
     n = indptr.size - 1
     dist = np.full(n, np.inf)
     pred = np.full(n if want_pred else 0, NO_PRED, dtype=np.int32)
-    # Every entry is a strict improvement along one edge (or a source): this bounds the queue.
-    # Rows are (distance, node); node ids are exact in a float64 below 2**53.
-    heap = np.empty((indices.size + sources.size, 2))
+    keys = np.empty(n)
+    nodes = np.empty(n, dtype=np.int32)
+    where = np.full(n, -1, dtype=np.int32)  # heap position; -1 never queued, -2 settled
     size = 0
     wanted = np.zeros(n if targets.size else 0, dtype=np.bool_)
     needed = np.zeros(n if staged else 0, dtype=np.bool_)
@@ -121,30 +134,34 @@ def _dijkstra(
     for s in sources:
         dist[s] = 0.0
     for s in sources:
-        _push(heap, size, 0.0, float(s))
-        size += 1
+        if where[s] == -1:
+            _sift_up(keys, nodes, where, size, 0.0, s)
+            size += 1
     while size:
-        d = heap[0, 0]
-        v = int(heap[0, 1])
+        d = keys[0]
+        v = nodes[0]
+        where[v] = -2
         size -= 1
         if size:
-            _pop_last_into_root(heap, size)
+            _sift_last_down(keys, nodes, where, size)
         if staged and not crossed and d > limit:
             # The plain search within the limit would have ended here, its queue empty.
             crossed = True
             if settled_any and (left_must == 0 or directed):
                 return dist, pred, True
-        if dist[v] < d:
-            continue  # stale: v was reached more cheaply after this entry was queued
         for e in range(indptr[v], indptr[v + 1]):
             j = indices[e]
             nv = d + weights[e]
             if nv <= edge_limit and dist[j] > nv:
+                # (never a settled node: the weights are positive)
                 dist[j] = nv
                 if want_pred:
                     pred[j] = v
-                _push(heap, size, nv, float(j))
-                size += 1
+                at = where[j]
+                if at < 0:
+                    at = size
+                    size += 1
+                _sift_up(keys, nodes, where, at, nv, j)
         if left and wanted[v]:
             wanted[v] = False
             left -= 1
@@ -213,31 +230,36 @@ def _astar(
         return np.zeros(0, dtype=np.int64), np.zeros(0)
     gx, gy = xy[goal, 0], xy[goal, 1]
     g = np.full(n, np.inf)
-    heap = np.empty((indices.size + 1, 2))
+    # An indexed heap keyed by g + heuristic, as in _dijkstra; a node expanded already goes in
+    # again if it is ever improved (a queue with stale entries would expand it again too).
+    keys = np.empty(n)
+    nodes = np.empty(n, dtype=np.int32)
+    where = np.full(n, -1, dtype=np.int32)
     g[source] = 0.0
-    _push(heap, 0, _aim(xy, lm, source, goal, gx, gy, octile), float(source))
+    _sift_up(keys, nodes, where, 0, _aim(xy, lm, source, goal, gx, gy, octile), source)
     size = 1
     while size:
-        f = heap[0, 0]
-        v = int(heap[0, 1])
-        if f > g[goal] + 1e-9 * (1.0 + g[goal]):
+        if keys[0] > g[goal] + 1e-9 * (1.0 + g[goal]):
             break
+        v = nodes[0]
+        where[v] = -2
         size -= 1
         if size:
-            _pop_last_into_root(heap, size)
-        if g[v] + _aim(xy, lm, v, goal, gx, gy, octile) < f:
-            continue  # stale: v was reached more cheaply after this entry was queued
+            _sift_last_down(keys, nodes, where, size)
         d = g[v]
         for e in range(indptr[v], indptr[v + 1]):
             j = indices[e]
             nv = d + weights[e]
             if nv <= limit and g[j] > nv:
                 g[j] = nv
-                _push(heap, size, nv + _aim(xy, lm, j, goal, gx, gy, octile), float(j))
-                size += 1
+                at = where[j]
+                if at < 0:
+                    at = size
+                    size += 1
+                _sift_up(keys, nodes, where, at, nv + _aim(xy, lm, j, goal, gx, gy, octile), j)
     if not np.isfinite(g[goal]):
         return np.zeros(0, dtype=np.int64), np.zeros(0)
-    nodes = [goal]
+    back = [goal]
     v = goal
     while v != source and not (known.size and known[v]):
         best = -1
@@ -247,9 +269,9 @@ def _astar(
                 best < 0 or g[u] < g[best] or (g[u] == g[best] and u > best)
             ):
                 best = u
-        nodes.append(best)
+        back.append(best)
         v = best
-    path = np.array(nodes, dtype=np.int64)
+    path = np.array(back, dtype=np.int64)
     return path, g[path]
 
 
