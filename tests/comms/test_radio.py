@@ -104,7 +104,10 @@ def test_publisher_loss_and_breakdown():
     ok = r.send([ping(1) for _ in range(4000)], 0.0)
     assert ok.mean() == pytest.approx(0.5, abs=0.03)
     assert r.send([ping(0)] * 10, 0.0).all()  # others unaffected
-    r.silent[2] = True
+    r.silence(2)
+    assert r.silent.tolist() == [False, False, True]
+    with pytest.raises(ValueError, match="read-only"):  # only through silence()
+        r.silent[0] = True
     assert not r.send([ping(2), Message(HQ, 2)], 0.0).any()  # neither sends nor hears
     # ... also when only HQ sends in the batch (HQ's replies and assignments go alone).
     assert r.send([Message(HQ, 2), Message(HQ, 1)], 0.0).tolist() == [False, True]

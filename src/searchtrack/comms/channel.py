@@ -106,6 +106,9 @@ class RangeChannel(ChannelModel):
         return ok
 
 
+_NOWHERE = np.zeros((0, 2))
+_NOWHERE.flags.writeable = False  # the positions handed to a model that does not read them
+
 #: A channel-model factory: (comm spec, map, comm stream) -> model.
 ChannelFactory = Callable[[Any, OccupancyMap, np.random.Generator], ChannelModel]
 
@@ -160,15 +163,45 @@ class Radio:
         self.publisher_loss = np.asarray(publisher_loss, dtype=float)
         self.fault_rng = fault_rng
         self.agent_xy = np.zeros((n_agents, 2))
-        self.silent = np.zeros(n_agents, dtype=bool)  # broken-down agents
-        # Per sender (row n: HQ): messages sent, delivered, bytes sent.
-        self.sent = np.zeros(n_agents + 1, dtype=np.int64)
-        self.delivered = np.zeros(n_agents + 1, dtype=np.int64)
-        self.bytes = np.zeros(n_agents + 1, dtype=np.int64)
+        self._silent = np.zeros(n_agents, dtype=bool)  # broken-down agents (:meth:`silence`)
+        self._any_silent = False
+        self._any_flaky = bool((self.publisher_loss > 0).any())
+        # Per sender (row n: HQ): messages sent, delivered, bytes sent (Python integers while
+        # counting, one message at a time; arrays through the properties).
+        self._sent = [0] * (n_agents + 1)
+        self._delivered = [0] * (n_agents + 1)
+        self._bytes = [0] * (n_agents + 1)
         self.by_kind: dict[str, list[int]] = {}  # kind -> [sent, delivered, bytes]
         # Engine-side listener of every batch (a replay recorder), called after delivery with
         # the messages, which arrived, their sizes [bytes] and the time.
         self.tap: Callable[[Sequence[Message], np.ndarray, list[int], float], None] | None = None
+
+    def silence(self, agent: int) -> None:
+        """Agent ``agent`` has broken down: from now on it neither sends nor hears."""
+        self._silent[agent] = True
+        self._any_silent = True
+
+    @property
+    def silent(self) -> np.ndarray:
+        """(n,) bool, read-only: the agents that have broken down (:meth:`silence`)."""
+        view = self._silent.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def sent(self) -> np.ndarray:
+        """(n + 1,) messages sent per sender (row n: HQ)."""
+        return np.array(self._sent, dtype=np.int64)
+
+    @property
+    def delivered(self) -> np.ndarray:
+        """(n + 1,) messages delivered per sender (row n: HQ)."""
+        return np.array(self._delivered, dtype=np.int64)
+
+    @property
+    def bytes(self) -> np.ndarray:
+        """(n + 1,) bytes sent per sender (row n: HQ), by the size model."""
+        return np.array(self._bytes, dtype=np.int64)
 
     def _xy(self, who: np.ndarray) -> np.ndarray:
         out = np.empty((len(who), 2))
@@ -182,34 +215,37 @@ class Radio:
         k = len(messages)
         if k == 0:
             return np.zeros(0, dtype=bool)
-        src = np.fromiter((m.sender for m in messages), dtype=np.int64, count=k)
-        dst = np.fromiter((m.receiver for m in messages), dtype=np.int64, count=k)
+        senders = [m.sender for m in messages]
+        src = np.array(senders, dtype=np.int64)
+        dst = np.array([m.receiver for m in messages], dtype=np.int64)
         if self.model.uses_positions:
             ok = self.model.passes(src, self._xy(src), self._xy(dst), t)
         else:
-            nowhere = np.zeros((0, 2))
-            ok = self.model.passes(src, nowhere, nowhere, t)
+            ok = self.model.passes(src, _NOWHERE, _NOWHERE, t)
         agent = src >= 0
-        to_agent = dst >= 0
-        if to_agent.any():  # a broken-down agent hears nothing, whoever sends
-            ok[to_agent] &= ~self.silent[dst[to_agent]]
-        if agent.any():
-            ok[agent] &= ~self.silent[src[agent]]
+        if self._any_silent:
+            to_agent = dst >= 0  # a broken-down agent hears nothing, whoever sends
+            ok[to_agent] &= ~self._silent[dst[to_agent]]
+            ok[agent] &= ~self._silent[src[agent]]
+        if self._any_flaky:
             flaky = agent & (self.publisher_loss[np.maximum(src, 0)] > 0)
             if flaky.any():
                 draw = self.fault_rng.random(int(flaky.sum()))
                 ok[flaky] &= draw >= self.publisher_loss[src[flaky]]
         n = self.n
-        sent, delivered, nbytes = self.sent, self.delivered, self.bytes
+        sent, delivered, nbytes = self._sent, self._delivered, self._bytes
         sizes = [m.size_bytes() for m in messages]
-        for m, good, b in zip(messages, ok.tolist(), sizes, strict=True):
-            row = m.sender if m.sender >= 0 else n
+        good_list = ok.tolist()
+        for m, who, good, b in zip(messages, senders, good_list, sizes, strict=True):
+            row = who if who >= 0 else n
             sent[row] += 1
             delivered[row] += good
             nbytes[row] += b
-            rec = self.by_kind.setdefault(m.kind, [0, 0, 0])
+            rec = self.by_kind.get(m.kind)
+            if rec is None:
+                rec = self.by_kind[m.kind] = [0, 0, 0]
             rec[0] += 1
-            rec[1] += int(good)
+            rec[1] += good
             rec[2] += b
         if self.tap is not None:
             self.tap(messages, ok, sizes, t)

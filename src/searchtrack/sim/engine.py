@@ -453,7 +453,7 @@ class Mission:
         while self.breakdown and self.breakdown[0][0] <= t:
             _, a = self.breakdown.pop(0)
             self.broken[a] = True
-            self.radio.silent[a] = True
+            self.radio.silence(a)
             self.kin.stop_agent(a)
         self.targets.step(sc.dt_s)
         if self._fov_deg < 360.0 and isinstance(self.kin, Kinematics):
