@@ -304,11 +304,19 @@ class TeamPerception:
 
     def _forget_cleared(self) -> None:
         """Drop every row's tracks of targets that row knows to be cleared."""
+        cleared = self.cleared
         for bank, rows in ((self.tracks, self.n + 1), (self.team_tracks, self.n)):
-            for row in range(rows):
-                slots = [bank.slot_of[k] for k in self.cleared[row] if k in bank.slot_of]
-                if slots:
-                    bank.alive[row, slots] = False
+            row_idx, slot_idx = np.nonzero(bank.alive[:rows, : bank.n_slots])
+            labels = bank.labels
+            gone = [
+                i
+                for i, (row, slot) in enumerate(
+                    zip(row_idx.tolist(), slot_idx.tolist(), strict=True)
+                )
+                if labels[slot] in cleared[row]
+            ]
+            if gone:
+                bank.alive[row_idx[gone], slot_idx[gone]] = False
 
     def _check_freeze(self, t: float) -> None:
         if self.n_targets is None:
@@ -387,15 +395,20 @@ class TeamPerception:
             if k >= 0:
                 self.detected[self.hq].add(k)
                 self.reports.confirm_near(z, v, t)
-        recent = t - 1.5 * self.hq_period_s
+        tb = self.tracks
         for who in agents.tolist():
             self.cleared[self.hq] |= self.cleared[who]
-            self._received_tracks[who] = self.tracks.live(who)
-            for s in np.flatnonzero(self.tracks.alive[who, : self.tracks.n_slots]):
-                if self.tracks.t_update[who, s] >= recent:
-                    self.hq_seen_by.setdefault(self.tracks.labels[s], set()).add(who)
+            self._received_tracks[who] = tb.live(who)
             if self.fusion == "average":
                 self._received_avg[who] = (self.grid.values(who, t), self.grid.t_last[who].copy())
+        # Tracks updated in the last 1.5 HQ periods count as seeing their target (agent by
+        # agent, slots in order).
+        n_slots = tb.n_slots
+        fresh = tb.alive[agents, :n_slots] & (
+            tb.t_update[agents, :n_slots] >= t - 1.5 * self.hq_period_s
+        )
+        for i, s in zip(*np.nonzero(fresh), strict=True):
+            self.hq_seen_by.setdefault(tb.labels[s], set()).add(int(agents[i]))
         self._ev_detections.clear()
 
     def add_reports(self, t: float, reports: Sequence[tuple[int, np.ndarray]]) -> None:
