@@ -208,3 +208,30 @@ def test_range_cuts_equal_bincounts():
     np.testing.assert_array_equal(cut, ref_range_cuts(geom, ranges))
     assert cut.dtype == np.int64 and cut.flags.c_contiguous and not cut.flags.writeable
     np.testing.assert_array_equal(geom.range_cuts(np.array([np.nan, 4.0]))[0], 0)
+
+
+def ref_flat_of(geom, xy):
+    x0, y0 = geom.map.origin_m
+    inv = 1.0 / geom.resolution_m
+    rows, cols = geom.shape
+    col = ((xy[..., 0] - x0) * inv).astype(np.int64)
+    row = ((xy[..., 1] - y0) * inv).astype(np.int64)
+    return np.minimum(np.maximum(row, 0), rows - 1) * cols + np.minimum(
+        np.maximum(col, 0), cols - 1
+    )
+
+
+@pytest.mark.filterwarnings("ignore:invalid value encountered in cast")
+def test_flat_index_kernel_equals_numpy_arithmetic():
+    geom = BeliefGeometry(MAPS["walls"], 0.7, 3.0, True)
+    rng = np.random.default_rng(5)
+    w = geom.shape[1] * geom.resolution_m
+    h = geom.shape[0] * geom.resolution_m
+    xy = rng.uniform([-3.0, -3.0], [w + 3.0, h + 3.0], size=(500, 2))  # off the grid too
+    xy[:40] = np.round(xy[:40] / geom.resolution_m) * geom.resolution_m  # on cell edges
+    for pts in (xy, xy[::3], np.asfortranarray(xy), xy[:1], xy[:0]):
+        np.testing.assert_array_equal(geom._flat_of(pts), ref_flat_of(geom, pts))
+    np.testing.assert_array_equal(geom._flat_of(xy[5]), ref_flat_of(geom, xy[5]))  # one point
+    # Points that are not finite, or too far out to truncate exactly, go to numpy's conversion.
+    odd = np.array([[np.nan, 1.0], [np.inf, 1.0], [-np.inf, 2.0], [1e300, 1.0], [1.0, 1.0]])
+    np.testing.assert_array_equal(geom._flat_of(odd), ref_flat_of(geom, odd))

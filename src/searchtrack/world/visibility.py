@@ -234,6 +234,25 @@ def clear_line(
     return True
 
 
+@njit(cache=True)
+def _flat_indices(
+    xy: np.ndarray, x0: float, y0: float, inv: float, rows: int, cols: int
+) -> tuple[np.ndarray, bool]:
+    """:meth:`BeliefGeometry._flat_of` of points (K, 2), compiled: the same arithmetic, each
+    coordinate truncated and clipped onto the grid. Returns False as well when some point is
+    not finite or too far out to truncate exactly (numpy's conversion then decides)."""
+    out = np.empty(xy.shape[0], dtype=np.int64)
+    for i in range(xy.shape[0]):
+        fx = (xy[i, 0] - x0) * inv
+        fy = (xy[i, 1] - y0) * inv
+        if not (abs(fx) < 2.0**62 and abs(fy) < 2.0**62):
+            return out, False
+        c = min(max(int(fx), 0), cols - 1)
+        r = min(max(int(fy), 0), rows - 1)
+        out[i] = r * cols + c
+    return out, True
+
+
 def segment_clear(grid_map: OccupancyMap, grid: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
     """:func:`segments_clear` for one segment: an exact grid traversal (Amanatides & Woo),
     cell by cell, cheaper than array set-up for the short segments agents check each step."""
@@ -383,6 +402,10 @@ class BeliefGeometry:
                 c = min(max(int(fx), 0), cols - 1)
                 r = min(max(int(fy), 0), rows - 1)
                 return cast(np.ndarray, np.int64(r * cols + c))  # as a 0-d batch gives
+        if xy.ndim == 2 and xy.shape[1] == 2 and xy.dtype == np.float64:
+            flat, exact = _flat_indices(xy, float(x0), float(y0), inv, rows, cols)
+            if exact:
+                return flat
         # Truncation equals floor for x >= 0; points further left are clipped anyway.
         col = ((xy[..., 0] - x0) * inv).astype(np.int64)
         row = ((xy[..., 1] - y0) * inv).astype(np.int64)
