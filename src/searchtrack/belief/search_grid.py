@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from searchtrack.arrays import unique_ints_inverse
 from searchtrack.belief.kernels import (
     adopt_rows,
     gather_relax,
@@ -164,7 +165,7 @@ class SearchGrid:
             return
         flat = rows * self.n_cells + cells
         if not unique:
-            flat, inverse = np.unique(flat, return_inverse=True)
+            flat, inverse = unique_ints_inverse(flat)
             inc = np.bincount(inverse, weights=inc, minlength=flat.size)
         p_flat = self.p_last.reshape(-1)
         t_flat = self.t_last.reshape(-1)

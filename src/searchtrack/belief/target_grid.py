@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from searchtrack.arrays import unique_ints_inverse
 from searchtrack.world.visibility import BeliefGeometry
 
 #: Cells whose probability falls below this share of the largest are dropped from the support.
@@ -85,7 +86,7 @@ class TargetGrid:
         keep = self.w - share * ok.sum(axis=1)
         to = np.concatenate([self.cells, nb[ok]])
         mass = np.concatenate([keep, np.repeat(share, ok.sum(axis=1))])
-        cells, inv = np.unique(to, return_inverse=True)
+        cells, inv = unique_ints_inverse(to)
         w = np.zeros(cells.size)
         np.add.at(w, inv, mass)
         self._set(cells, w)

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from searchtrack.arrays import unique_ints
 from searchtrack.belief.fusion import average_weights, covariance_intersection, reliability_weights
 from searchtrack.belief.kernels import (
     count_new,
@@ -168,7 +169,7 @@ class TeamPerception:
         if len(r.det_agent):
             # A detection cell gets the hit, not the miss; cells of several detections one hit.
             n_cells = geo.n_cells
-            det_flat = np.unique(r.det_agent * n_cells + det_cell)
+            det_flat = unique_ints(r.det_agent * n_cells + det_cell)
             keep = ~np.isin(r.view_agent * n_cells + r.view_cell, det_flat)
             miss_agent, miss_cell = miss_agent[keep], miss_cell[keep]
             hit_agent, hit_cell = det_flat // n_cells, det_flat % n_cells
@@ -430,7 +431,7 @@ class TeamPerception:
         for this call only."""
         if not self.sharing:
             return np.zeros(self.n, dtype=bool)
-        held = np.unique(np.concatenate([np.zeros(0, dtype=np.int64), *self._ev_held]))
+        held = unique_ints(np.concatenate([np.zeros(0, dtype=np.int64), *self._ev_held]))
         self._ev_held.clear()
         cells = np.bincount(held // self.geo.n_cells, minlength=self.n)
         self._receive_observations(t, send(self._uplink(cells)), held)

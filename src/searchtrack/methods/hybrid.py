@@ -64,6 +64,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import Field
 
+from searchtrack.arrays import unique_ints_first
 from searchtrack.belief.target_grid import TargetGrid
 from searchtrack.comms.messages import HQ, Message, Status
 from searchtrack.coordination.auction import assign_frontiers, assign_tracks
@@ -277,7 +278,7 @@ class _HybridPart:
         g = np.array(goals, dtype=np.int64)[keep]
         w = np.array(weight)[keep]
         hy = np.array(is_hyp)[keep]
-        _, first = np.unique(g, return_index=True)
+        _, first = unique_ints_first(g)
         first.sort()
         return g[first], w[first], hy[first]
 

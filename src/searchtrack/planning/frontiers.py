@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from searchtrack.arrays import unique_ints_inverse
 from searchtrack.world.visibility import BeliefGeometry
 
 
@@ -73,7 +74,7 @@ def frontier_clusters(
             lab.astype(np.int64) * (geometry.shape[0] // tile + 1) + rc[:, 0] // tile
         ) * tiles_per_row
         key += rc[:, 1] // tile
-        _, lab = np.unique(key, return_inverse=True)
+        _, lab = unique_ints_inverse(key)
         lab = lab + 1
         n = int(lab.max())
     order = np.argsort(lab, kind="stable")
