@@ -170,7 +170,7 @@ class TeamPerception:
             # A detection cell gets the hit, not the miss; cells of several detections one hit.
             n_cells = geo.n_cells
             det_flat = unique_ints(r.det_agent * n_cells + det_cell)
-            keep = ~np.isin(r.view_agent * n_cells + r.view_cell, det_flat)
+            keep = ~np.isin(r.view_agent * n_cells + r.view_cell, det_flat, kind="sort")
             miss_agent, miss_cell = miss_agent[keep], miss_cell[keep]
             hit_agent, hit_cell = det_flat // n_cells, det_flat % n_cells
         self.grid.observe(
