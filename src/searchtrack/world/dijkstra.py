@@ -39,7 +39,7 @@ _NO_LANDMARKS.flags.writeable = False  # read-only, as landmark distances are: o
 
 
 @njit(cache=True, inline="always")
-def _before(da: float, ia: float, db: float, ib: float) -> bool:
+def _before(da: float, ia: int, db: float, ib: int) -> bool:
     """Queue order: smaller distance first, then larger index."""
     return da < db or (da == db and ia > ib)
 
