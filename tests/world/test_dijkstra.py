@@ -225,6 +225,11 @@ def test_kept_goal_directed_searches_give_the_arrays_of_a_new_search(located):
         np.testing.assert_array_equal(got_p, want_p)
         assert got_p.dtype == want_p.dtype
         got_d[:] = 0.0  # the caller's own arrays: the kept paths are untouched
+        # Each goal's own path, as kept (no new search): the predecessor chain to it.
+        for k, (nodes, d) in zip(goals.tolist(), kept.chains(source, goals), strict=True):
+            assert nodes.tolist() == _chain(want_p, k) if nodes.size else np.isinf(want_d[k])
+            if nodes.size:
+                assert d[0] == want_d[k] and nodes[-1] == source
     assert counted.searches == 3 + 0 + 2 + 2 + 2 + 1 + 0
     assert len(kept._toward) == 2
     with pytest.raises(ValueError, match="out of range"):

@@ -395,20 +395,27 @@ class HybridAgent(_HybridPart, AgentPolicy):
     def _road_paths(
         self, view: AgentView, goals: np.ndarray
     ) -> tuple[np.ndarray, Callable[[int], np.ndarray]]:
-        """Road-map distances from the agent to ``goals`` (goal-directed searches: final for
-        ``goals``, ``inf`` off their paths) and path(i) to ``goals[i]``."""
+        """Road-map distances from the agent to each of ``goals`` (goal-directed searches;
+        ``inf``: out of reach) and path(i) to ``goals[i]``."""
         start = int(self.ctx.geometry.nearest_index(view.pose))
-        dist, pred = self._kept.toward(start, goals)
-        pred = pred.astype(np.int64)
+        chains = self._kept.chains(start, goals)
+        dist = np.array([d[0] if d.size else np.inf for _, d in chains])
         pose = view.pose.copy()
-        return dist, lambda i: self.graph.path(pose, pred, int(goals[i]))
+
+        def path(i: int) -> np.ndarray:
+            nodes = chains[i][0]
+            # A goal out of reach is walked to alone, as a predecessor array would give it.
+            cells = nodes[::-1] if nodes.size else np.array([int(goals[i])])
+            return self.graph.path_along(pose, cells)
+
+        return dist, path
 
     def _travel_times(self, view: AgentView, goals: np.ndarray) -> np.ndarray:
         """Time to reach each goal cell along the road map at full speed (inf: unreachable);
         the paths are kept for a goal assignment, as a search bid's are."""
         dist, path = self._road_paths(view, goals)
         self._bid = (goals, path)
-        return dist[goals] / self.ctx.team.speed_mps
+        return dist / self.ctx.team.speed_mps
 
     def _read(self, view: AgentView, inbox: Sequence[Message]) -> None:
         for msg in inbox:

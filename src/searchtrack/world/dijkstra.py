@@ -497,33 +497,46 @@ class KeptSearches:
         # goal back to the source and their distances (empty: out of reach).
         self._toward: OrderedDict[int, dict[int, tuple[np.ndarray, np.ndarray]]] = OrderedDict()
 
-    def toward(self, source: int, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`ShortestPaths.toward` from ``source`` to ``targets`` (new arrays, equal to
-        it), with the path to each target searched only if it was not asked from ``source``
-        before: written in the order of ``targets``, each back to the first node that has a
-        distance already, as :meth:`ShortestPaths.toward` writes them."""
+    def chains(self, source: int, targets: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """For each of ``targets``, :meth:`ShortestPaths.chain` from ``source`` (its shortest
+        path's nodes from the target back to ``source`` and their distances, read-only; both
+        empty when out of reach), searched only if it was not asked from ``source`` before."""
         paths = self.paths
         src = int(source)
         tgt = np.asarray(targets, dtype=np.int64).ravel()
         if not 0 <= src < paths.n or (tgt.size and (tgt.min() < 0 or tgt.max() >= paths.n)):
             raise ValueError(f"node out of range 0..{paths.n - 1}")
-        chains = self._toward.get(src)
-        if chains is None:
-            chains = self._toward[src] = {}
+        kept = self._toward.get(src)
+        if kept is None:
+            kept = self._toward[src] = {}
             while len(self._toward) > self.keep_toward:
                 self._toward.popitem(last=False)
         else:
             self._toward.move_to_end(src)
-        dist = np.full(paths.n, np.inf)
-        pred = np.full(paths.n, NO_PRED, dtype=np.int32)
-        dist[src] = 0.0
+        found: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for k in dict.fromkeys(tgt.tolist()):
-            chain = chains.get(k)
+            chain = kept.get(k)
             if chain is None:
-                chain = chains[k] = paths.chain(src, k)
-                if len(chains) > KEPT_GOALS:
-                    del chains[next(iter(chains))]  # the first kept
-            nodes, d = chain
+                chain = kept[k] = paths.chain(src, k)
+                if len(kept) > KEPT_GOALS:
+                    del kept[next(iter(kept))]  # the first kept
+            found[k] = chain
+        return [found[k] for k in tgt.tolist()]
+
+    def toward(self, source: int, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`ShortestPaths.toward` from ``source`` to ``targets`` (new arrays, equal to
+        it), from :meth:`chains`: written in the order of ``targets``, each back to the first
+        node that has a distance already, as :meth:`ShortestPaths.toward` writes them."""
+        chains = self.chains(source, targets)
+        src = int(source)
+        dist = np.full(self.paths.n, np.inf)
+        pred = np.full(self.paths.n, NO_PRED, dtype=np.int32)
+        dist[src] = 0.0
+        done: set[int] = set()
+        for k, (nodes, d) in zip(np.asarray(targets).ravel().tolist(), chains, strict=True):
+            if k in done:
+                continue
+            done.add(k)
             if nodes.size:
                 first = int(np.argmax(np.isfinite(dist[nodes])))  # the source, at the latest
                 dist[nodes[:first]] = d[:first]

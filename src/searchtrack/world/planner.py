@@ -360,7 +360,12 @@ class CellGraph:
         cells = [int(goal)]
         while pred[cells[-1]] >= 0:
             cells.append(int(pred[cells[-1]]))
-        pts = self.geometry.cell_xy[np.array(cells[::-1])]
+        return self.path_along(start_xy, np.array(cells[::-1]))
+
+    def path_along(self, start_xy: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """Polyline (K, 2) from ``start_xy`` through ``cells`` (from the start's cell on, as
+        :meth:`path` walks them)."""
+        pts = self.geometry.cell_xy[np.asarray(cells, dtype=np.int64)]
         start = np.asarray(start_xy, dtype=float)
         if len(pts) >= 2 and self.planner.segment_free(start[None], pts[1:2])[0]:
             pts = pts[1:]  # the start cell's point may lie behind the agent: skip it
