@@ -482,7 +482,7 @@ class KeptSearches:
     Args:
         paths: the graph's searches.
         budget_bytes: memory the kept complete searches may take.
-        keep_toward: source nodes whose goal-directed paths are kept (:meth:`toward`; at most
+        keep_toward: source nodes whose goal-directed paths are kept (:meth:`chains`; at most
             :data:`KEPT_GOALS` goals each, only the paths' nodes and distances).
     """
 
