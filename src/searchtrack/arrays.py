@@ -44,5 +44,6 @@ def unique_ints_first(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     index of each one's first occurrence in ``a``."""
     a = np.asarray(a)
     order = np.argsort(a, kind="stable")
-    keep = _distinct(a[order])
-    return a[order][keep], order[keep]
+    s = a[order]
+    keep = _distinct(s)
+    return s[keep], order[keep]

@@ -147,7 +147,7 @@ def test_refuted_reports_lower_reliability_and_weight():
     for k in range(4):
         rb.add_report(np.array([5.0 * k, 0.0]), 1, float(k), np.zeros((0, 2)), np.zeros(0))
         seen = np.ones(10, dtype=bool)
-        rb.refute_seen(seen, float(k), np.array([0] * len(rb.mean)))
+        rb.refute_seen(seen, float(k), lambda xy: np.zeros(len(xy), dtype=np.int64))
     w = rb.weights()
     assert rb.reliability()[1] < 0.5 < rb.reliability()[0] + 1e-9
     assert w[1] < w[0]
@@ -199,6 +199,6 @@ def test_refute_mass_spares_a_hypothesis_seen_only_at_its_centre():
     ):
         rb = ReportBelief(np.array([1.0]), 0.2, refute_mass=mass)
         rb.add_report(centre, 0, 0.0, np.zeros((0, 2)), np.zeros(0))
-        rb.refute_seen(seen, 2.0, index_at(rb.mean), index_at, 0.5 * res)
+        rb.refute_seen(seen, 2.0, index_at, 0.5 * res)
         assert (len(rb.mean) == 0) is refuted
         assert bool(rb.refuted[0] == 1.0) is refuted

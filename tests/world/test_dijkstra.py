@@ -194,7 +194,7 @@ def test_goal_directed_paths_equal_dijkstras_bit_for_bit(located):
     assert 10 < reached <= 60
 
 
-def test_kept_goal_directed_searches_give_the_arrays_of_a_new_search(located):
+def test_kept_goal_directed_searches_give_the_paths_of_a_new_search(located):
     class Counted:
         def __init__(self) -> None:
             self.n, self.searches = located.n, 0
@@ -219,21 +219,23 @@ def test_kept_goal_directed_searches_give_the_arrays_of_a_new_search(located):
         (sources[0], pool[:1]),  # kept
     ]
     for source, goals in asked:
-        got_d, got_p = kept.toward(source, goals)
+        chains = kept.chains(source, goals)
         want_d, want_p = located.toward(source, goals)
-        np.testing.assert_array_equal(got_d, want_d)
-        np.testing.assert_array_equal(got_p, want_p)
-        assert got_p.dtype == want_p.dtype
-        got_d[:] = 0.0  # the caller's own arrays: the kept paths are untouched
-        # Each goal's own path, as kept (no new search): the predecessor chain to it.
-        for k, (nodes, d) in zip(goals.tolist(), kept.chains(source, goals), strict=True):
+        assert len(chains) == len(goals)
+        # Each goal's path, kept or searched: the predecessor chain of a new search to it,
+        # with its distances (empty and out of reach alike).
+        for k, (nodes, d) in zip(goals.tolist(), chains, strict=True):
+            want = located.chain(source, k)
+            np.testing.assert_array_equal(nodes, want[0])
+            np.testing.assert_array_equal(d, want[1])
             assert nodes.tolist() == _chain(want_p, k) if nodes.size else np.isinf(want_d[k])
             if nodes.size:
                 assert d[0] == want_d[k] and nodes[-1] == source
+            assert not nodes.flags.writeable and not d.flags.writeable  # the kept paths
     assert counted.searches == 3 + 0 + 2 + 2 + 2 + 1 + 0
     assert len(kept._toward) == 2
     with pytest.raises(ValueError, match="out of range"):
-        kept.toward(n, pool)
+        kept.chains(n, pool)
 
 
 def test_directed_staged_search_reaches_flagged_goals_beyond_the_limit(located):

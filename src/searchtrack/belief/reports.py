@@ -185,24 +185,23 @@ class ReportBelief:
         self,
         seen: np.ndarray,
         t: float,
-        cell_of: np.ndarray,
-        index_at: Callable[[np.ndarray], np.ndarray] | None = None,
+        index_at: Callable[[np.ndarray], np.ndarray],
         spacing_m: float = 0.5,
     ) -> None:
         """Agents saw belief cells ``seen`` (bool per cell) and detected nothing there:
         hypotheses whose centre lies in a seen cell while still sharp (std < 3 m) are refuted
         (with ``refute_mass``: if the cells seen also hold that share of their probability).
 
-        ``cell_of`` is the belief cell of each hypothesis centre (-1 outside the grid);
-        ``index_at`` gives the belief cell of points (-1: no free space), needed for
-        ``refute_mass``, which weighs the Gaussian on points ``spacing_m`` apart.
+        ``index_at`` gives the belief cell of points (-1: no free space); ``refute_mass``
+        weighs the Gaussian on points ``spacing_m`` apart.
         """
         if not len(self.mean):
             return
+        cell_of = index_at(self.mean)
         var = self.var_now(t)
         sharp = var < 9.0
         hit = sharp & (cell_of >= 0) & seen[np.maximum(cell_of, 0)]
-        if self.refute_mass is not None and index_at is not None:
+        if self.refute_mass is not None:
             for h in np.flatnonzero(hit):
                 share = _share_seen(self.mean[h], float(var[h]), seen, index_at, spacing_m)
                 hit[h] = share >= self.refute_mass

@@ -381,13 +381,7 @@ class TeamPerception:
         if agents.size and self.fusion == "evidence":
             self.grid.observe(np.full(cells.size, self.hq), cells, inc, t)
         if agents.size:
-            self.reports.refute_seen(
-                seen,
-                t,
-                self.geo.index_at(self.reports.mean),
-                self.geo.index_at,
-                0.5 * self.geo.resolution_m,
-            )
+            self.reports.refute_seen(seen, t, self.geo.index_at, 0.5 * self.geo.resolution_m)
         self.hq_seen_by = {}
         for sender, k, z, v in self._ev_detections:
             if not ok[sender]:

@@ -468,7 +468,7 @@ class ShortestPaths:
         return nodes, d
 
 
-#: Goals per source node whose paths :meth:`KeptSearches.toward` keeps.
+#: Goals per source node whose paths :meth:`KeptSearches.chains` keeps.
 KEPT_GOALS = 64
 
 
@@ -522,26 +522,6 @@ class KeptSearches:
                     del kept[next(iter(kept))]  # the first kept
             found[k] = chain
         return [found[k] for k in tgt.tolist()]
-
-    def toward(self, source: int, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`ShortestPaths.toward` from ``source`` to ``targets`` (new arrays, equal to
-        it), from :meth:`chains`: written in the order of ``targets``, each back to the first
-        node that has a distance already, as :meth:`ShortestPaths.toward` writes them."""
-        chains = self.chains(source, targets)
-        src = int(source)
-        dist = np.full(self.paths.n, np.inf)
-        pred = np.full(self.paths.n, NO_PRED, dtype=np.int32)
-        dist[src] = 0.0
-        done: set[int] = set()
-        for k, (nodes, d) in zip(np.asarray(targets).ravel().tolist(), chains, strict=True):
-            if k in done:
-                continue
-            done.add(k)
-            if nodes.size:
-                first = int(np.argmax(np.isfinite(dist[nodes])))  # the source, at the latest
-                dist[nodes[:first]] = d[:first]
-                pred[nodes[:first]] = nodes[1 : first + 1]
-        return dist, pred
 
     def run(self, source: int) -> tuple[np.ndarray, np.ndarray]:
         """Complete search (no limit) from ``source``: distances and predecessors, read-only."""
