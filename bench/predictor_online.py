@@ -3,11 +3,14 @@ weighting, on every window of hotel and of each training scene left out.
 
 Columns, each against the best constant velocity of each metric on the same windows:
 
-- ``online``: ``OnlinePredictor([network, cv-last, cv])``, as ``lstm-online`` (for hotel the
-  shipped ``lstm-ade``; for a training scene the model ``bench/predictor_loso.py`` trained
-  without it);
-- ``without cv``: ``OnlinePredictor([network, cv-last])``;
-- ``no network``: ``OnlinePredictor([cv-k6, cv-last, cv])``;
+- ``online``: ``OnlinePredictor([linear-online, network, cv-last, cv])``, as ``lstm-online``
+  (for hotel the shipped ``lstm-ade``; for a training scene the model
+  ``bench/predictor_loso.py`` trained without it);
+- ``linear alone``: ``linear-online`` (:class:`SceneLinearPredictor`) on its own;
+- ``without linear``: ``OnlinePredictor([network, cv-last, cv])`` (``lstm-online`` before the
+  linear expert joined);
+- ``without cv``: ``OnlinePredictor([linear-online, network, cv-last])``;
+- ``no network``: ``OnlinePredictor([linear-online, cv-k6, cv-last, cv])``;
 - ``eta 0``: as ``online``, the candidates always weighed equally (the scales still learn).
 
 With ``--track-noise-m`` the histories scored are Kalman tracks (``eval-predictors``' way, its
@@ -32,7 +35,7 @@ from searchtrack.prediction import Predictor, load_predictor
 from searchtrack.prediction.datasets import ETH_UCY_FILES, dataset_timed_windows
 from searchtrack.prediction.evaluation import evaluate_online, tracked_windows
 from searchtrack.prediction.lstm import LSTMPredictor
-from searchtrack.prediction.online import OnlinePredictor
+from searchtrack.prediction.online import OnlinePredictor, SceneLinearPredictor
 from searchtrack.prediction.registry import CV_VARIANTS, online_around
 from searchtrack.prediction.training import evaluate_on
 
@@ -65,8 +68,11 @@ def main() -> None:
         raise SystemExit(2)
     histories = "true" if noise is None else f"Kalman-track ({noise} m, {miss:.0%} missed)"
     print(f"ADE, FDE against the best constant velocity; every window, {histories} histories")
-    print("| scene | best CV (ADE / FDE) | online | without cv | no network | eta 0 |")
-    print("|---|--:|--:|--:|--:|--:|")
+    print(
+        "| scene | best CV (ADE / FDE) | online | linear alone | without linear | without cv"
+        " | no network | eta 0 |"
+    )
+    print("|---|--:|--:|--:|--:|--:|--:|--:|")
     for scene in args.scene or ("hotel", "eth", "univ", "zara01", "zara03", "uni_examples"):
         network = network_for(scene, args.models)
         if network is None:
@@ -80,10 +86,13 @@ def main() -> None:
         best_ade = min(m["ade_mean"] for m in cvs)
         best_fde = min(m["fde_mean"] for m in cvs)
         last, fit = load_predictor("cv-last"), load_predictor("cv")
+        k6 = load_predictor("cv-k6")
         rows = {
             "online": online_around(network),
-            "without cv": OnlinePredictor([network, last]),
-            "no network": OnlinePredictor([load_predictor("cv-k6"), last, fit]),
+            "linear alone": SceneLinearPredictor(),
+            "without linear": OnlinePredictor([network, last, fit]),
+            "without cv": OnlinePredictor([SceneLinearPredictor(), network, last]),
+            "no network": OnlinePredictor([SceneLinearPredictor(), k6, last, fit]),
             "eta 0": online_around(network, eta=0.0),
         }
         cells = []

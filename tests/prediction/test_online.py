@@ -24,7 +24,12 @@ from searchtrack.prediction.datasets import (
     timed_tracks,
 )
 from searchtrack.prediction.evaluation import evaluate_online, tracked_windows
-from searchtrack.prediction.online import OnlinePredictor, history_speeds
+from searchtrack.prediction.online import (
+    SCALE_BOUNDS,
+    OnlinePredictor,
+    SceneLinearPredictor,
+    history_speeds,
+)
 
 WINDOW = PAST_STEPS + FUTURE_STEPS
 
@@ -191,8 +196,9 @@ def test_tracking_the_whole_window_keeps_the_history_as_it_was():
 def test_lstm_online_is_registered_and_new_each_time():
     a, b = load_predictor("lstm-online"), load_predictor("lstm-online")
     assert a.learns_online and a is not b and a.name == "lstm-online"
-    assert [e.name for e in a.experts] == ["lstm-ade", "cv-last", "cv"]
-    assert a.n_candidates == 7 and a.weights().shape == (len(a.edges) + 1, 7)
+    assert [e.name for e in a.experts] == ["linear-online", "lstm-ade", "cv-last", "cv"]
+    assert a.n_candidates == 9 and a.weights().shape == (len(a.edges) + 1, 9)
+    assert load_predictor("linear-online").learns_online
     with pytest.raises(ValueError, match="two experts"):
         OnlinePredictor([ConstantVelocityPredictor()])
     assert not load_predictor("lstm-ade").learns_online
@@ -240,3 +246,85 @@ def test_on_noisy_histories_the_weight_moves_to_the_least_squares_fit():
     assert w.shape == (7,) and w[[2, 5]].sum() > 0.9  # cv, scaled or as it is
     test = noisy(60, 99)
     assert error(p, test) < 1.1 * error(ConstantVelocityPredictor(), test)
+
+
+def street_walkers(n: int, seed: int = 0) -> np.ndarray:
+    """n people on a street along x: they keep their speed along it, and a sideways drift
+    (towards a kerb) dies out within the window's history."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(WINDOW) * DT_S
+    vx = rng.choice([-1.0, 1.0], n) * rng.uniform(0.8, 1.4, n)
+    vy0 = rng.uniform(-0.4, 0.4, n)
+    y = vy0[:, None] * np.minimum(t, t[PAST_STEPS - 1])[None, :]  # sideways until the last point
+    w = np.stack([vx[:, None] * t[None, :], y], axis=-1)
+    return w + rng.uniform(-20, 20, (n, 1, 2))
+
+
+def test_the_scene_linear_map_starts_as_the_last_step_and_learns_the_street():
+    """Before watching it is cv-last; after watching a street where sideways motion stops, it
+    predicts walkers going straight along the street, which no constant velocity does."""
+    lin = SceneLinearPredictor()
+    test = street_walkers(40, seed=1)
+    np.testing.assert_allclose(
+        lin.predict(test[:, :PAST_STEPS]),
+        ConstantVelocityPredictor(2).predict(test[:, :PAST_STEPS]),
+        atol=1e-9,
+    )
+    for seed in range(8):
+        lin.observe(street_walkers(50, seed=10 + seed))
+    assert lin.windows_seen == 400
+    best_cv = min(error(ConstantVelocityPredictor(k), test) for k in (2, 3, 6, PAST_STEPS))
+    assert error(lin, test) < 0.05 * best_cv
+    assert best_cv > 0.1
+    lin.reset()
+    assert lin.windows_seen == 0
+    with pytest.raises(PredictionInputError):
+        lin.observe(np.zeros((2, PAST_STEPS, 2)))
+    with pytest.raises(ValueError, match="ridge"):
+        SceneLinearPredictor(ridge=0.0)
+
+
+def test_experts_that_learn_online_observe_after_the_candidates_are_scored():
+    """The wrapper passes each completed window on to its learning experts, after it has scored
+    them with their maps from before; its reset resets them too."""
+
+    class Recording(SceneLinearPredictor):
+        def __init__(self):
+            super().__init__()
+            self.log: list[tuple[str, int]] = []
+
+        def _predict(self, histories):
+            self.log.append(("predict", self.windows_seen))
+            return super()._predict(histories)
+
+        def observe(self, windows):
+            self.log.append(("observe", self.windows_seen))
+            super().observe(windows)
+
+    lin = Recording()
+    p = OnlinePredictor([lin, ConstantVelocityPredictor(2)])
+    batch = street_walkers(30, seed=2)
+    p.observe(batch)
+    # scored with the map of 0 windows first, then learned from the batch
+    assert lin.log == [("predict", 0), ("observe", 0)]
+    assert lin.windows_seen == 30 and p.windows_seen == 30
+    p.reset()
+    assert lin.windows_seen == 0
+
+
+def test_scales_stay_within_their_bounds():
+    """An expert that predicts almost no motion in the first windows of a class would get a
+    scale of thousands from them; the scale is kept within SCALE_BOUNDS."""
+
+    class Creeping(Predictor):
+        name = "creeping"
+
+        def _predict(self, histories):
+            last = histories[:, -1:]
+            return last + 1e-9 * (ConstantVelocityPredictor(2).predict(histories) - last)
+
+    p = OnlinePredictor([Creeping(), ConstantVelocityPredictor(2)])
+    p.observe(walkers(5, (1.0, 1.2), seed=3))
+    assert p.scales().min() >= SCALE_BOUNDS[0] and p.scales().max() <= SCALE_BOUNDS[1]
+    k = int(np.searchsorted(p.edges, 1.1))
+    assert p.scales()[k, 0] == SCALE_BOUNDS[1]

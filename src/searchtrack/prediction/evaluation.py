@@ -36,11 +36,15 @@ GP_NAMES = tuple(f"gp-{k}" for k in KERNELS)
 
 _LSTMS = ("lstm", "lstm-all", "lstm-track", "lstm-ade", "lstm-online")
 DEFAULT_PLAN: dict[str, tuple[str, ...]] = {
-    **{name: (*_LSTMS, "cv", *CV_VARIANTS, *GP_NAMES) for name in PEDESTRIAN_TEST_SETS},
+    **{
+        name: (*_LSTMS, "linear-online", "cv", *CV_VARIANTS, *GP_NAMES)
+        for name in PEDESTRIAN_TEST_SETS
+    },
     **{name: ("lstm-drift", "cv", *GP_NAMES) for name in DRIFT_TEST_SETS},
 }
 """Test set → predictors scored on it: each LSTM on the test sets of its own domain; on
-pedestrians also the constant-velocity variants (last step, last 3 and 6 points)."""
+pedestrians also the scene's own linear maps (``linear-online``) and the constant-velocity
+variants (last step, last 3 and 6 points)."""
 
 
 def tracked_windows(

@@ -7,15 +7,16 @@ scene does: once a window's whole future has been seen (3 s after its last point
 well each way of predicting did there. :class:`OnlinePredictor` learns from such completed
 windows alone, so it stays causal: a prediction made at time t uses only windows that ended by t.
 
-It wraps a few experts (``lstm-online``: the network ``lstm-ade``, the last step ``cv-last`` and
-the least-squares ``cv``, which noisy track histories suit best), and learns two things per speed
-class (the speed over the last 0.6 s of a history, classes split at :data:`SPEED_EDGES_MPS`):
+It wraps a few experts (``lstm-online``: :class:`SceneLinearPredictor`, itself learned from the
+scene, the network ``lstm-ade``, the last step ``cv-last`` and the least-squares ``cv``, which
+noisy track histories suit best), and learns two things per speed class (the speed over the last
+0.6 s of a history, classes split at :data:`SPEED_EDGES_MPS`):
 
 1. **A scale per expert.** The displacement an expert predicts from the last observed point is
    multiplied by a factor ``a`` fitted to the completed windows of that class, least squares
    reweighted once by each step's error (one IRLS step: the fit then follows the L2 distance that
-   ADE measures, not its square), and drawn towards 1 by :attr:`prior_windows` windows' worth of
-   evidence. A class of people who wait learns ``a`` near 0 ("stays where seen"); one of people
+   ADE measures, not its square), drawn towards 1 by :attr:`prior_windows` windows' worth of
+   evidence, and kept within :data:`SCALE_BOUNDS`. A class of people who wait learns ``a`` near 0 ("stays where seen"); one of people
    who walk on learns ``a`` near 1.
 2. **A weighting over the candidates**: each expert scaled, each as it is, and the mean of the
    first two as they are. Their weights are exponential in minus :attr:`eta` times each
@@ -32,6 +33,12 @@ Kalman-track histories; hotel was looked at too while comparing
 Before it has watched anything every candidate has the same weight and each scale is 1: the
 predictor is then a fixed blend of its experts.
 
+:class:`SceneLinearPredictor` learns what the other experts cannot: the layout of the scene, which
+the pedestrian data sets do not ship. It fits, from the same completed windows, one linear map per
+speed class from a history to its future, in the scene's own frame (not turned to the walker's
+heading), so that it can learn that people here walk along the pavement, or slow down where the
+street narrows.
+
 In a mission each agent owns its own instance and feeds it windows cut from its own tracks'
 estimates (``hybrid``), so nothing it learns passes between agents outside the radio.
 """
@@ -42,13 +49,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from searchtrack.prediction.base import DT_S, PAST_STEPS, Predictor, check_points
+from searchtrack.prediction.base import DT_S, FUTURE_STEPS, PAST_STEPS, Predictor, check_points
 from searchtrack.prediction.datasets import WINDOW_STEPS
 
 SPEED_EDGES_MPS = (0.1, 0.2, 0.4, 0.7, 1.0, 1.4)
 """Edges [m/s] of the speed classes (speed over the last 0.6 s of a history)."""
 SPEED_SPAN_STEPS = 3
 """Steps over which a history's speed is measured (0.6 s)."""
+SCALE_BOUNDS = (-1.0, 3.0)
+"""Bounds of an expert's scale. Outside them a class has too few windows to tell behaviour from
+chance: an expert that predicts almost no motion for the first windows of a class would otherwise
+get a scale that makes its next, larger displacement absurd."""
 
 
 def history_speeds(histories: np.ndarray) -> np.ndarray:
@@ -88,10 +99,14 @@ class OnlinePredictor(Predictor):
         self.prior_windows, self.eta = float(prior_windows), float(eta)
         self.floor_m = float(floor_m)
         self.edges = np.asarray(SPEED_EDGES_MPS, dtype=float)
+        self._learners = tuple(e for e in self.experts if e.learns_online)
         self.reset()
 
     def reset(self) -> None:
-        """Forget the scene: every scale back to 1, every weight equal."""
+        """Forget the scene: every scale back to 1, every weight equal, and every expert that
+        learns online reset too."""
+        for expert in self._learners:
+            expert.reset()  # type: ignore[attr-defined]
         n_classes, n_experts = self.edges.size + 1, len(self.experts)
         # Per class and expert: Σ g·x·y and Σ g·x·x of the reweighted least squares, and the
         # completed windows counted.
@@ -119,7 +134,7 @@ class OnlinePredictor(Predictor):
             mean_den = np.where(seen > 0, self._den / np.maximum(seen, 1), 0.0)
             prior = self.prior_windows * mean_den
             a = (self._num + prior) / (self._den + prior)
-        return np.where((seen > 0) & (self._den + prior > 0), a, 1.0)
+        return np.clip(np.where((seen > 0) & (self._den + prior > 0), a, 1.0), *SCALE_BOUNDS)
 
     def weights(self) -> np.ndarray:
         """Current weight of each candidate per speed class, (classes, candidates), rows
@@ -158,7 +173,8 @@ class OnlinePredictor(Predictor):
         positions that followed it, DT_S apart.
 
         The candidates are scored with the state from before this call, then the scales are
-        refitted, so a window never grades a fit it took part in.
+        refitted and the experts that learn online observe the windows, so a window never grades
+        a fit it took part in.
 
         Raises:
             PredictionInputError: bad shape, type or non-finite values.
@@ -184,3 +200,126 @@ class OnlinePredictor(Predictor):
         np.add.at(self._num, k, num)
         np.add.at(self._den, k, den)
         np.add.at(self._seen, k, 1.0)
+        for expert in self._learners:
+            expert.observe(arr)  # type: ignore[attr-defined]
+
+
+_FEATURES = 2 * (PAST_STEPS - 1)
+"""Inputs of :class:`SceneLinearPredictor`: the earlier points of a history relative to its last."""
+_OUTPUTS = 2 * FUTURE_STEPS
+
+
+class SceneLinearPredictor(Predictor):
+    """Linear maps from a history to its future, fitted to the scene's completed windows.
+
+    The input is a history's 9 earlier points relative to its last one, the output the 15
+    future points relative to it, both in the scene's own frame, x and y side by side (18 → 30).
+    Every constant-velocity variant is such a map, the same for both axes. Left free to treat
+    the axes differently, the map also learns the scene's layout: people who walk along a
+    pavement keep to its direction, and people in a doorway turn one way.
+
+    One map per speed class (:func:`history_speeds`, :data:`SPEED_EDGES_MPS`), each a weighted
+    least-squares fit to the class's completed windows:
+
+    - each window weighs 1 / its ADE under the maps from before it was seen (floored at
+      ``floor_m``), so the fit follows the L2 distance of ADE rather than its square, as
+      :class:`OnlinePredictor`'s scales do;
+    - each class's map is drawn towards the map of all classes together by ``prior_windows``
+      windows' worth of evidence (an average window of the scene, so a class seen rarely keeps
+      the pooled map);
+    - the pooled map is drawn towards ``cv-last`` by a ridge of ``ridge`` times the mean
+      squared input, so a scene barely watched predicts the last step.
+
+    Before it has watched anything it is ``cv-last``. Its state is a few sums per class, and
+    :meth:`reset` forgets them. The experts, weighting and priors were chosen on the five ETH/UCY
+    training scenes (``src/searchtrack/data/predictors/README.md``).
+
+    Args:
+        name: registry name.
+        prior_windows: evidence [windows] each class's map is drawn towards the pooled one by.
+        ridge: relative ridge pulling the pooled map towards the last step.
+        floor_m: the smallest window error of the reweighting [m].
+    """
+
+    learns_online = True
+
+    def __init__(
+        self,
+        name: str = "linear-online",
+        prior_windows: float = 100.0,
+        ridge: float = 1e-3,
+        floor_m: float = 0.05,
+    ) -> None:
+        if not (prior_windows >= 0 and ridge > 0 and floor_m > 0):
+            raise ValueError("prior_windows must be >= 0, ridge and floor_m > 0")
+        self.name = name
+        self.prior_windows, self.ridge, self.floor_m = float(prior_windows), float(ridge), floor_m
+        self.edges = np.asarray(SPEED_EDGES_MPS, dtype=float)
+        # The last step as a map: future point k (k = 1..15) is k times the last step, i.e.
+        # −k times the point before the last, relative to the last.
+        last_step = np.zeros((_FEATURES, _OUTPUTS))
+        k = np.arange(1, FUTURE_STEPS + 1, dtype=float)
+        for d in range(2):
+            last_step[2 * (PAST_STEPS - 2) + d, d::2] = -k
+        self._last_step = last_step
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the scene: every map back to the last step."""
+        n_classes = self.edges.size + 1
+        self._xx = np.zeros((n_classes, _FEATURES, _FEATURES))  # Σ g·x·xᵀ per class
+        self._xy = np.zeros((n_classes, _FEATURES, _OUTPUTS))  # Σ g·x·yᵀ per class
+        self._seen = np.zeros(n_classes)
+        self._maps: np.ndarray | None = None
+
+    @property
+    def windows_seen(self) -> int:
+        """Completed windows learned from since the last :meth:`reset`."""
+        return int(self._seen.sum())
+
+    def maps(self) -> np.ndarray:
+        """Current map of each speed class, (classes, 18, 30): future = input @ map."""
+        if self._maps is not None:
+            return self._maps
+        eye = np.eye(_FEATURES)
+        xx, xy, n = self._xx.sum(axis=0), self._xy.sum(axis=0), self._seen.sum()
+        mean_sq = np.trace(xx) / _FEATURES if n > 0 else 1.0
+        ridge = (self.ridge * mean_sq + 1e-12) * eye
+        pooled = np.linalg.solve(xx + ridge, xy + ridge @ self._last_step)
+        prior = self.prior_windows * (xx / max(n, 1.0) + 1e-9 * eye)
+        self._maps = np.linalg.solve(self._xx + prior, self._xy + (prior @ pooled)[None])
+        return self._maps
+
+    def _classes(self, histories: np.ndarray) -> np.ndarray:
+        return np.searchsorted(self.edges, history_speeds(histories))
+
+    @staticmethod
+    def _inputs(histories: np.ndarray) -> np.ndarray:
+        return (histories[:, :-1] - histories[:, -1:]).reshape(len(histories), _FEATURES)
+
+    def _predict(self, histories: np.ndarray) -> np.ndarray:
+        x = self._inputs(histories)
+        out = np.einsum("nd,ndo->no", x, self.maps()[self._classes(histories)])
+        return histories[:, -1:, :] + out.reshape(len(histories), FUTURE_STEPS, 2)
+
+    def observe(self, windows: np.ndarray) -> None:
+        """Learn from completed windows (N, PAST_STEPS + FUTURE_STEPS, 2) [m], as
+        :meth:`OnlinePredictor.observe`.
+
+        Raises:
+            PredictionInputError: bad shape, type or non-finite values.
+        """
+        arr = check_points(windows, WINDOW_STEPS, "windows")
+        if len(arr) == 0:
+            return
+        past = arr[:, :PAST_STEPS]
+        x = self._inputs(past)
+        y = (arr[:, PAST_STEPS:] - past[:, -1:, :]).reshape(len(arr), _OUTPUTS)
+        k = self._classes(past)
+        pred = np.einsum("nd,ndo->no", x, self.maps()[k])
+        err = np.linalg.norm((pred - y).reshape(len(arr), FUTURE_STEPS, 2), axis=-1).mean(axis=-1)
+        g = 1.0 / np.maximum(err, self.floor_m)
+        np.add.at(self._xx, k, np.einsum("n,nd,ne->nde", g, x, x))
+        np.add.at(self._xy, k, np.einsum("n,nd,no->ndo", g, x, y))
+        np.add.at(self._seen, k, 1.0)
+        self._maps = None

@@ -30,12 +30,18 @@ does not import scikit-learn."""
 
 
 def online_around(network: Predictor, name: str = "lstm-online", eta: float = 1.0) -> Predictor:
-    """``lstm-online``'s learner with ``network`` as its first expert (``lstm-online`` itself:
-    ``lstm-ade``), and ``cv-last`` and ``cv`` beside it."""
-    from searchtrack.prediction.online import OnlinePredictor
+    """``lstm-online``'s learner around ``network`` (``lstm-online`` itself: ``lstm-ade``): its
+    experts are ``linear-online``, ``network``, ``cv-last`` and ``cv``, in that order."""
+    from searchtrack.prediction.online import OnlinePredictor, SceneLinearPredictor
 
-    experts = (network, load_predictor("cv-last"), load_predictor("cv"))
+    experts = (SceneLinearPredictor(), network, load_predictor("cv-last"), load_predictor("cv"))
     return OnlinePredictor(experts, name, eta=eta)
+
+
+def _scene_linear() -> Predictor:
+    from searchtrack.prediction.online import SceneLinearPredictor
+
+    return SceneLinearPredictor()
 
 
 def _online() -> Predictor:
@@ -73,6 +79,7 @@ PREDICTORS: dict[str, Callable[[], Predictor]] = {
     "lstm-ade": _lstm("lstm-ade"),
     "lstm-drift": _lstm("lstm-drift"),
     "lstm-online": _online,
+    "linear-online": _scene_linear,
     **{f"gp-{k}": _gp(k) for k in GP_KERNELS},
 }
 """Name → factory of every registered predictor."""
