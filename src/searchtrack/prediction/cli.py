@@ -137,8 +137,9 @@ def eval_predictors_cmd(
 ) -> None:
     """ADE and FDE (mean, std, metres) of every predictor on the held-out test sets.
 
-    A predictor that learns online (lstm-online) watches each test scene in time order: every
-    window is predicted after it has been shown the windows whose futures had ended by then.
+    A predictor that learns online (lstm-online, linear-online) watches each test scene in time
+    order: every window is predicted after it has been shown the windows whose futures had ended
+    by then.
     """
     from searchtrack.prediction.datasets import DATASETS
     from searchtrack.prediction.evaluation import DEFAULT_PLAN, evaluate_predictors, results_table

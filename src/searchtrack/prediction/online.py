@@ -16,8 +16,8 @@ noisy track histories suit best), and learns two things per speed class (the spe
    multiplied by a factor ``a`` fitted to the completed windows of that class, least squares
    reweighted once by each step's error (one IRLS step: the fit then follows the L2 distance that
    ADE measures, not its square), drawn towards 1 by :attr:`prior_windows` windows' worth of
-   evidence, and kept within :data:`SCALE_BOUNDS`. A class of people who wait learns ``a`` near 0 ("stays where seen"); one of people
-   who walk on learns ``a`` near 1.
+   evidence, and kept within :data:`SCALE_BOUNDS`. A class of people who wait learns ``a`` near 0
+   ("stays where seen"); one of people who walk on learns ``a`` near 1.
 2. **A weighting over the candidates**: each expert scaled, each as it is, and the mean of the
    first two as they are. Their weights are exponential in minus :attr:`eta` times each
    candidate's summed ADE over the class's completed windows (the exponentially weighted average
