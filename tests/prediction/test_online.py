@@ -328,3 +328,36 @@ def test_scales_stay_within_their_bounds():
     assert p.scales().min() >= SCALE_BOUNDS[0] and p.scales().max() <= SCALE_BOUNDS[1]
     k = int(np.searchsorted(p.edges, 1.1))
     assert p.scales()[k, 0] == SCALE_BOUNDS[1]
+
+
+def corner_walkers(n: int, seed: int = 0) -> np.ndarray:
+    """n walkers along x at a corner: those heading east (+x) turn north at their last
+    observed point, those heading west walk straight on."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(WINDOW) * DT_S
+    east = rng.random(n) < 0.5
+    speed = rng.uniform(0.9, 1.2, n)
+    w = np.zeros((n, WINDOW, 2))
+    w[:, :, 0] = np.where(east, 1.0, -1.0)[:, None] * speed[:, None] * t[None, :]
+    after = t[PAST_STEPS:] - t[PAST_STEPS - 1]
+    w[east, PAST_STEPS:, 0] = w[east, PAST_STEPS - 1 : PAST_STEPS, 0]
+    w[east, PAST_STEPS:, 1] = speed[east, None] * after[None, :]
+    return w + rng.uniform(-20, 20, (n, 1, 2))
+
+
+def test_heading_sectors_let_it_learn_a_turn_one_way_only():
+    """A linear map is odd: it cannot tell east-walkers who turn from west-walkers who do not.
+    Maps per heading sector can. (Slowly: the west-walkers, predicted exactly, weigh 20 times
+    as much in the reweighting and set the prior each sector is drawn towards, hence the weak
+    prior and the 2000 windows here.)"""
+    test = corner_walkers(60, seed=1)
+    errors = {}
+    for sectors in (1, 8):
+        lin = SceneLinearPredictor(prior_windows=5.0, heading_sectors=sectors)
+        for seed in range(40):
+            lin.observe(corner_walkers(50, seed=10 + seed))
+        errors[sectors] = error(lin, test)
+    assert errors[8] < 0.1 * errors[1]
+    assert errors[1] > 0.3
+    with pytest.raises(ValueError, match="heading_sectors"):
+        SceneLinearPredictor(heading_sectors=0)

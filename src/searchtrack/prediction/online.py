@@ -218,27 +218,32 @@ class SceneLinearPredictor(Predictor):
     the axes differently, the map also learns the scene's layout: people who walk along a
     pavement keep to its direction, and people in a doorway turn one way.
 
-    One map per speed class (:func:`history_speeds`, :data:`SPEED_EDGES_MPS`), each a weighted
-    least-squares fit to the class's completed windows:
+    A linear map is odd, though: the history walked backwards gets the prediction turned back,
+    so one map cannot say that people heading east here turn north while those heading west go
+    straight on. Hence one map per speed class (:func:`history_speeds`,
+    :data:`SPEED_EDGES_MPS`) and heading sector (``heading_sectors`` equal sectors of the
+    direction over the same last 0.6 s), each a weighted least-squares fit to its completed
+    windows:
 
     - each window weighs 1 / its ADE under the maps from before it was seen (floored at
       ``floor_m``), so the fit follows the L2 distance of ADE rather than its square, as
       :class:`OnlinePredictor`'s scales do;
-    - each class's map is drawn towards the map of all classes together by ``prior_windows``
-      windows' worth of evidence (an average window of the scene, so a class seen rarely keeps
-      the pooled map);
-    - the pooled map is drawn towards ``cv-last`` by a ridge of ``ridge`` times the mean
+    - each sector's map is drawn towards its speed class's map, and that one towards the map of
+      all windows together, each by ``prior_windows`` windows' worth of evidence (an average
+      window of the scene), so a class or sector seen rarely keeps the map above it;
+    - the map of all windows is drawn towards ``cv-last`` by a ridge of ``ridge`` times the mean
       squared input, so a scene barely watched predicts the last step.
 
-    Before it has watched anything it is ``cv-last``. Its state is a few sums per class, and
+    Before it has watched anything it is ``cv-last``. Its state is a few sums per sector, and
     :meth:`reset` forgets them. The experts, weighting and priors were chosen on the five ETH/UCY
     training scenes (``src/searchtrack/data/predictors/README.md``).
 
     Args:
         name: registry name.
-        prior_windows: evidence [windows] each class's map is drawn towards the pooled one by.
-        ridge: relative ridge pulling the pooled map towards the last step.
+        prior_windows: evidence [windows] each map is drawn towards the one above it by.
+        ridge: relative ridge pulling the map of all windows towards the last step.
         floor_m: the smallest window error of the reweighting [m].
+        heading_sectors: sectors of heading per speed class (1: speed classes only).
     """
 
     learns_online = True
@@ -249,11 +254,15 @@ class SceneLinearPredictor(Predictor):
         prior_windows: float = 100.0,
         ridge: float = 1e-3,
         floor_m: float = 0.05,
+        heading_sectors: int = 8,
     ) -> None:
-        if not (prior_windows >= 0 and ridge > 0 and floor_m > 0):
-            raise ValueError("prior_windows must be >= 0, ridge and floor_m > 0")
+        if not (prior_windows >= 0 and ridge > 0 and floor_m > 0 and heading_sectors >= 1):
+            raise ValueError(
+                "prior_windows must be >= 0, ridge and floor_m > 0, heading_sectors >= 1"
+            )
         self.name = name
         self.prior_windows, self.ridge, self.floor_m = float(prior_windows), float(ridge), floor_m
+        self.sectors = int(heading_sectors)
         self.edges = np.asarray(SPEED_EDGES_MPS, dtype=float)
         # The last step as a map: future point k (k = 1..15) is k times the last step, i.e.
         # −k times the point before the last, relative to the last.
@@ -266,10 +275,10 @@ class SceneLinearPredictor(Predictor):
 
     def reset(self) -> None:
         """Forget the scene: every map back to the last step."""
-        n_classes = self.edges.size + 1
-        self._xx = np.zeros((n_classes, _FEATURES, _FEATURES))  # Σ g·x·xᵀ per class
-        self._xy = np.zeros((n_classes, _FEATURES, _OUTPUTS))  # Σ g·x·yᵀ per class
-        self._seen = np.zeros(n_classes)
+        n = (self.edges.size + 1) * self.sectors
+        self._xx = np.zeros((n, _FEATURES, _FEATURES))  # Σ g·x·xᵀ per speed class and sector
+        self._xy = np.zeros((n, _FEATURES, _OUTPUTS))  # Σ g·x·yᵀ per speed class and sector
+        self._seen = np.zeros(n)
         self._maps: np.ndarray | None = None
 
     @property
@@ -278,20 +287,36 @@ class SceneLinearPredictor(Predictor):
         return int(self._seen.sum())
 
     def maps(self) -> np.ndarray:
-        """Current map of each speed class, (classes, 18, 30): future = input @ map."""
+        """Current map of each speed class and heading sector, (classes · sectors, 18, 30),
+        class-major: future = input @ map."""
         if self._maps is not None:
             return self._maps
         eye = np.eye(_FEATURES)
+        classes = self.edges.size + 1
         xx, xy, n = self._xx.sum(axis=0), self._xy.sum(axis=0), self._seen.sum()
         mean_sq = np.trace(xx) / _FEATURES if n > 0 else 1.0
         ridge = (self.ridge * mean_sq + 1e-12) * eye
         pooled = np.linalg.solve(xx + ridge, xy + ridge @ self._last_step)
         prior = self.prior_windows * (xx / max(n, 1.0) + 1e-9 * eye)
-        self._maps = np.linalg.solve(self._xx + prior, self._xy + (prior @ pooled)[None])
-        return self._maps
+        shape = (classes, self.sectors)
+        class_xx = self._xx.reshape(*shape, _FEATURES, _FEATURES).sum(axis=1)
+        class_xy = self._xy.reshape(*shape, _FEATURES, _OUTPUTS).sum(axis=1)
+        maps = np.linalg.solve(class_xx + prior, class_xy + (prior @ pooled)[None])
+        if self.sectors > 1:
+            parent = np.repeat(prior @ maps, self.sectors, axis=0)
+            maps = np.linalg.solve(self._xx + prior, self._xy + parent)
+        self._maps = maps
+        return maps
 
     def _classes(self, histories: np.ndarray) -> np.ndarray:
-        return np.searchsorted(self.edges, history_speeds(histories))
+        """Speed class times sectors plus heading sector of each history."""
+        speed = np.searchsorted(self.edges, history_speeds(histories))
+        if self.sectors == 1:
+            return speed
+        step = histories[:, -1] - histories[:, -1 - SPEED_SPAN_STEPS]
+        turn = (np.arctan2(step[:, 1], step[:, 0]) + np.pi) / (2 * np.pi)
+        sector = np.minimum((turn * self.sectors).astype(np.int64), self.sectors - 1)
+        return speed * self.sectors + sector
 
     @staticmethod
     def _inputs(histories: np.ndarray) -> np.ndarray:
