@@ -284,6 +284,11 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "label": "refute by mass",
                 "params": {"refute_mass": 0.9},
             },
+            {
+                "name": "hybrid-plus",
+                "label": "lost at 300 m2",
+                "params": {"lost_trace_m2": 300.0},
+            },
             {"name": "hybrid", "label": "hybrid"},
         ],
         "reference": "hybrid-plus",

@@ -1229,6 +1229,18 @@ class HybridPlus(HybridMethod):
       close-in (``independent``, ``central-kf``, ``exhaustive``, ``random``) has it too. It is
       a difference from ``hybrid``'s own track mode only through item 2.
 
+    - **A lost track is given up sooner** (``lost_trace_m2`` 20 m² instead of 300 m²): the
+      agent stops following a track once tr(Σ_pos) exceeds 20 m² (σ about 3 m per axis, so
+      the target may be anywhere in a disc wider than the 3 m a clearing sighting needs) and
+      searches again, with HQ's auctions and the reports, instead of chasing the mean of a
+      track that has not seen its target for tens of seconds. A constant-velocity estimate runs
+      on through walls; inside a building it is never in view, gathers no misses and is not
+      dropped. Traced on city1 (4 agents × 5 targets, tuning seeds): while an agent held a
+      track of a target it did not see, the estimate lay inside an obstacle 44 % of the time
+      and 7.9 m from the target on average; a fifth of the cleared targets took over 20 s,
+      most of it in such chases. Chosen on tuning seeds (sweep seed 777, 54 pairs per
+      environment) among 5, 10, 20, 40 and 300 m².
+
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
     off (σ_o·d), often inside a building or in a street the agent sees is empty, and the track
@@ -1262,6 +1274,7 @@ class HybridPlus(HybridMethod):
         track_policy: Literal["exploit", "close-in"] = "close-in"
         predictor: str = "cv"
         dispatch_reports: bool = True
+        lost_trace_m2: float = Field(20.0, gt=0.0)
 
 
 @register
