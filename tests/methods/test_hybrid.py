@@ -432,8 +432,20 @@ def _first_track_decision(method: str, seed: int = 0, **params):
     raise AssertionError("no agent ever tracked a target")
 
 
+def test_hybrid_plus_follows_a_track_only_while_it_is_precise_enough():
+    """A first sighting from afar gives a track too uncertain to chase (tr Σ above
+    ``lost_trace_m2``, 20 m² in hybrid-plus): the agent keeps searching until more sightings
+    firm it up. With the paper's 300 m² the same sighting is followed at once."""
+    view, policy, _cmd = _first_track_decision("hybrid-plus")
+    tr = next(t for t in view.belief.tracks() if t.label not in view.belief.cleared)
+    assert policy.params.lost_trace_m2 == 20.0 < tr.trace
+    assert policy.mode == "search" and policy.target is None
+    view, policy, _cmd = _first_track_decision("hybrid-plus", lost_trace_m2=300.0)
+    assert policy.mode == "track"
+
+
 def test_close_in_heads_for_the_led_estimate_of_its_target():
-    view, policy, cmd = _first_track_decision("hybrid-plus")
+    view, policy, cmd = _first_track_decision("hybrid-plus", lost_trace_m2=300.0)
     assert policy.mode == "track"
     tr = next(t for t in view.belief.tracks() if t.label == policy.target)
     gap = float(np.hypot(*(tr.position - view.pose)))
@@ -452,7 +464,9 @@ def test_close_in_heads_for_the_led_estimate_of_its_target():
 
 
 def test_close_in_on_an_uncertain_track_heads_for_its_filters_most_probable_cell():
-    view, policy, cmd = _first_track_decision("hybrid-plus", target_filter=True)
+    view, policy, cmd = _first_track_decision(
+        "hybrid-plus", target_filter=True, lost_trace_m2=300.0
+    )
     assert policy.params.target_filter
     tr = next(t for t in view.belief.tracks() if t.label == policy.target)
     assert tr.trace > policy.params.grid_aim_trace_m2  # a first sighting from afar

@@ -1229,17 +1229,23 @@ class HybridPlus(HybridMethod):
       close-in (``independent``, ``central-kf``, ``exhaustive``, ``random``) has it too. It is
       a difference from ``hybrid``'s own track mode only through item 2.
 
-    - **A lost track is given up sooner** (``lost_trace_m2`` 20 m² instead of 300 m²): the
-      agent stops following a track once tr(Σ_pos) exceeds 20 m² (σ about 3 m per axis, so
-      the target may be anywhere in a disc wider than the 3 m a clearing sighting needs) and
-      searches again, with HQ's auctions and the reports, instead of chasing the mean of a
-      track that has not seen its target for tens of seconds. A constant-velocity estimate runs
-      on through walls; inside a building it is never in view, gathers no misses and is not
-      dropped. Traced on city1 (4 agents × 5 targets, tuning seeds): while an agent held a
-      track of a target it did not see, the estimate lay inside an obstacle 44 % of the time
-      and 7.9 m from the target on average; a fifth of the cleared targets took over 20 s,
-      most of it in such chases. Chosen on tuning seeds (sweep seed 777, 54 pairs per
-      environment) among 5, 10, 20, 40 and 300 m².
+    - **A track is followed only while it is precise** (``lost_trace_m2`` 20 m² instead of
+      300 m²): the agent follows a track only while tr(Σ_pos) ≤ 20 m² (σ about 3 m per axis:
+      the target lies within a disc not much wider than the 3 m a clearing sighting needs), and
+      otherwise searches, with HQ's auctions and the reports. This cuts two ways:
+      - a first sighting from 6–8 m is metres off (σ_o·d), and with 300 m² the agent heads for
+        it at once; with 20 m² it keeps to its search while further sightings firm the track
+        up (each sighting from 6 m shrinks it by about a fifth), then closes in on a better
+        estimate;
+      - a track that has lost its target is given up after a few seconds instead of chased for
+        tens of them. A constant-velocity estimate runs on through walls; inside a building it
+        is never in view, gathers no misses and is not dropped. Traced on city1 (4 agents × 5
+        targets, tuning seeds): while an agent held a track of a target it did not see, the
+        estimate lay inside an obstacle 44 % of the time and 7.9 m from the target on
+        average; a fifth of the cleared targets took over 20 s, most of it in such chases.
+
+      Chosen on tuning seeds (sweep seed 777, 54 pairs per environment) among 5, 10, 20, 40
+      and 300 m². Which of the two effects does the work was not separated.
 
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
