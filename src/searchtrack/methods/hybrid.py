@@ -1235,8 +1235,8 @@ class HybridPlus(HybridMethod):
       otherwise searches, with HQ's auctions and the reports. This cuts two ways:
       - a first sighting from 6–8 m is metres off (σ_o·d), and with 300 m² the agent heads for
         it at once; with 20 m² it keeps to its search while further sightings firm the track
-        up (each sighting from 6 m shrinks it by about a fifth), then closes in on a better
-        estimate;
+        up (four or five sightings from 6 m, about a second, bring it under 20 m²), then
+        closes in on a better estimate;
       - a track that has lost its target is given up after a few seconds instead of chased for
         tens of them. A constant-velocity estimate runs on through walls; inside a building it
         is never in view, gathers no misses and is not dropped. Traced on city1 (4 agents × 5
