@@ -1228,7 +1228,6 @@ class HybridPlus(HybridMethod):
       Found in ``hybrid-plus``; it is a repair of the shared path helper, so the baselines'
       close-in (``independent``, ``central-kf``, ``exhaustive``, ``random``) has it too. It is
       a difference from ``hybrid``'s own track mode only through item 2.
-
     - **A track is followed only while it is precise** (``lost_trace_m2`` 20 m² instead of
       300 m²): the agent follows a track only while tr(Σ_pos) ≤ 20 m² (σ about 3 m per axis:
       the target lies within a disc not much wider than the 3 m a clearing sighting needs), and
