@@ -1244,7 +1244,9 @@ class HybridPlus(HybridMethod):
         average; a fifth of the cleared targets took over 20 s, most of it in such chases.
 
       Chosen on tuning seeds (sweep seed 777, 54 pairs per environment) among 5, 10, 20, 40
-      and 300 m². Which of the two effects does the work was not separated.
+      and 300 m². On the same seeds, a probe with a second threshold (start following at
+      20 m², give up only at 300 m²) kept most of the gain on city2 but a third of it on city1:
+      there, giving a lost track up sooner is the larger part.
 
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
