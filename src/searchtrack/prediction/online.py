@@ -35,9 +35,9 @@ predictor is then a fixed blend of its experts.
 
 :class:`SceneLinearPredictor` learns what the other experts cannot: the layout of the scene, which
 the pedestrian data sets do not ship. It fits, from the same completed windows, one linear map per
-speed class from a history to its future, in the scene's own frame (not turned to the walker's
-heading), so that it can learn that people here walk along the pavement, or slow down where the
-street narrows.
+speed class and heading sector from a history to its future, in the scene's own frame (not
+turned to the walker's heading), so that it can learn that people here walk along the pavement,
+or turn into a doorway from one side only.
 
 In a mission each agent owns its own instance and feeds it windows cut from its own tracks'
 estimates (``hybrid``), so nothing it learns passes between agents outside the radio.
@@ -56,16 +56,29 @@ SPEED_EDGES_MPS = (0.1, 0.2, 0.4, 0.7, 1.0, 1.4)
 """Edges [m/s] of the speed classes (speed over the last 0.6 s of a history)."""
 SPEED_SPAN_STEPS = 3
 """Steps over which a history's speed is measured (0.6 s)."""
+_SPEED_EDGES = np.asarray(SPEED_EDGES_MPS, dtype=float)
 SCALE_BOUNDS = (-1.0, 3.0)
 """Bounds of an expert's scale. Outside them a class has too few windows to tell behaviour from
 chance: an expert that predicts almost no motion for the first windows of a class would otherwise
 get a scale that makes its next, larger displacement absurd."""
 
 
-def history_speeds(histories: np.ndarray) -> np.ndarray:
-    """Speed [m/s] over the last :data:`SPEED_SPAN_STEPS` steps of each history, (N,)."""
-    step = histories[:, -1] - histories[:, -1 - SPEED_SPAN_STEPS]
+def recent_steps(histories: np.ndarray) -> np.ndarray:
+    """Displacement (N, 2) [m] over the last :data:`SPEED_SPAN_STEPS` steps of each history."""
+    return histories[:, -1] - histories[:, -1 - SPEED_SPAN_STEPS]
+
+
+def history_speeds(histories: np.ndarray, steps: np.ndarray | None = None) -> np.ndarray:
+    """Speed [m/s] over the last :data:`SPEED_SPAN_STEPS` steps of each history, (N,), from
+    their :func:`recent_steps` (worked out here unless given)."""
+    step = recent_steps(histories) if steps is None else steps
     return np.hypot(step[:, 0], step[:, 1]) / (SPEED_SPAN_STEPS * DT_S)
+
+
+def speed_classes(histories: np.ndarray, steps: np.ndarray | None = None) -> np.ndarray:
+    """Speed class (N,) of each history: the number of :data:`SPEED_EDGES_MPS` below its
+    :func:`history_speeds`."""
+    return np.searchsorted(_SPEED_EDGES, history_speeds(histories, steps))
 
 
 class OnlinePredictor(Predictor):
@@ -144,7 +157,7 @@ class OnlinePredictor(Predictor):
         return w / w.sum(axis=1, keepdims=True)
 
     def _classes(self, histories: np.ndarray) -> np.ndarray:
-        return np.searchsorted(self.edges, history_speeds(histories))
+        return speed_classes(histories)
 
     def _displacements(self, histories: np.ndarray) -> np.ndarray:
         """Each expert's predicted displacement from the last point, (N, E, FUTURE_STEPS, 2)."""
@@ -261,7 +274,8 @@ class SceneLinearPredictor(Predictor):
                 "prior_windows must be >= 0, ridge and floor_m > 0, heading_sectors >= 1"
             )
         self.name = name
-        self.prior_windows, self.ridge, self.floor_m = float(prior_windows), float(ridge), floor_m
+        self.prior_windows, self.ridge = float(prior_windows), float(ridge)
+        self.floor_m = float(floor_m)
         self.sectors = int(heading_sectors)
         self.edges = np.asarray(SPEED_EDGES_MPS, dtype=float)
         # The last step as a map: future point k (k = 1..15) is k times the last step, i.e.
@@ -310,10 +324,10 @@ class SceneLinearPredictor(Predictor):
 
     def _classes(self, histories: np.ndarray) -> np.ndarray:
         """Speed class times sectors plus heading sector of each history."""
-        speed = np.searchsorted(self.edges, history_speeds(histories))
+        step = recent_steps(histories)
+        speed = speed_classes(histories, step)
         if self.sectors == 1:
             return speed
-        step = histories[:, -1] - histories[:, -1 - SPEED_SPAN_STEPS]
         turn = (np.arctan2(step[:, 1], step[:, 0]) + np.pi) / (2 * np.pi)
         sector = np.minimum((turn * self.sectors).astype(np.int64), self.sectors - 1)
         return speed * self.sectors + sector
