@@ -88,6 +88,10 @@ class TeamPerception:
         refute_mass: how much of a report hypothesis' probability the agents must have seen
             to refute it (:class:`~searchtrack.belief.reports.ReportBelief`; None: its
             centre's cell).
+        confirm_by_track: an agent's detection of a target confirms (and drops) the report
+            hypotheses within the gate of that agent's *track* of the target, as it stands at
+            HQ's tick (False: within the gate of each single sighting, whose variance grows
+            with the square of the range; see :meth:`_confirm_reports`).
     """
 
     def __init__(
@@ -100,8 +104,10 @@ class TeamPerception:
         time_varying: bool,
         n_targets: int | None,
         refute_mass: float | None = None,
+        confirm_by_track: bool = False,
     ) -> None:
         self.geo = geometry
+        self.confirm_by_track = confirm_by_track
         self.params = params
         self.n = params.n
         self.hq = self.n
@@ -383,13 +389,12 @@ class TeamPerception:
         if agents.size:
             self.reports.refute_seen(seen, t, self.geo.index_at, 0.5 * self.geo.resolution_m)
         self.hq_seen_by = {}
-        for sender, k, z, v in self._ev_detections:
-            if not ok[sender]:
-                continue
-            self.hq_seen_by.setdefault(k, set()).add(sender)
-            if k >= 0:
-                self.detected[self.hq].add(k)
-                self.reports.confirm_near(z, v, t)
+        for sender, k, _, _ in self._ev_detections:
+            if ok[sender]:
+                self.hq_seen_by.setdefault(k, set()).add(sender)
+                if k >= 0:
+                    self.detected[self.hq].add(k)
+        self._confirm_reports(t, ok)
         tb = self.tracks
         for who in agents.tolist():
             self.cleared[self.hq] |= self.cleared[who]
@@ -405,6 +410,31 @@ class TeamPerception:
         for i, s in zip(*np.nonzero(fresh), strict=True):
             self.hq_seen_by.setdefault(tb.labels[s], set()).add(int(agents[i]))
         self._ev_detections.clear()
+
+    def _confirm_reports(self, t: float, ok: np.ndarray) -> None:
+        """The detections of targets that reached HQ confirm the report hypotheses near them.
+
+        By default each sighting confirms, and drops, every hypothesis within the gate of its
+        own variance, (σ_o·d)² per axis: a sighting from 7 m by an agent with σ_o = 1.3 has a
+        gate some 27 m wide, so it clears the reports of other targets from a large part of the
+        map. With ``confirm_by_track`` the gate is that of the agent's track of the target as
+        it stands now (every sighting of the HQ period folded in), once per agent and target;
+        a sighting whose track the agent no longer holds falls back to the sighting itself.
+        """
+        tb = self.tracks
+        done: set[tuple[int, int]] = set()
+        for sender, k, z, v in self._ev_detections:
+            if not ok[sender] or k < 0:
+                continue
+            s = tb.slot_of.get(k, -1) if self.confirm_by_track else -1
+            if s >= 0 and tb.alive[sender, s]:
+                if (sender, k) in done:
+                    continue
+                done.add((sender, k))
+                p = tb.P[sender, s]
+                self.reports.confirm_near(tb.x[sender, s, :2], 0.5 * float(p[0, 0] + p[1, 1]), t)
+            else:
+                self.reports.confirm_near(z, v, t)
 
     def add_reports(self, t: float, reports: Sequence[tuple[int, np.ndarray]]) -> None:
         """Third-party reports that reached HQ, as (reporter, position [m]): what HQ hears,

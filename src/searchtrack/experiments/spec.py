@@ -289,6 +289,11 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "label": "lost at 300 m2",
                 "params": {"lost_trace_m2": 300.0},
             },
+            {
+                "name": "hybrid-plus",
+                "label": "confirm by sighting",
+                "params": {"confirm_by_track": False},
+            },
             {"name": "hybrid", "label": "hybrid"},
         ],
         "reference": "hybrid-plus",

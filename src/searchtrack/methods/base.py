@@ -370,6 +370,13 @@ class Method(ABC, Generic[P]):
         (:class:`~searchtrack.belief.reports.ReportBelief`); None, the default: its centre."""
         return None
 
+    def confirm_by_track(self) -> bool:
+        """Whether HQ's belief layer confirms report hypotheses with the gate of the detecting
+        agent's track instead of each single sighting's
+        (:meth:`~searchtrack.belief.team.TeamPerception._confirm_reports`); False, the
+        default: the sighting's."""
+        return False
+
     def hq(self) -> HQPolicy | None:
         """A fresh HQ policy, or None for a method without HQ."""
         return None

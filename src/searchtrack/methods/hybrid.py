@@ -184,6 +184,10 @@ class HybridParams(MethodParams):
     # the cells they saw hold this share of its probability (None: the centre's cell alone;
     # see belief.reports).
     refute_mass: float | None = Field(None, gt=0.0, le=1.0)
+    # HQ confirms (and drops) the report hypotheses near a detected target with the gate of
+    # the detecting agent's track instead of the single sighting's (see
+    # belief.team.TeamPerception._confirm_reports).
+    confirm_by_track: bool = False
 
 
 class _Shared:
@@ -1143,6 +1147,9 @@ class HybridMethod(Method[HybridParams]):
     def refute_mass(self) -> float | None:
         return self.params.refute_mass
 
+    def confirm_by_track(self) -> bool:
+        return self.params.confirm_by_track
+
     def hq(self) -> HQPolicy | None:
         return HybridHQ(self.params, self._shared)
 
@@ -1282,6 +1289,7 @@ class HybridPlus(HybridMethod):
         predictor: str = "cv"
         dispatch_reports: bool = True
         lost_trace_m2: float = Field(20.0, gt=0.0)
+        confirm_by_track: bool = True
 
 
 @register

@@ -259,6 +259,7 @@ class Mission:
             time_varying=time_varying,
             n_targets=n_known,
             refute_mass=self.method.refute_mass(),
+            confirm_by_track=self.method.confirm_by_track(),
         )
         self.ctx = MissionContext(
             map=self.map,

@@ -1,0 +1,82 @@
+"""HQ confirms report hypotheses near the targets its agents detect (SPEC 6.3).
+
+A far sighting is metres off: its variance (σ_o·d)² gives a gate tens of metres wide, and with
+the default rule it drops the reports of every other target inside it. ``confirm_by_track``
+gates with the detecting agent's track instead.
+"""
+
+import numpy as np
+import pytest
+
+from searchtrack import Scenario
+from searchtrack.sim.engine import Mission
+
+
+def _perception(method: str, **params: object):
+    sc = Scenario.build(
+        {
+            "map": {"env": "open"},
+            "agents": {"count": 2},
+            "targets": {"count": 2},
+            "seed": 3,
+            "method": {"name": method, "params": params},
+        }
+    )
+    return Mission(sc).perception
+
+
+def _confirm(perception, track_xy, sighting_xy, sighting_var, reports_xy):
+    """Agent 0 holds a sharp track of target 0 at ``track_xy`` and sighted it at
+    ``sighting_xy`` (variance ``sighting_var``); HQ holds one hypothesis per ``reports_xy``.
+    Returns the hypotheses left after HQ's confirmation step."""
+    rb = perception.reports
+    for z in reports_xy:
+        rb.add_report(np.asarray(z, float), 0, 0.0, np.zeros((0, 2)), np.zeros(0))
+    tb = perception.tracks
+    s = tb.slot(0)
+    tb.x[0, s] = [*track_xy, 0.0, 0.0]
+    tb.P[0, s] = np.diag([0.5, 0.5, 0.04, 0.04])
+    tb.alive[0, s] = True
+    perception._ev_detections.append((0, 0, np.asarray(sighting_xy, float), sighting_var))
+    perception._confirm_reports(1.0, np.ones(perception.n, dtype=bool))
+    return rb.mean
+
+
+@pytest.mark.parametrize(
+    ("method", "params", "far_kept"),
+    [
+        ("hybrid", {}, False),  # the paper's method: the single sighting's gate
+        ("hybrid", {"confirm_by_track": True}, True),
+        ("hybrid-plus", {}, True),  # on by default
+        ("hybrid-plus", {"confirm_by_track": False}, False),
+    ],
+)
+def test_a_far_sighting_drops_distant_reports_only_without_the_track(method, params, far_kept):
+    # A sighting from 7 m by an agent with σ_o = 1.3: per-axis variance about 83 m², so the
+    # gate (3 σ) is about 27 m wide; the track it updated is sharp (0.5 m² per axis).
+    near, far = (11.0, 10.5), (25.0, 10.0)
+    left = _confirm(_perception(method, **params), (10.0, 10.0), (14.0, 13.0), 83.0, [near, far])
+    kept = {tuple(np.round(m, 1)) for m in left}
+    assert near not in kept  # the report of the target seen is confirmed either way
+    assert (far in kept) is far_kept
+
+
+def test_without_a_track_the_sighting_itself_confirms():
+    """A sighting whose track the agent no longer holds (dropped, or cleared since) falls
+    back to the sighting's own gate."""
+    p = _perception("hybrid-plus")
+    rb = p.reports
+    rb.add_report(np.array([25.0, 10.0]), 0, 0.0, np.zeros((0, 2)), np.zeros(0))
+    p._ev_detections.append((0, 0, np.array([14.0, 13.0]), 83.0))
+    p._confirm_reports(1.0, np.ones(p.n, dtype=bool))
+    assert len(rb.mean) == 0
+    assert rb.confirmed[0] == 1.0
+
+
+def test_an_undelivered_message_confirms_nothing():
+    p = _perception("hybrid-plus")
+    rb = p.reports
+    rb.add_report(np.array([11.0, 10.5]), 0, 0.0, np.zeros((0, 2)), np.zeros(0))
+    p._ev_detections.append((0, 0, np.array([11.0, 10.5]), 1.0))
+    p._confirm_reports(1.0, np.zeros(p.n, dtype=bool))
+    assert len(rb.mean) == 1
