@@ -1254,6 +1254,18 @@ class HybridPlus(HybridMethod):
       and 300 m². On the same seeds, a probe with a second threshold (start following at
       20 m², give up only at 300 m²) kept most of the gain on city2 but a third of it on city1:
       there, giving a lost track up sooner is the larger part.
+    - **Reports are confirmed by the agent's track** (``confirm_by_track = True``; see
+      :meth:`~searchtrack.belief.team.TeamPerception._confirm_reports`). When an agent
+      detects a target, HQ takes it as confirming, and drops, the report hypotheses within
+      the association gate. The paper's method gates with the single sighting, whose variance
+      (σ_o·d)² grows with the square of the range: a sighting from 7 m by an agent with
+      σ_o = 1.3 confirms every hypothesis within about 27 m, those of other targets too.
+      Traced on open (8 agents × 2 targets, the comparative preset's first position set): a
+      report placed the second target within about 1 m at 3.8, 15.4 and 45 s, each time a far
+      sighting of the first target dropped it within seconds, and the team first saw the
+      second target at 58.8 s. The gate is now that of the detecting agent's track of the
+      target, as it stands at HQ's tick. On tuning seeds 500–507 (72 pairs per environment):
+      −8.7 / +3.1 / −4.5 s on open / city1 / city2 (p = 0.002 / 0.25 / 0.07).
 
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
