@@ -281,8 +281,8 @@ PRESETS: dict[str, dict[str, Any]] = {
             {"name": "hybrid-plus", "label": "no lead", "params": {"lead_max_s": 0.0}},
             {
                 "name": "hybrid-plus",
-                "label": "refute by mass",
-                "params": {"refute_mass": 0.9},
+                "label": "refute at centre",
+                "params": {"refute_mass": 0.0},
             },
             {
                 "name": "hybrid-plus",

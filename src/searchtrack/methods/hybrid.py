@@ -181,9 +181,9 @@ class HybridParams(MethodParams):
     # searching agent that can reach it soonest (False: the paper's auction alone).
     dispatch_reports: bool = False
     # HQ refutes a report hypothesis whose centre the agents saw, with no detection, only if
-    # the cells they saw hold this share of its probability (None: the centre's cell alone;
-    # see belief.reports).
-    refute_mass: float | None = Field(None, gt=0.0, le=1.0)
+    # the cells they saw hold this share of its probability (None or 0: the centre's cell
+    # alone, the paper's rule; see belief.reports).
+    refute_mass: float | None = Field(None, ge=0.0, le=1.0)
     # HQ confirms (and drops) the report hypotheses near a detected target with the gate of
     # the detecting agent's track instead of the single sighting's (see
     # belief.team.TeamPerception._confirm_reports).
@@ -1145,7 +1145,7 @@ class HybridMethod(Method[HybridParams]):
         return HybridAgent(self.params, self._shared)
 
     def refute_mass(self) -> float | None:
-        return self.params.refute_mass
+        return self.params.refute_mass or None  # 0: the centre's cell alone
 
     def confirm_by_track(self) -> bool:
         return self.params.confirm_by_track
@@ -1302,6 +1302,7 @@ class HybridPlus(HybridMethod):
         dispatch_reports: bool = True
         lost_trace_m2: float = Field(20.0, gt=0.0)
         confirm_by_track: bool = True
+        refute_mass: float | None = Field(0.9, ge=0.0, le=1.0)
 
 
 @register
