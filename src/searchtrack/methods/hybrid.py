@@ -1222,8 +1222,8 @@ class HybridPlus(HybridMethod):
       instead of relaxing back to 0.5 at r = 1/90 s⁻¹, which makes every explored cell look
       unknown again about two minutes after it was seen, wherever it lies, and sends agents back
       over covered ground although a target spreads at only 0.2 m/s. (The paper's mechanism is
-      dropped, not replaced: putting it back shortens missions significantly nowhere, and
-      lengthens the mean clear time on city2.)
+      dropped, not replaced: putting it back shortens missions nowhere, and in the ablation
+      it lengthens them by 2–3 s and the mean clear time on open and city1.)
     - **Constant-velocity prediction** (``predictor = "cv"``): with the close-in track mode the
       predictor only enters HQ's track bids, where it rarely changes an assignment; CV is
       cheaper. (The LSTM is dropped for the same reason as the time-varying belief.)
@@ -1266,6 +1266,15 @@ class HybridPlus(HybridMethod):
       second target at 58.8 s. The gate is now that of the detecting agent's track of the
       target, as it stands at HQ's tick. On tuning seeds 500–507 (72 pairs per environment):
       −8.7 / +3.1 / −4.5 s on open / city1 / city2 (p = 0.002 / 0.25 / 0.07).
+    - **A report is refuted only once most of it was seen** (``refute_mass = 0.9``; see
+      :meth:`~searchtrack.belief.reports.ReportBelief.refute_seen`). HQ drops a report
+      hypothesis, and counts a miss against its reporter, when the agents see it and detect
+      nothing; the paper's method does so as soon as its centre's cell is seen. Traced on
+      tuning seeds, a live target was within 2 m of the centre at most of those refutations:
+      the centre lay at the edge of a view that left the target out. Now the cells seen must
+      hold 90 % of the hypothesis' probability. It passed the ablation's rule on open twice,
+      barely, and was switched on after a confirmatory run on fresh seeds
+      (``results/refute-confirm``): missions −3.4 / −3.9 / −3.4 s (p = 0.006 / 0.21 / 0.025).
 
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
@@ -1275,16 +1284,13 @@ class HybridPlus(HybridMethod):
     (a sighting confines it to the view, a miss scales the cells in view by α, it spreads at
     s_o); while the track's tr Σ is above ``grid_aim_trace_m2`` the agent heads for its most
     probable cell, and it keeps looking while its 90 % area is at most ``grid_keep_area_m2``,
-    even once the track is dropped. In the ablation it shortened missions by 2–4 s in each
-    environment, significantly in none; two confirmatory runs on fresh seeds missed too
-    (``results/filter-confirm``). Over all three seed sets it saves about 3 s per mission
-    (p < 0.001) and shortens tracking on the city maps, an effect the ablation cannot show.
+    even once the track is dropped. Against the ``hybrid-plus`` before the 20 m² threshold
+    it saved about 3 s per mission over three seed sets (p < 0.001); since, nothing
+    (``results/filter-confirm``: +0.5 s over 1782 pairs, p = 0.42), though it still
+    shortens tracking on city1.
 
     Tried and off too: ``lead_speed_cap`` (the close-in aim led by the track's velocity capped
-    at s_o): in the ablation −1.7, −3.2 and +2.3 s, significant nowhere.
-    So is ``refute_mass`` (HQ refutes a report hypothesis only once the cells seen hold that
-    share of its probability, not as soon as its centre's cell is seen): −1.2, −2.4 and
-    +0.4 s, significant nowhere.
+    at s_o) and a shorter lead (``lead_max_s``); neither shortens missions in the ablation.
 
     Dropped again: a shorter goal commitment (``commit_s`` 3 s instead of the paper's 8 s),
     which paid before reports were dispatched and is faster nowhere since (the ablation).
