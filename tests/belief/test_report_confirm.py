@@ -80,3 +80,16 @@ def test_an_undelivered_message_confirms_nothing():
     p._ev_detections.append((0, 0, np.array([11.0, 10.5]), 1.0))
     p._confirm_reports(1.0, np.zeros(p.n, dtype=bool))
     assert len(rb.mean) == 1
+
+
+@pytest.mark.parametrize(
+    ("method", "params", "mass"),
+    [
+        ("hybrid", {}, None),  # the paper's rule: the centre's cell alone
+        ("hybrid-plus", {}, 0.9),
+        ("hybrid-plus", {"refute_mass": 0.0}, None),  # 0 says the paper's rule too
+        ("hybrid", {"refute_mass": 0.5}, 0.5),
+    ],
+)
+def test_the_method_sets_how_much_of_a_report_must_be_seen_to_refute_it(method, params, mass):
+    assert _perception(method, **params).reports.refute_mass == mass
