@@ -1223,7 +1223,7 @@ class HybridPlus(HybridMethod):
       unknown again about two minutes after it was seen, wherever it lies, and sends agents back
       over covered ground although a target spreads at only 0.2 m/s. (The paper's mechanism is
       dropped, not replaced: putting it back shortens missions nowhere, and in the ablation
-      it lengthens them by 2–3 s and the mean clear time on open and city1.)
+      it lengthens them on open, by 2.1 s, p = 0.045.)
     - **Constant-velocity prediction** (``predictor = "cv"``): with the close-in track mode the
       predictor only enters HQ's track bids, where it rarely changes an assignment; CV is
       cheaper. (The LSTM is dropped for the same reason as the time-varying belief.)
