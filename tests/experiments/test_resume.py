@@ -104,3 +104,15 @@ def test_sigkill_then_rerun_loses_and_duplicates_nothing(tmp_path):
     with ResultStore(clean) as store:
         reference = {r["key"]: without_wall(r["metrics"]) for r in store.rows()}
     assert reference == {r["key"]: without_wall(r["metrics"]) for r in rows}
+
+
+def test_stored_since_tells_a_chunk_stored_now_from_one_stored_before(tmp_path):
+    """What an interrupted sweep asks to count the chunk it was storing."""
+    row = {"key": "k", "kind": "missions", "status": "ok", "labels": {}, "payload": {}}
+    with ResultStore(tmp_path / "out") as store:
+        assert not store.stored_since("k", 0.0)
+        store.add([row], "v")
+        t = time.time()
+        assert store.stored_since("k", 0.0) and not store.stored_since("k", t + 1.0)
+        store.add([row], "v")  # stored again (a re-run replaces it)
+        assert store.stored_since("k", t)

@@ -262,6 +262,11 @@ class ResultStore:
         sql = "SELECT key FROM runs" + ("" if include_failed else " WHERE status = 'ok'")
         return {k for (k,) in self.db.execute(sql)}
 
+    def stored_since(self, key: str, since: float) -> bool:
+        """Whether the run ``key`` was stored at or after the wall-clock time ``since`` [s]."""
+        row = self.db.execute("SELECT finished_at FROM runs WHERE key = ?", (key,)).fetchone()
+        return row is not None and row[0] >= since
+
     def add(self, rows: Iterable[dict[str, Any]], version: str) -> int:
         """Insert finished runs in one transaction (a re-run of a key replaces it).
 

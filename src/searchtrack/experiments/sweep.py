@@ -687,6 +687,10 @@ def _run_sweep(
     executor = None
     summary = SweepSummary(out, spec.name, len(runs), 0, 0, 0, 0.0, "")
     ident: int | None = None
+    # The chunk being stored: (runs counted before it, its size, one of its keys, when its
+    # storing began). An interruption can land between storing a chunk and counting it; the
+    # store then says which of the two happened (see the KeyboardInterrupt handler).
+    storing: tuple[int, int, str, float] | None = None
     t0 = time.perf_counter()
     try:
         _write_beside(out, spec, store, argv)
@@ -739,8 +743,10 @@ def _run_sweep(
                         if res.get("wall_time_s") is not None:
                             walls.append(float(res["wall_time_s"]))
                         summary.cpu_time_s += float(res.get("cpu_time_s") or 0.0)
+                    storing = (summary.ran, len(rows), rows[0]["key"], time.time())
                     store.add(rows, version)
-                    summary.ran += len(rows)
+                    summary.ran = storing[0] + storing[1]
+                    storing = None
                     if walls:
                         estimate = statistics.median(walls)
                     bar.advance(len(rows), summary.failed)
@@ -752,6 +758,9 @@ def _run_sweep(
             executor.close(cancel=True)
             executor = None
         how = f"interrupted ({signal_name(exc)})"
+        if storing is not None:
+            before, size, key, since = storing
+            summary.ran = before + (size if store.stored_since(key, since) else 0)
         if ident is not None:
             store.end_invocation(ident, how, summary.ran, summary.failed, time.perf_counter() - t0)
         print(
