@@ -25,20 +25,22 @@ def _perception(method: str, **params: object):
     return Mission(sc).perception
 
 
-def _confirm(perception, track_xy, sighting_xy, sighting_var, reports_xy):
-    """Agent 0 holds a sharp track of target 0 at ``track_xy`` and sighted it at
-    ``sighting_xy`` (variance ``sighting_var``); HQ holds one hypothesis per ``reports_xy``.
-    Returns the hypotheses left after HQ's confirmation step."""
+def _confirm(perception, track_xy, sighting_xy, sighting_var, reports_xy, delivered=True):
+    """Agent 0 holds a sharp track of target 0 at ``track_xy`` (None: no track) and sighted it
+    at ``sighting_xy`` (variance ``sighting_var``); HQ holds one hypothesis per ``reports_xy``
+    and hears the agents' messages if ``delivered``. Returns the hypotheses left after HQ's
+    confirmation step."""
     rb = perception.reports
     for z in reports_xy:
         rb.add_report(np.asarray(z, float), 0, 0.0, np.zeros((0, 2)), np.zeros(0))
-    tb = perception.tracks
-    s = tb.slot(0)
-    tb.x[0, s] = [*track_xy, 0.0, 0.0]
-    tb.P[0, s] = np.diag([0.5, 0.5, 0.04, 0.04])
-    tb.alive[0, s] = True
+    if track_xy is not None:
+        tb = perception.tracks
+        s = tb.slot(0)
+        tb.x[0, s] = [*track_xy, 0.0, 0.0]
+        tb.P[0, s] = np.diag([0.5, 0.5, 0.04, 0.04])
+        tb.alive[0, s] = True
     perception._ev_detections.append((0, 0, np.asarray(sighting_xy, float), sighting_var))
-    perception._confirm_reports(1.0, np.ones(perception.n, dtype=bool))
+    perception._confirm_reports(1.0, np.full(perception.n, delivered))
     return rb.mean
 
 
@@ -65,21 +67,13 @@ def test_without_a_track_the_sighting_itself_confirms():
     """A sighting whose track the agent no longer holds (dropped, or cleared since) falls
     back to the sighting's own gate."""
     p = _perception("hybrid-plus")
-    rb = p.reports
-    rb.add_report(np.array([25.0, 10.0]), 0, 0.0, np.zeros((0, 2)), np.zeros(0))
-    p._ev_detections.append((0, 0, np.array([14.0, 13.0]), 83.0))
-    p._confirm_reports(1.0, np.ones(p.n, dtype=bool))
-    assert len(rb.mean) == 0
-    assert rb.confirmed[0] == 1.0
+    assert len(_confirm(p, None, (14.0, 13.0), 83.0, [(25.0, 10.0)])) == 0
+    assert p.reports.confirmed[0] == 1.0
 
 
 def test_an_undelivered_message_confirms_nothing():
     p = _perception("hybrid-plus")
-    rb = p.reports
-    rb.add_report(np.array([11.0, 10.5]), 0, 0.0, np.zeros((0, 2)), np.zeros(0))
-    p._ev_detections.append((0, 0, np.array([11.0, 10.5]), 1.0))
-    p._confirm_reports(1.0, np.zeros(p.n, dtype=bool))
-    assert len(rb.mean) == 1
+    assert len(_confirm(p, None, (11.0, 10.5), 1.0, [(11.0, 10.5)], delivered=False)) == 1
 
 
 @pytest.mark.parametrize(

@@ -57,6 +57,7 @@ SPEED_EDGES_MPS = (0.1, 0.2, 0.4, 0.7, 1.0, 1.4)
 SPEED_SPAN_STEPS = 3
 """Steps over which a history's speed is measured (0.6 s)."""
 _SPEED_EDGES = np.asarray(SPEED_EDGES_MPS, dtype=float)
+_SPEED_EDGES.flags.writeable = False
 SCALE_BOUNDS = (-1.0, 3.0)
 """Bounds of an expert's scale. Outside them a class has too few windows to tell behaviour from
 chance: an expert that predicts almost no motion for the first windows of a class would otherwise
@@ -111,7 +112,7 @@ class OnlinePredictor(Predictor):
         self.experts, self.name = tuple(experts), name
         self.prior_windows, self.eta = float(prior_windows), float(eta)
         self.floor_m = float(floor_m)
-        self.edges = np.asarray(SPEED_EDGES_MPS, dtype=float)
+        self.edges = _SPEED_EDGES  # the speed classes' edges (read-only, shared)
         self._learners = tuple(e for e in self.experts if e.learns_online)
         self.reset()
 
@@ -277,7 +278,7 @@ class SceneLinearPredictor(Predictor):
         self.prior_windows, self.ridge = float(prior_windows), float(ridge)
         self.floor_m = float(floor_m)
         self.sectors = int(heading_sectors)
-        self.edges = np.asarray(SPEED_EDGES_MPS, dtype=float)
+        self.edges = _SPEED_EDGES  # the speed classes' edges (read-only, shared)
         # The last step as a map: future point k (k = 1..15) is k times the last step, i.e.
         # −k times the point before the last, relative to the last.
         last_step = np.zeros((_FEATURES, _OUTPUTS))
