@@ -25,8 +25,11 @@ def _perception(method: str, **params: object):
     return Mission(sc).perception
 
 
-def _confirm(perception, track_xy, sighting_xy, sighting_var, reports_xy, delivered=True):
-    """Agent 0 holds a sharp track of target 0 at ``track_xy`` (None: no track) and sighted it
+def _confirm(
+    perception, track_xy, sighting_xy, sighting_var, reports_xy, delivered=True, track_var=0.5
+):
+    """Agent 0 holds a track of target 0 at ``track_xy`` (None: no track; per-axis variance
+    ``track_var``, sharp by default) and sighted it
     at ``sighting_xy`` (variance ``sighting_var``); HQ holds one hypothesis per ``reports_xy``
     and hears the agents' messages if ``delivered``. Returns the hypotheses left after HQ's
     confirmation step."""
@@ -37,7 +40,7 @@ def _confirm(perception, track_xy, sighting_xy, sighting_var, reports_xy, delive
         tb = perception.tracks
         s = tb.slot(0)
         tb.x[0, s] = [*track_xy, 0.0, 0.0]
-        tb.P[0, s] = np.diag([0.5, 0.5, 0.04, 0.04])
+        tb.P[0, s] = np.diag([track_var, track_var, 0.04, 0.04])
         tb.alive[0, s] = True
     perception._ev_detections.append((0, 0, np.asarray(sighting_xy, float), sighting_var))
     perception._confirm_reports(1.0, np.full(perception.n, delivered))
@@ -50,7 +53,8 @@ def _confirm(perception, track_xy, sighting_xy, sighting_var, reports_xy, delive
         ("hybrid", {}, False),  # the paper's method: the single sighting's gate
         ("hybrid", {"confirm_by_track": True}, True),
         ("hybrid-plus", {}, True),  # on by default
-        ("hybrid-plus", {"confirm_by_track": False}, False),
+        ("hybrid-plus", {"confirm_by_track": False, "confirm_nearest": False}, False),
+        ("hybrid-plus", {"confirm_by_track": False}, True),  # the nearer report alone goes
     ],
 )
 def test_a_far_sighting_drops_distant_reports_only_without_the_track(method, params, far_kept):
@@ -87,3 +91,37 @@ def test_an_undelivered_message_confirms_nothing():
 )
 def test_the_method_sets_how_much_of_a_report_must_be_seen_to_refute_it(method, params, mass):
     assert _perception(method, **params).reports.refute_mass == mass
+
+
+@pytest.mark.parametrize(("nearest", "left"), [(False, 0), (True, 1)])
+def test_with_confirm_nearest_a_sighting_confirms_only_the_nearest_report(nearest, left):
+    # Two hypotheses 4 m apart (too far apart to merge), both within the gate of the track of
+    # the target seen (4 m² per axis: 3 σ about 6.4 m); the one 0.5 m from it is its report,
+    # the other most likely another target's.
+    p = _perception("hybrid-plus", confirm_nearest=nearest)
+    mine, other = (10.5, 10.0), (10.0, 14.0)
+    kept = _confirm(p, (10.0, 10.0), (10.0, 10.0), 1.0, [mine, other], track_var=4.0)
+    assert len(kept) == left
+    if nearest:
+        assert tuple(np.round(kept[0], 1)) == other
+    assert p.reports.confirmed[0] == 2 - left
+
+
+@pytest.mark.parametrize(
+    ("sharp", "track_var", "outcome"),
+    [
+        (False, 25.0, "track"),  # the paper's rule: any track within the gate
+        (True, 25.0, "new"),  # a vague track (σ 5 m) does not explain a 1 m report away
+        (True, 0.5, "track"),  # a track sharper than the report does
+    ],
+)
+def test_with_corroborate_sharp_only_a_track_as_sharp_as_the_report_absorbs_it(
+    sharp, track_var, outcome
+):
+    rb = _perception("hybrid-plus", corroborate_sharp=sharp).reports
+    sigma = float(rb.sigma[0])
+    assert sigma**2 < track_var or track_var < sigma**2  # the cases straddle the report's σ
+    z = np.array([20.0, 20.0])
+    got = rb.add_report(z, 0, 1.0, np.array([[20.0 + sigma, 20.0]]), np.array([track_var]))
+    assert got == outcome
+    assert len(rb.mean) == (outcome == "new")

@@ -8,7 +8,7 @@ from searchtrack.belief.fusion import (
     covariance_intersection,
     reliability_weights,
 )
-from searchtrack.belief.reports import ReportBelief
+from searchtrack.belief.reports import ReportBelief, ReportRules
 from searchtrack.belief.tracks import TrackBank, cv_matrices, kalman_update
 
 
@@ -197,7 +197,7 @@ def test_refute_mass_spares_a_hypothesis_seen_only_at_its_centre():
         (0.9, only_centre, False),
         (0.9, around, True),
     ):
-        rb = ReportBelief(np.array([1.0]), 0.2, refute_mass=mass)
+        rb = ReportBelief(np.array([1.0]), 0.2, rules=ReportRules(refute_mass=mass))
         rb.add_report(centre, 0, 0.0, np.zeros((0, 2)), np.zeros(0))
         rb.refute_seen(seen, 2.0, index_at, 0.5 * res)
         assert (len(rb.mean) == 0) is refuted

@@ -17,6 +17,12 @@ Seeing the centre is weak evidence: the centre's cell may lie at the edge of a v
 most of the Gaussian out, and a target a metre or two from where it was reported goes unseen.
 With ``refute_mass`` set, a sharp hypothesis whose centre was seen is refuted only if the cells
 seen hold at least that share of its probability (over its free cells within 3 σ).
+
+Two more choices a method can make (:class:`ReportRules`), both about evidence that explains
+away more than it knows: ``corroborate_sharp`` keeps a report as a hypothesis unless the track
+it falls near already places its target at least as well as the report does, and
+``confirm_nearest`` lets a detection confirm only the one hypothesis nearest it, not every one
+within its gate.
 """
 
 from __future__ import annotations
@@ -25,6 +31,34 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class ReportRules:
+    """How HQ's belief layer keeps third-party report hypotheses: a method's choice
+    (:meth:`searchtrack.methods.base.Method.report_rules`). The defaults are the paper's rules.
+
+    Attributes:
+        refute_mass: refute a hypothesis whose centre was seen only when the cells seen hold
+            this share of its probability (None: when its centre's cell is seen).
+        confirm_by_track: a detection confirms hypotheses within the gate of the detecting
+            agent's track of the target, as it stands at HQ's tick (False: of each single
+            sighting, whose variance grows with the square of the range; see
+            :meth:`searchtrack.belief.team.TeamPerception._confirm_reports`).
+        confirm_nearest: a detection confirms, and drops, only the hypothesis nearest it
+            (Mahalanobis distance) among those within its gate (False: every one within it).
+            Reports of one target merge into one hypothesis, so the others in the gate are
+            most likely other targets'.
+        corroborate_sharp: a report within the gate of one of HQ's tracks corroborates that
+            track, and is not kept, only if the track's per-axis variance is at most the
+            report's σ_e² (False: whatever the track's variance). A track whose target is out
+            of view spreads, and a report places its target better than it does.
+    """
+
+    refute_mass: float | None = None
+    confirm_by_track: bool = False
+    confirm_nearest: bool = False
+    corroborate_sharp: bool = False
 
 
 @dataclass
@@ -92,8 +126,8 @@ class ReportBelief:
         max_std_m: a hypothesis is dropped once its std exceeds this [m].
         learn: fold the learnt reliability into the weights (False: trust from σ_e alone,
             the paper's w_e ∝ tr(Σ_e⁻¹)).
-        refute_mass: refute a hypothesis only when the cells seen hold this share of its
-            probability (None: when its centre's cell is seen).
+        rules: the method's choices (:class:`ReportRules`; None: the paper's rules;
+            ``confirm_by_track`` is the caller's to apply).
     """
 
     def __init__(
@@ -103,10 +137,11 @@ class ReportBelief:
         gate_sigma: float = 3.0,
         max_std_m: float = 15.0,
         learn: bool = True,
-        refute_mass: float | None = None,
+        rules: ReportRules | None = None,
     ) -> None:
         self.learn = learn
-        self.refute_mass = refute_mass
+        self.rules = rules if rules is not None else ReportRules()
+        self.refute_mass = self.rules.refute_mass
         sig = np.asarray(reporter_sigma_m, dtype=float)
         self.sigma = sig
         info = 2.0 / np.maximum(sig**2, 1e-12)
@@ -145,6 +180,8 @@ class ReportBelief:
         r_var = self.sigma[reporter] ** 2
         if len(track_mean):
             d2 = ((track_mean - z) ** 2).sum(axis=1) / (track_var + r_var)
+            if self.rules.corroborate_sharp:
+                d2 = np.where(track_var <= r_var, d2, np.inf)
             if d2.min() <= self.gate2:
                 self.confirmed[reporter] += 1.0
                 return "track"
@@ -177,6 +214,8 @@ class ReportBelief:
             return
         d2 = ((self.mean - z) ** 2).sum(axis=1) / (self.var_now(t) + r_var)
         hit = d2 <= self.gate2
+        if self.rules.confirm_nearest:
+            hit &= np.arange(len(d2)) == np.argmin(d2)
         if hit.any():
             np.add.at(self.confirmed, self.reporter[hit], 1.0)
             self._keep(~hit)

@@ -45,7 +45,7 @@ from searchtrack.belief.kernels import (
     newer_than,
     take_evidence,
 )
-from searchtrack.belief.reports import Hypotheses, ReportBelief
+from searchtrack.belief.reports import Hypotheses, ReportBelief, ReportRules
 from searchtrack.belief.search_grid import SearchGrid, detection_increments
 from searchtrack.belief.tracks import TrackBank
 from searchtrack.comms.messages import HQ, BeliefUpdate, Message, TeamBelief
@@ -85,13 +85,9 @@ class TeamPerception:
         time_varying: relax unseen cells (False: a static belief, as in central-kf).
         n_targets: number of targets if known to the team (stops relaxation of cells below 0.5
             once that many are detected), else None.
-        refute_mass: how much of a report hypothesis' probability the agents must have seen
-            to refute it (:class:`~searchtrack.belief.reports.ReportBelief`; None: its
-            centre's cell).
-        confirm_by_track: an agent's detection of a target confirms (and drops) the report
-            hypotheses within the gate of that agent's *track* of the target, as it stands at
-            HQ's tick (False: within the gate of each single sighting, whose variance grows
-            with the square of the range; see :meth:`_confirm_reports`).
+        rules: how report hypotheses are refuted, confirmed and corroborated
+            (:class:`~searchtrack.belief.reports.ReportRules`, the method's choice; None: the
+            paper's rules).
     """
 
     def __init__(
@@ -103,11 +99,11 @@ class TeamPerception:
         sharing: bool,
         time_varying: bool,
         n_targets: int | None,
-        refute_mass: float | None = None,
-        confirm_by_track: bool = False,
+        rules: ReportRules | None = None,
     ) -> None:
         self.geo = geometry
-        self.confirm_by_track = confirm_by_track
+        rules = rules if rules is not None else ReportRules()
+        self.confirm_by_track = rules.confirm_by_track
         self.params = params
         self.n = params.n
         self.hq = self.n
@@ -126,7 +122,7 @@ class TeamPerception:
             scenario.targets.speed_mps,
             tr.gate_sigma,
             learn=scenario.reporters.learn_trust,
-            refute_mass=refute_mass,
+            rules=rules,
         )
         self.hypotheses = [Hypotheses.empty(scenario.targets.speed_mps) for _ in range(self.n)]
         self.clear_trace = tr.clear_trace_m2

@@ -294,6 +294,16 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "label": "confirm by sighting",
                 "params": {"confirm_by_track": False},
             },
+            {
+                "name": "hybrid-plus",
+                "label": "confirm all in gate",
+                "params": {"confirm_nearest": False},
+            },
+            {
+                "name": "hybrid-plus",
+                "label": "any track corroborates",
+                "params": {"corroborate_sharp": False},
+            },
             {"name": "hybrid", "label": "hybrid"},
         ],
         "reference": "hybrid-plus",

@@ -46,7 +46,7 @@ from typing import Any, ClassVar, Generic, TypeVar, cast
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from searchtrack.belief.reports import Hypotheses
+from searchtrack.belief.reports import Hypotheses, ReportRules
 from searchtrack.belief.search_grid import BeliefArrays
 from searchtrack.belief.team import TeamPerception
 from searchtrack.comms.messages import Message
@@ -364,18 +364,11 @@ class Method(ABC, Generic[P]):
     def agent(self) -> AgentPolicy:
         """A fresh policy for one agent."""
 
-    def refute_mass(self) -> float | None:
-        """How much of a report hypothesis' probability the agents must have seen, with no
-        detection, for HQ's belief layer to refute it
-        (:class:`~searchtrack.belief.reports.ReportBelief`); None, the default: its centre."""
-        return None
-
-    def confirm_by_track(self) -> bool:
-        """Whether HQ's belief layer confirms report hypotheses with the gate of the detecting
-        agent's track instead of each single sighting's
-        (:meth:`~searchtrack.belief.team.TeamPerception._confirm_reports`); False, the
-        default: the sighting's."""
-        return False
+    def report_rules(self) -> ReportRules:
+        """How HQ's belief layer refutes, confirms and corroborates third-party report
+        hypotheses for this method (:class:`~searchtrack.belief.reports.ReportRules`); the
+        default: the paper's rules."""
+        return ReportRules()
 
     def hq(self) -> HQPolicy | None:
         """A fresh HQ policy, or None for a method without HQ."""

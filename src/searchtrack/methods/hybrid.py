@@ -65,6 +65,7 @@ import numpy as np
 from pydantic import Field
 
 from searchtrack.arrays import unique_ints_first
+from searchtrack.belief.reports import ReportRules
 from searchtrack.belief.target_grid import TargetGrid
 from searchtrack.comms.messages import HQ, Message, Status
 from searchtrack.coordination.auction import assign_frontiers, assign_tracks
@@ -188,6 +189,12 @@ class HybridParams(MethodParams):
     # the detecting agent's track instead of the single sighting's (see
     # belief.team.TeamPerception._confirm_reports).
     confirm_by_track: bool = False
+    # A detection confirms only the nearest report hypothesis within its gate (False: every
+    # one), and a report is taken as corroborating one of HQ's tracks only if the track is
+    # at least as sharp as the report (False: any track within the gate); see
+    # belief.reports.ReportRules.
+    confirm_nearest: bool = False
+    corroborate_sharp: bool = False
 
 
 class _Shared:
@@ -1144,11 +1151,14 @@ class HybridMethod(Method[HybridParams]):
     def agent(self) -> AgentPolicy:
         return HybridAgent(self.params, self._shared)
 
-    def refute_mass(self) -> float | None:
-        return self.params.refute_mass or None  # 0: the centre's cell alone
-
-    def confirm_by_track(self) -> bool:
-        return self.params.confirm_by_track
+    def report_rules(self) -> ReportRules:
+        p = self.params
+        return ReportRules(
+            refute_mass=p.refute_mass or None,  # 0: the centre's cell alone
+            confirm_by_track=p.confirm_by_track,
+            confirm_nearest=p.confirm_nearest,
+            corroborate_sharp=p.corroborate_sharp,
+        )
 
     def hq(self) -> HQPolicy | None:
         return HybridHQ(self.params, self._shared)
@@ -1309,6 +1319,8 @@ class HybridPlus(HybridMethod):
         lost_trace_m2: float = Field(20.0, gt=0.0)
         confirm_by_track: bool = True
         refute_mass: float | None = Field(0.9, ge=0.0, le=1.0)
+        confirm_nearest: bool = True
+        corroborate_sharp: bool = True
 
 
 @register

@@ -258,8 +258,7 @@ class Mission:
             sharing=self.method.sharing,
             time_varying=time_varying,
             n_targets=n_known,
-            refute_mass=self.method.refute_mass(),
-            confirm_by_track=self.method.confirm_by_track(),
+            rules=self.method.report_rules(),
         )
         self.ctx = MissionContext(
             map=self.map,
