@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from searchtrack import Scenario
+from searchtrack.belief.kernels import count_new
 from searchtrack.sim.engine import Mission
 
 
@@ -125,3 +126,20 @@ def test_with_corroborate_sharp_only_a_track_as_sharp_as_the_report_absorbs_it(
     got = rb.add_report(z, 0, 1.0, np.array([[20.0 + sigma, 20.0]]), np.array([track_var]))
     assert got == outcome
     assert len(rb.mean) == (outcome == "new")
+
+
+@pytest.mark.parametrize(("first", "confirmed", "refuted"), [(False, 0.0, 1.0), (True, 1.0, 0.0)])
+def test_with_confirm_first_a_report_of_a_target_in_view_counts_for_its_reporter(
+    first, confirmed, refuted
+):
+    # The agent saw every cell within 4 m of the report and detected its target there, but
+    # from afar: the sighting lands 6 m off, so the target's own cell counts as seen empty.
+    p = _perception("hybrid-plus", confirm_first=first)
+    rb = p.reports
+    rb.add_report(np.array([10.0, 10.0]), 0, 0.0, np.zeros((0, 2)), np.zeros(0))
+    near = np.flatnonzero(np.hypot(*(p.geo.cell_xy - [10.0, 10.0]).T) <= 4.0)
+    held = count_new(p._ev_miss, np.zeros(near.size, dtype=np.int64), near)
+    p._ev_detections.append((0, 0, np.array([16.0, 10.0]), 40.0))
+    p._receive_observations(1.0, np.ones(p.n, dtype=bool), held)
+    assert len(rb.mean) == 0  # dropped either way
+    assert (rb.confirmed[0], rb.refuted[0]) == (confirmed, refuted)

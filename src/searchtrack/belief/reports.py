@@ -53,12 +53,18 @@ class ReportRules:
             track, and is not kept, only if the track's per-axis variance is at most the
             report's σ_e² (False: whatever the track's variance). A track whose target is out
             of view spreads, and a report places its target better than it does.
+        confirm_first: at each HQ tick the detections of the period confirm the hypotheses
+            they explain before the cells seen in it refute any (False: refutation first).
+            A far sighting is metres off (σ_o·d), so its hit lands in another cell while the
+            cell the target stands in counts as seen without a detection: refuted first, the
+            report of a target in plain view counts against its reporter.
     """
 
     refute_mass: float | None = None
     confirm_by_track: bool = False
     confirm_nearest: bool = False
     corroborate_sharp: bool = False
+    confirm_first: bool = False
 
 
 @dataclass
@@ -127,7 +133,7 @@ class ReportBelief:
         learn: fold the learnt reliability into the weights (False: trust from σ_e alone,
             the paper's w_e ∝ tr(Σ_e⁻¹)).
         rules: the method's choices (:class:`ReportRules`; None: the paper's rules;
-            ``confirm_by_track`` is the caller's to apply).
+            ``confirm_by_track`` and ``confirm_first`` are the caller's to apply).
     """
 
     def __init__(

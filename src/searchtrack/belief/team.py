@@ -104,6 +104,7 @@ class TeamPerception:
         self.geo = geometry
         rules = rules if rules is not None else ReportRules()
         self.confirm_by_track = rules.confirm_by_track
+        self.confirm_first = rules.confirm_first
         self.params = params
         self.n = params.n
         self.hq = self.n
@@ -382,6 +383,8 @@ class TeamPerception:
         )  # and clears the buffers
         if agents.size and self.fusion == "evidence":
             self.grid.observe(np.full(cells.size, self.hq), cells, inc, t)
+        if self.confirm_first:
+            self._confirm_reports(t, ok)
         if agents.size:
             self.reports.refute_seen(seen, t, self.geo.index_at, 0.5 * self.geo.resolution_m)
         self.hq_seen_by = {}
@@ -390,7 +393,8 @@ class TeamPerception:
                 self.hq_seen_by.setdefault(k, set()).add(sender)
                 if k >= 0:
                     self.detected[self.hq].add(k)
-        self._confirm_reports(t, ok)
+        if not self.confirm_first:
+            self._confirm_reports(t, ok)
         tb = self.tracks
         for who in agents.tolist():
             self.cleared[self.hq] |= self.cleared[who]

@@ -195,6 +195,9 @@ class HybridParams(MethodParams):
     # belief.reports.ReportRules.
     confirm_nearest: bool = False
     corroborate_sharp: bool = False
+    # At HQ's tick the period's detections confirm report hypotheses before its misses refute
+    # them (False: refutation first); see belief.reports.ReportRules.
+    confirm_first: bool = False
 
 
 class _Shared:
@@ -1158,6 +1161,7 @@ class HybridMethod(Method[HybridParams]):
             confirm_by_track=p.confirm_by_track,
             confirm_nearest=p.confirm_nearest,
             corroborate_sharp=p.corroborate_sharp,
+            confirm_first=p.confirm_first,
         )
 
     def hq(self) -> HQPolicy | None:
@@ -1321,6 +1325,7 @@ class HybridPlus(HybridMethod):
         refute_mass: float | None = Field(0.9, ge=0.0, le=1.0)
         confirm_nearest: bool = True
         corroborate_sharp: bool = True
+        confirm_first: bool = True
 
 
 @register
