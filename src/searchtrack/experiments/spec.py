@@ -304,6 +304,11 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "label": "any track corroborates",
                 "params": {"corroborate_sharp": False},
             },
+            {
+                "name": "hybrid-plus",
+                "label": "refute first",
+                "params": {"confirm_first": False},
+            },
             {"name": "hybrid", "label": "hybrid"},
         ],
         "reference": "hybrid-plus",
