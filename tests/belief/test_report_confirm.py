@@ -2,7 +2,9 @@
 
 A far sighting is metres off: its variance (σ_o·d)² gives a gate tens of metres wide, and with
 the default rule it drops the reports of every other target inside it. ``confirm_by_track``
-gates with the detecting agent's track instead.
+gates with the detecting agent's track instead, ``confirm_nearest`` confirms only the nearest
+hypothesis, ``corroborate_sharp`` lets only a track as sharp as a report absorb it, and
+``confirm_first`` lets the period's detections confirm before its misses refute.
 """
 
 import numpy as np
@@ -106,6 +108,24 @@ def test_with_confirm_nearest_a_sighting_confirms_only_the_nearest_report(neares
     if nearest:
         assert tuple(np.round(kept[0], 1)) == other
     assert p.reports.confirmed[0] == 2 - left
+
+
+def test_a_target_that_confirmed_its_report_confirms_only_reports_made_since():
+    """Its next detections leave the other targets' hypotheses in its gate alone (one at each
+    HQ tick would go otherwise), but confirm a report of it that came in since."""
+    p = _perception("hybrid-plus")
+    mine, other = (10.5, 10.0), (10.0, 14.0)
+    _confirm(p, (10.0, 10.0), (10.0, 10.0), 1.0, [mine, other], track_var=4.0)
+    assert len(p.reports.mean) == 1
+    for t in (2.0, 3.0):  # two more HQ ticks while the target is seen
+        p._ev_detections.append((0, 0, np.array([10.0, 10.0]), 1.0))
+        p._confirm_reports(t, np.ones(p.n, dtype=bool))
+    assert len(p.reports.mean) == 1  # the other target's report is kept
+    p.reports.add_report(np.array([10.4, 10.2]), 0, 3.5, np.zeros((0, 2)), np.zeros(0))
+    assert len(p.reports.mean) == 2  # a new report of the target seen
+    p._ev_detections.append((0, 0, np.array([10.0, 10.0]), 1.0))
+    p._confirm_reports(4.0, np.ones(p.n, dtype=bool))
+    assert [tuple(np.round(m, 1)) for m in p.reports.mean] == [other]
 
 
 @pytest.mark.parametrize(

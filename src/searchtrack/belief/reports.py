@@ -46,9 +46,10 @@ class ReportRules:
             sighting, whose variance grows with the square of the range; see
             :meth:`searchtrack.belief.team.TeamPerception._confirm_reports`).
         confirm_nearest: a detection confirms, and drops, only the hypothesis nearest it
-            (Mahalanobis distance) among those within its gate (False: every one within it).
-            Reports of one target merge into one hypothesis, so the others in the gate are
-            most likely other targets'.
+            (Mahalanobis distance) among those within its gate (False: every one within it);
+            once a target has confirmed one, its later detections consider only hypotheses
+            reported since. Reports of one target merge into one hypothesis, so the others in
+            the gate are most likely other targets' (and stay so while the target is tracked).
         corroborate_sharp: a report within the gate of one of HQ's tracks corroborates that
             track, and is not kept, only if the track's per-axis variance is at most the
             report's σ_e² (False: whatever the track's variance). A track whose target is out
@@ -157,6 +158,7 @@ class ReportBelief:
         self.max_var = float(max_std_m) ** 2
         self.confirmed = np.zeros(sig.size)
         self.refuted = np.zeros(sig.size)
+        self.confirmed_at: dict[int, float] = {}  # target label -> its last confirmation [s]
         self.mean = np.zeros((0, 2))
         self.var = np.zeros(0)  # per-axis variance at t_ref
         self.t_ref = np.zeros(0)
@@ -214,17 +216,24 @@ class ReportBelief:
         self.reporter = np.append(self.reporter, reporter)
         return "new"
 
-    def confirm_near(self, z: np.ndarray, r_var: float, t: float) -> None:
-        """An agent detected a target at z (variance r_var): confirm and drop hypotheses there."""
+    def confirm_near(self, z: np.ndarray, r_var: float, t: float, label: int | None = None) -> None:
+        """An agent detected target ``label`` at z (variance r_var): confirm and drop the
+        hypotheses there. With ``confirm_nearest`` only the nearest; and once that target has
+        confirmed one, only among those reported since (the rest were judged others')."""
         if not len(self.mean):
             return
         d2 = ((self.mean - z) ** 2).sum(axis=1) / (self.var_now(t) + r_var)
-        hit = d2 <= self.gate2
         if self.rules.confirm_nearest:
-            hit &= np.arange(len(d2)) == np.argmin(d2)
+            if label is not None and label in self.confirmed_at:
+                d2 = np.where(self.t_ref > self.confirmed_at[label], d2, np.inf)
+            hit = (d2 <= self.gate2) & (np.arange(len(d2)) == np.argmin(d2))
+        else:
+            hit = d2 <= self.gate2
         if hit.any():
             np.add.at(self.confirmed, self.reporter[hit], 1.0)
             self._keep(~hit)
+            if self.rules.confirm_nearest and label is not None:
+                self.confirmed_at[label] = t
 
     def refute_seen(
         self,

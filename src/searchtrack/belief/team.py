@@ -432,9 +432,9 @@ class TeamPerception:
                     continue
                 done.add((sender, k))
                 p = tb.P[sender, s]
-                self.reports.confirm_near(tb.x[sender, s, :2], 0.5 * float(p[0, 0] + p[1, 1]), t)
+                self.reports.confirm_near(tb.x[sender, s, :2], 0.5 * float(p[0, 0] + p[1, 1]), t, k)
             else:
-                self.reports.confirm_near(z, v, t)
+                self.reports.confirm_near(z, v, t, k)
 
     def add_reports(self, t: float, reports: Sequence[tuple[int, np.ndarray]]) -> None:
         """Third-party reports that reached HQ, as (reporter, position [m]): what HQ hears,
