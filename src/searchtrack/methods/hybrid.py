@@ -1236,8 +1236,9 @@ class HybridPlus(HybridMethod):
       instead of relaxing back to 0.5 at r = 1/90 s⁻¹, which makes every explored cell look
       unknown again about two minutes after it was seen, wherever it lies, and sends agents back
       over covered ground although a target spreads at only 0.2 m/s. (The paper's mechanism is
-      dropped, not replaced: putting it back shortens missions nowhere, and in the ablation
-      it lengthens them on open, by 2.1 s, p = 0.045.)
+      dropped, not replaced: putting it back shortens missions nowhere; in the latest
+      ablation it lengthens them by 0.8 / 2.1 / 2.6 s on open / city1 / city2, significantly
+      nowhere, and in earlier runs by up to 6.3 s on open, p = 0.0004.)
     - **Constant-velocity prediction** (``predictor = "cv"``): with the close-in track mode the
       predictor only enters HQ's track bids, where it rarely changes an assignment; CV is
       cheaper. (The LSTM is dropped for the same reason as the time-varying belief.)
@@ -1305,7 +1306,10 @@ class HybridPlus(HybridMethod):
       had a live target within 2 σ + 1 m; after, 3 of 11). On tuning seeds 500–515 (144
       pairs per environment) the first two: −0.1 / −7.7 / −1.6 s on open / city1 / city2
       (p = 0.94 / 0.0002 / 0.12); the third is a repair of the trust learning (the reliable
-      reporters' estimated reliability 0.63 → 0.87, the unreliable one's 0.64 → 0.75).
+      reporters' estimated reliability 0.63 → 0.87, the unreliable one's 0.64 → 0.75). The
+      price: the unreliable reporter's random places are kept too, and agents are sent to
+      them, so with such a reporter missions take longer than before
+      (``results/robustness-plus``).
 
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
