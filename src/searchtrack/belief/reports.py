@@ -18,11 +18,12 @@ most of the Gaussian out, and a target a metre or two from where it was reported
 With ``refute_mass`` set, a sharp hypothesis whose centre was seen is refuted only if the cells
 seen hold at least that share of its probability (over its free cells within 3 σ).
 
-Two more choices a method can make (:class:`ReportRules`), both about evidence that explains
+Three more choices a method can make (:class:`ReportRules`), all about evidence that explains
 away more than it knows: ``corroborate_sharp`` keeps a report as a hypothesis unless the track
-it falls near already places its target at least as well as the report does, and
+it falls near already places its target at least as well as the report does,
 ``confirm_nearest`` lets a detection confirm only the one hypothesis nearest it, not every one
-within its gate.
+within its gate, and ``confirm_first`` (applied by the caller) weighs an HQ period's
+detections before its misses.
 """
 
 from __future__ import annotations
