@@ -149,7 +149,6 @@ class ReportBelief:
     ) -> None:
         self.learn = learn
         self.rules = rules if rules is not None else ReportRules()
-        self.refute_mass = self.rules.refute_mass
         sig = np.asarray(reporter_sigma_m, dtype=float)
         self.sigma = sig
         info = 2.0 / np.maximum(sig**2, 1e-12)
@@ -164,6 +163,11 @@ class ReportBelief:
         self.var = np.zeros(0)  # per-axis variance at t_ref
         self.t_ref = np.zeros(0)
         self.reporter = np.zeros(0, dtype=np.int64)
+
+    @property
+    def refute_mass(self) -> float | None:
+        """The rules' ``refute_mass`` (None: the centre's cell alone)."""
+        return self.rules.refute_mass
 
     def reliability(self) -> np.ndarray:
         """Posterior mean reliability of each reporter, (1 + c) / (2 + c + r)."""

@@ -102,9 +102,7 @@ class TeamPerception:
         rules: ReportRules | None = None,
     ) -> None:
         self.geo = geometry
-        rules = rules if rules is not None else ReportRules()
-        self.confirm_by_track = rules.confirm_by_track
-        self.confirm_first = rules.confirm_first
+        self.rules = rules if rules is not None else ReportRules()
         self.params = params
         self.n = params.n
         self.hq = self.n
@@ -123,7 +121,7 @@ class TeamPerception:
             scenario.targets.speed_mps,
             tr.gate_sigma,
             learn=scenario.reporters.learn_trust,
-            rules=rules,
+            rules=self.rules,
         )
         self.hypotheses = [Hypotheses.empty(scenario.targets.speed_mps) for _ in range(self.n)]
         self.clear_trace = tr.clear_trace_m2
@@ -383,7 +381,7 @@ class TeamPerception:
         )  # and clears the buffers
         if agents.size and self.fusion == "evidence":
             self.grid.observe(np.full(cells.size, self.hq), cells, inc, t)
-        if self.confirm_first:
+        if self.rules.confirm_first:
             self._confirm_reports(t, ok)
         if agents.size:
             self.reports.refute_seen(seen, t, self.geo.index_at, 0.5 * self.geo.resolution_m)
@@ -393,7 +391,7 @@ class TeamPerception:
                 self.hq_seen_by.setdefault(k, set()).add(sender)
                 if k >= 0:
                     self.detected[self.hq].add(k)
-        if not self.confirm_first:
+        if not self.rules.confirm_first:
             self._confirm_reports(t, ok)
         tb = self.tracks
         for who in agents.tolist():
@@ -426,7 +424,7 @@ class TeamPerception:
         for sender, k, z, v in self._ev_detections:
             if not ok[sender] or k < 0:
                 continue
-            s = tb.slot_of.get(k, -1) if self.confirm_by_track else -1
+            s = tb.slot_of.get(k, -1) if self.rules.confirm_by_track else -1
             if s >= 0 and tb.alive[sender, s]:
                 if (sender, k) in done:
                     continue

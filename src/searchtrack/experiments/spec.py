@@ -202,8 +202,14 @@ _BASELINES: list[Any] = [
     {"name": "swarm", "envs": ["open"]},
 ]
 
+
 #: The paper's grid of cells (SPEC §12): its three environments × 2/4/8 agents × 2/5/10
 #: targets, three start-position sets per cell.
+def _undo(label: str, **params: Any) -> dict[str, Any]:
+    """An ablation column: ``hybrid-plus`` with ``params`` (one change undone, or an option on)."""
+    return {"name": "hybrid-plus", "label": label, "params": params}
+
+
 _PAPER_GRID: dict[str, Any] = {
     "envs": ["open", "city1", "city2"],
     "agents": [2, 4, 8],
@@ -249,66 +255,27 @@ PRESETS: dict[str, dict[str, Any]] = {
         "methods": [
             {"name": "hybrid-plus", "label": "hybrid-plus"},
             {"name": "hybrid-plus-tv", "label": "with TV"},
-            {"name": "hybrid-plus", "label": "commit 3 s", "params": {"commit_s": 3.0}},
-            {"name": "hybrid-plus", "label": "no TR", "params": {"third_party": False}},
-            {
-                "name": "hybrid-plus",
-                "label": "no dispatch",
-                "params": {"dispatch_reports": False},
-            },
-            {"name": "hybrid-plus", "label": "LSTM", "params": {"predictor": "lstm"}},
-            {
-                "name": "hybrid-plus",
-                "label": "J_exploit track",
-                "params": {"track_policy": "exploit"},
-            },
-            {
-                "name": "hybrid-plus",
-                "label": "no shortcut",
-                "params": {"shortcut_paths": False},
-            },
-            {
-                "name": "hybrid-plus",
-                "label": "with target filter",
-                "params": {"target_filter": True},
-            },
-            {
-                "name": "hybrid-plus",
-                "label": "with lead speed cap",
-                "params": {"lead_speed_cap": True},
-            },
-            {"name": "hybrid-plus", "label": "lead 1 s", "params": {"lead_max_s": 1.0}},
-            {"name": "hybrid-plus", "label": "no lead", "params": {"lead_max_s": 0.0}},
-            {
-                "name": "hybrid-plus",
-                "label": "refute at centre",
-                "params": {"refute_mass": 0.0},
-            },
-            {
-                "name": "hybrid-plus",
-                "label": "lost at 300 m2",
-                "params": {"lost_trace_m2": 300.0},
-            },
-            {
-                "name": "hybrid-plus",
-                "label": "confirm by sighting",
-                "params": {"confirm_by_track": False},
-            },
-            {
-                "name": "hybrid-plus",
-                "label": "confirm all in gate",
-                "params": {"confirm_nearest": False},
-            },
-            {
-                "name": "hybrid-plus",
-                "label": "any track corroborates",
-                "params": {"corroborate_sharp": False},
-            },
-            {
-                "name": "hybrid-plus",
-                "label": "refute first",
-                "params": {"confirm_first": False},
-            },
+            *(
+                _undo(label, **params)
+                for label, params in (
+                    ("commit 3 s", {"commit_s": 3.0}),
+                    ("no TR", {"third_party": False}),
+                    ("no dispatch", {"dispatch_reports": False}),
+                    ("LSTM", {"predictor": "lstm"}),
+                    ("J_exploit track", {"track_policy": "exploit"}),
+                    ("no shortcut", {"shortcut_paths": False}),
+                    ("with target filter", {"target_filter": True}),
+                    ("with lead speed cap", {"lead_speed_cap": True}),
+                    ("lead 1 s", {"lead_max_s": 1.0}),
+                    ("no lead", {"lead_max_s": 0.0}),
+                    ("refute at centre", {"refute_mass": 0.0}),
+                    ("lost at 300 m2", {"lost_trace_m2": 300.0}),
+                    ("confirm by sighting", {"confirm_by_track": False}),
+                    ("confirm all in gate", {"confirm_nearest": False}),
+                    ("any track corroborates", {"corroborate_sharp": False}),
+                    ("refute first", {"confirm_first": False}),
+                )
+            ),
             {"name": "hybrid", "label": "hybrid"},
         ],
         "reference": "hybrid-plus",
