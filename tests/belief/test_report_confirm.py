@@ -96,6 +96,12 @@ def test_the_method_sets_how_much_of_a_report_must_be_seen_to_refute_it(method, 
     assert _perception(method, **params).reports.refute_mass == mass
 
 
+@pytest.mark.parametrize(("params", "std"), [({}, 15.0), ({"report_max_std_m": 8.0}, 8.0)])
+def test_the_method_sets_when_a_spread_report_is_dropped(params, std):
+    rb = _perception("hybrid-plus", **params).reports
+    assert rb.max_var == pytest.approx(std**2)
+
+
 @pytest.mark.parametrize(("nearest", "left"), [(False, 0), (True, 1)])
 def test_with_confirm_nearest_a_sighting_confirms_only_the_nearest_report(nearest, left):
     # Two hypotheses 4 m apart (too far apart to merge), both within the gate of the track of

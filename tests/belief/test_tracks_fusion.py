@@ -119,7 +119,7 @@ def test_covariance_intersection_prefers_the_sharper_estimate():
 
 
 def test_reports_merge_spread_and_never_exceed_max():
-    rb = ReportBelief(np.array([0.5, 1.0]), target_speed_mps=0.2, gate_sigma=3.0, max_std_m=15.0)
+    rb = ReportBelief(np.array([0.5, 1.0]), target_speed_mps=0.2, gate_sigma=3.0)
     assert rb.add_report(np.array([10.0, 10.0]), 0, 0.0, np.zeros((0, 2)), np.zeros(0)) == "new"
     assert rb.add_report(np.array([10.5, 10.0]), 1, 1.0, np.zeros((0, 2)), np.zeros(0)) == "merged"
     assert rb.add_report(np.array([40.0, 40.0]), 1, 1.0, np.zeros((0, 2)), np.zeros(0)) == "new"
@@ -132,6 +132,17 @@ def test_reports_merge_spread_and_never_exceed_max():
     assert snap.var_at(21.0)[1] == pytest.approx(1.0 + (0.2 * 20) ** 2)
     rb.prune(1.0 + (15.0 / 0.2) + 5)
     assert len(rb.mean) == 0
+
+
+def test_reports_are_dropped_at_the_rules_max_std():
+    # A hypothesis of std 1 m spreads at 0.2 m/s: its std passes 8 m after about 39.7 s.
+    rb = ReportBelief(np.array([1.0]), 0.2, rules=ReportRules(max_std_m=8.0))
+    rb.add_report(np.array([5.0, 5.0]), 0, 0.0, np.zeros((0, 2)), np.zeros(0))
+    rb.prune(39.0)
+    assert len(rb.mean) == 1
+    rb.prune(40.0)
+    assert len(rb.mean) == 0
+    assert rb.refuted[0] == 0.0 and rb.confirmed[0] == 0.0  # dropped, not judged
 
 
 def test_report_near_a_track_corroborates_the_reporter():

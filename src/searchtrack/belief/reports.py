@@ -42,6 +42,8 @@ class ReportRules:
     Attributes:
         refute_mass: refute a hypothesis whose centre was seen only when the cells seen hold
             this share of its probability (None: when its centre's cell is seen).
+        max_std_m: a hypothesis is dropped, unconfirmed and unrefuted, once its std exceeds
+            this [m].
         confirm_by_track: a detection confirms hypotheses within the gate of the detecting
             agent's track of the target, as it stands at HQ's tick (False: of each single
             sighting, whose variance grows with the square of the range; see
@@ -63,6 +65,7 @@ class ReportRules:
     """
 
     refute_mass: float | None = None
+    max_std_m: float = 15.0
     confirm_by_track: bool = False
     confirm_nearest: bool = False
     corroborate_sharp: bool = False
@@ -131,7 +134,6 @@ class ReportBelief:
         reporter_sigma_m: (E,) each reporter's stated noise std σ_e [m].
         target_speed_mps: s_o, the rate hypotheses spread [m/s].
         gate_sigma: association gate (Mahalanobis distance).
-        max_std_m: a hypothesis is dropped once its std exceeds this [m].
         learn: fold the learnt reliability into the weights (False: trust from σ_e alone,
             the paper's w_e ∝ tr(Σ_e⁻¹)).
         rules: the method's choices (:class:`ReportRules`; None: the paper's rules;
@@ -143,7 +145,6 @@ class ReportBelief:
         reporter_sigma_m: np.ndarray,
         target_speed_mps: float,
         gate_sigma: float = 3.0,
-        max_std_m: float = 15.0,
         learn: bool = True,
         rules: ReportRules | None = None,
     ) -> None:
@@ -155,7 +156,7 @@ class ReportBelief:
         self.trust = info / info.max() if sig.size else info
         self.speed = float(target_speed_mps)
         self.gate2 = float(gate_sigma) ** 2
-        self.max_var = float(max_std_m) ** 2
+        self.max_var = float(self.rules.max_std_m) ** 2
         self.confirmed = np.zeros(sig.size)
         self.refuted = np.zeros(sig.size)
         self.confirmed_at: dict[int, float] = {}  # target label -> its last confirmation [s]
@@ -269,7 +270,7 @@ class ReportBelief:
             self._keep(~hit)
 
     def prune(self, t: float) -> None:
-        """Drop hypotheses that have spread beyond ``max_std_m``."""
+        """Drop hypotheses that have spread beyond the rules' ``max_std_m``."""
         if len(self.mean):
             self._keep(self.var_now(t) <= self.max_var)
 

@@ -185,6 +185,9 @@ class HybridParams(MethodParams):
     # the cells they saw hold this share of its probability (None or 0: the centre's cell
     # alone, the paper's rule; see belief.reports).
     refute_mass: float | None = Field(None, ge=0.0, le=1.0)
+    # HQ drops a report hypothesis, unconfirmed, once its std has grown beyond this [m]
+    # (belief.reports.ReportRules.max_std_m).
+    report_max_std_m: float = Field(15.0, gt=0.0)
     # HQ confirms (and drops) the report hypotheses near a detected target with the gate of
     # the detecting agent's track instead of the single sighting's (see
     # belief.team.TeamPerception._confirm_reports).
@@ -1158,6 +1161,7 @@ class HybridMethod(Method[HybridParams]):
         p = self.params
         return ReportRules(
             refute_mass=p.refute_mass or None,  # 0: the centre's cell alone
+            max_std_m=p.report_max_std_m,
             confirm_by_track=p.confirm_by_track,
             confirm_nearest=p.confirm_nearest,
             corroborate_sharp=p.corroborate_sharp,
