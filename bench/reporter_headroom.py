@@ -117,16 +117,32 @@ def main() -> None:
     with Pool(args.workers) as pool:
         done = pool.map(one, jobs, chunksize=4)
     times: dict[str, list[float]] = {row: [] for row in ROWS}
-    for row, _, _, _, m in done:
+    by_team: dict[tuple[str, int], list[float]] = {}
+    for row, agents, _, _, m in done:
         times[row].append(m)
+        by_team.setdefault((row, agents), []).append(m)
     nominal = float(np.mean(times["nominal (both reliable)"]))
     print(
         f"open, agents {{2, 4, 8}} x 10 targets, hybrid-plus, seeds {seeds.start}-{seeds.stop - 1}"
         f" ({len(seeds) * len(TEAMS)} missions per row); cap {args.cap_s:g} s\n"
     )
-    print("| row | mission time [s] | vs nominal |\n|---|--:|--:|")
+    teams = [a for a, _ in TEAMS]
+    print(
+        "| row | mission time [s] | vs nominal | "
+        + " | ".join(f"{a} agents [s]" for a in teams)
+        + " |\n|---|--:|--:|"
+        + "--:|" * len(teams)
+    )
     for row, ms in times.items():
-        print(f"| {row} | {np.mean(ms):.1f} | {np.mean(ms) / nominal:.3f}× |")
+        cells = []
+        for a in teams:
+            m, m0 = np.mean(by_team[(row, a)]), np.mean(by_team[("nominal (both reliable)", a)])
+            cells.append(f"{m:.1f} ({m / m0:.3f}×)")
+        print(
+            f"| {row} | {np.mean(ms):.1f} | {np.mean(ms) / nominal:.3f}× | "
+            + " | ".join(cells)
+            + " |"
+        )
 
 
 if __name__ == "__main__":
