@@ -61,8 +61,8 @@ def _drop_made_up(self: reporters.Reporters, t: float, xy: np.ndarray, active: n
 
 
 def _masked_dispatch(cap_s: float) -> Callable[..., dict[int, int]]:
-    """HQ's dispatch, with the unreliable reporter's hypotheses out of reach beyond ``cap_s``
-    (inf: never out of reach; 0: always)."""
+    """HQ's dispatch, with the unreliable reporter's hypotheses out of reach for an agent more
+    than ``cap_s`` away (0: for every agent not already at one)."""
 
     def dispatch(self: Any, view: Any, ask: Any, searching: Any, out: Any) -> dict[int, int]:
         hyp = view.belief.hypotheses()

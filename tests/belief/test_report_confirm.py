@@ -135,19 +135,19 @@ def test_a_target_that_confirmed_its_report_confirms_only_reports_made_since():
 
 
 @pytest.mark.parametrize(
-    ("sharp", "track_var", "outcome"),
+    ("sharp", "ratio", "outcome"),
     [
         (False, 25.0, "track"),  # the paper's rule: any track within the gate
-        (True, 25.0, "new"),  # a vague track (σ 5 m) does not explain a 1 m report away
+        (True, 25.0, "new"),  # a track 5 times vaguer (in σ) does not explain the report away
         (True, 0.5, "track"),  # a track sharper than the report does
     ],
 )
 def test_with_corroborate_sharp_only_a_track_as_sharp_as_the_report_absorbs_it(
-    sharp, track_var, outcome
+    sharp, ratio, outcome
 ):
     rb = _perception("hybrid-plus", corroborate_sharp=sharp).reports
     sigma = float(rb.sigma[0])
-    assert sigma**2 < track_var or track_var < sigma**2  # the cases straddle the report's σ
+    track_var = ratio * sigma**2  # per-axis variance of HQ's track, against the report's σ²
     z = np.array([20.0, 20.0])
     got = rb.add_report(z, 0, 1.0, np.array([[20.0 + sigma, 20.0]]), np.array([track_var]))
     assert got == outcome

@@ -203,13 +203,13 @@ _BASELINES: list[Any] = [
 ]
 
 
-#: The paper's grid of cells (SPEC §12): its three environments × 2/4/8 agents × 2/5/10
-#: targets, three start-position sets per cell.
 def _undo(label: str, **params: Any) -> dict[str, Any]:
     """An ablation column: ``hybrid-plus`` with ``params`` (one change undone, or an option on)."""
     return {"name": "hybrid-plus", "label": label, "params": params}
 
 
+#: The paper's grid of cells (SPEC §12): its three environments × 2/4/8 agents × 2/5/10
+#: targets, three start-position sets per cell.
 _PAPER_GRID: dict[str, Any] = {
     "envs": ["open", "city1", "city2"],
     "agents": [2, 4, 8],
