@@ -1,6 +1,7 @@
 """How much of an unreliable reporter's cost a dispatch rule could win back (issue 12).
 
     python bench/reporter_headroom.py [--seeds 30] [--first-seed 2000] [--workers 2]
+        [--rows nominal,shipped,...]
 
 A probe, not a method: its oracles read the engine's truth (which reports were made up, which
 reporter is unreliable), which no method is ever handed. Open area, 2/4/8 agents x 10 targets,
@@ -16,6 +17,12 @@ place), the same seeds in every row. Rows:
 - oracle cap: its hypotheses are dispatched only to an agent at most ``--cap-s`` away.
 
 The oracles patch the engine's reporters and ``HybridHQ._dispatch`` in the worker processes.
+
+Each ratio to the nominal time comes with a 95 % bootstrap interval: the missions (team and
+seed) are drawn again with replacement, the same draw for a row and the nominal one. A mission
+with an unreliable reporter can take minutes longer than its nominal twin or be shorter, so the
+ratio of 90 missions is uncertain by several per cent; ``--rows`` runs only some rows (those
+whose names start with the words given, the nominal one always) to afford more seeds.
 """
 
 from __future__ import annotations
@@ -37,13 +44,15 @@ from searchtrack.sensing import reporters
 TEAMS = ((2, 10), (4, 10), (8, 10))
 UNRELIABLE = {"unreliable": 1, "unreliable_prob": 0.5}
 ROWS: dict[str, tuple[dict, str]] = {
-    "nominal (both reliable)": ({}, ""),
+    "nominal (both reliable)": ({}, ""),  # NOMINAL
     "shipped, trust learning": (UNRELIABLE, ""),
     "shipped, no trust learning": (UNRELIABLE | {"learn_trust": False}, ""),
     "oracle drop: made-up reports never reach HQ": (UNRELIABLE, "drop"),
     "oracle no dispatch: none of its hypotheses": (UNRELIABLE, "no-dispatch"),
     "oracle cap: its hypotheses only to an agent near enough": (UNRELIABLE, "cap"),
 }
+NOMINAL = "nominal (both reliable)"
+BOOTSTRAP = 4000  # resamples for the ratios' intervals
 _TRUTH: dict[str, np.ndarray] = {}
 _ORIG_INIT = reporters.Reporters.__init__
 _ORIG_STEP = reporters.Reporters.step
@@ -111,35 +120,49 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=2000)
     ap.add_argument("--cap-s", type=float, default=40.0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--rows",
+        default="",
+        help="comma-separated starts of row names to run (default: every row); e.g. shipped",
+    )
     args = ap.parse_args()
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    jobs = [(row, a, t, s, args.cap_s) for row, (a, t), s in itertools.product(ROWS, TEAMS, seeds)]
+    wanted = [w.strip() for w in args.rows.split(",") if w.strip()]
+    rows = [r for r in ROWS if r == NOMINAL or not wanted or any(r.startswith(w) for w in wanted)]
+    if len(rows) == 1 and wanted:
+        ap.error(f"--rows: no row starts with {args.rows!r}; rows: {', '.join(ROWS)}")
+    jobs = [(row, a, t, s, args.cap_s) for row, (a, t), s in itertools.product(rows, TEAMS, seeds)]
     with Pool(args.workers) as pool:
         done = pool.map(one, jobs, chunksize=4)
-    times: dict[str, list[float]] = {row: [] for row in ROWS}
+    times: dict[str, list[float]] = {row: [] for row in rows}
     by_team: dict[tuple[str, int], list[float]] = {}
-    for row, agents, _, _, m in done:
+    for row, agents, _, _, m in done:  # in job order: the same missions in the same order
         times[row].append(m)
         by_team.setdefault((row, agents), []).append(m)
-    nominal = float(np.mean(times["nominal (both reliable)"]))
+    nominal = float(np.mean(times[NOMINAL]))
+    draws = np.random.default_rng(0).integers(
+        0, len(times[NOMINAL]), (BOOTSTRAP, len(times[NOMINAL]))
+    )
+    nominal_draws = np.asarray(times[NOMINAL])[draws].mean(axis=1)
     print(
         f"open, agents {{2, 4, 8}} x 10 targets, hybrid-plus, seeds {seeds.start}-{seeds.stop - 1}"
         f" ({len(seeds) * len(TEAMS)} missions per row); cap {args.cap_s:g} s\n"
     )
     teams = [a for a, _ in TEAMS]
     print(
-        "| row | mission time [s] | vs nominal | "
+        "| row | mission time [s] | vs nominal | 95 % interval | "
         + " | ".join(f"{a} agents [s]" for a in teams)
-        + " |\n|---|--:|--:|"
+        + " |\n|---|--:|--:|--:|"
         + "--:|" * len(teams)
     )
     for row, ms in times.items():
         cells = []
         for a in teams:
-            m, m0 = np.mean(by_team[(row, a)]), np.mean(by_team[("nominal (both reliable)", a)])
+            m, m0 = np.mean(by_team[(row, a)]), np.mean(by_team[(NOMINAL, a)])
             cells.append(f"{m:.1f} ({m / m0:.3f}×)")
+        lo, hi = np.percentile(np.asarray(ms)[draws].mean(axis=1) / nominal_draws, [2.5, 97.5])
         print(
-            f"| {row} | {np.mean(ms):.1f} | {np.mean(ms) / nominal:.3f}× | "
+            f"| {row} | {np.mean(ms):.1f} | {np.mean(ms) / nominal:.3f}× | {lo:.3f}–{hi:.3f} | "
             + " | ".join(cells)
             + " |"
         )
