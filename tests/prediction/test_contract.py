@@ -82,12 +82,10 @@ def test_does_not_modify_its_input(predictor):
 def test_translation_equivariant(predictor):
     hist = curved_histories(3, seed=2)
     shift = np.array([37.5, -12.25])
-    # GPs see the same normalised data, but their hyperparameter search stops at a tolerance
-    # and rounding-level input differences move where: millimetres, not exactness.
-    # The LSTM runs in float32: a micrometre.
-    atol = 1e-2 if predictor.name.startswith("gp-") else 1e-6
+    # The GPs fit the history relative to its last point, rounded to a nanometre, so they
+    # see the same data wherever it lies; the LSTM runs in float32: a micrometre.
     np.testing.assert_allclose(
-        predictor.predict(hist + shift), predictor.predict(hist) + shift, atol=atol
+        predictor.predict(hist + shift), predictor.predict(hist) + shift, atol=1e-6
     )
 
 

@@ -5,7 +5,8 @@ coordinates and its posterior mean at the 15 future times is the prediction. Cho
 
 - input: time in seconds, with the last observation at t = 0 (past at −1.8 … 0 s, future at
   0.2 … 3.0 s);
-- output: the coordinate minus the last observed one, then ``normalize_y=True`` (sklearn
+- output: the coordinate minus the last observed one (rounded to a nanometre, so that a
+  history's fit does not depend on where on the map it lies), then ``normalize_y=True`` (sklearn
   subtracts the mean of the 10 values and divides by their standard deviation), so the prior
   mean is the history's mean and kernel amplitudes are in units of its spread;
 - kernel: ``ConstantKernel × base + WhiteKernel``: the constant sets the amplitude, the white
@@ -85,7 +86,10 @@ class GaussianProcessPredictor(Predictor):
             warnings.simplefilter("ignore", ConvergenceWarning)
             for n in range(len(histories)):
                 for d in range(2):
-                    y = histories[n, :, d] - last[n, d]
+                    # Rounded to a nanometre: the same history anywhere on the map gives
+                    # bit for bit the same data, so the same fit (the hyperparameter search
+                    # would otherwise follow rounding-level differences of the subtraction).
+                    y = np.round(histories[n, :, d] - last[n, d], 9)
                     gp = GaussianProcessRegressor(kernel=make_kernel(self.kernel), normalize_y=True)
                     gp.fit(self._t_past, y)
                     out[n, :, d] = gp.predict(self._t_future) + last[n, d]
