@@ -43,16 +43,16 @@ from searchtrack.sensing import reporters
 
 TEAMS = ((2, 10), (4, 10), (8, 10))
 UNRELIABLE = {"unreliable": 1, "unreliable_prob": 0.5}
+NOMINAL = "nominal (both reliable)"
+BOOTSTRAP = 4000  # resamples for the ratios' intervals
 ROWS: dict[str, tuple[dict, str]] = {
-    "nominal (both reliable)": ({}, ""),  # NOMINAL
+    NOMINAL: ({}, ""),
     "shipped, trust learning": (UNRELIABLE, ""),
     "shipped, no trust learning": (UNRELIABLE | {"learn_trust": False}, ""),
     "oracle drop: made-up reports never reach HQ": (UNRELIABLE, "drop"),
     "oracle no dispatch: none of its hypotheses": (UNRELIABLE, "no-dispatch"),
     "oracle cap: its hypotheses only to an agent near enough": (UNRELIABLE, "cap"),
 }
-NOMINAL = "nominal (both reliable)"
-BOOTSTRAP = 4000  # resamples for the ratios' intervals
 _TRUTH: dict[str, np.ndarray] = {}
 _ORIG_INIT = reporters.Reporters.__init__
 _ORIG_STEP = reporters.Reporters.step
