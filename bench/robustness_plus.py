@@ -7,6 +7,10 @@ Open area, 2/4/8 agents x 10 targets, the same seeds for every condition and met
 t-tests on the per-seed differences). Conditions: nominal; p_cf = 0.8 (agent <-> HQ messages);
 p_ef = 0.8 (third-party reports); one of the two reporters unreliable (half of its reports name
 a random free place), with trust learning on and off.
+
+Each ratio to the nominal time has a 95 % bootstrap interval (the missions drawn again with
+replacement, the same draw for the condition and the method's nominal runs): on 30 missions
+it spans ten points or more, so a ratio near a threshold needs more seeds.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ CONDITIONS: dict[str, dict] = {
     },
 }
 METHODS = ("hybrid-plus", "hybrid", "central-kf")
+BOOTSTRAP = 4000  # resamples for the ratios' intervals
 
 
 def one(job: tuple[str, str, int, int, int]) -> tuple[str, str, int, int, float, float]:
@@ -66,17 +71,25 @@ def main() -> None:
     def values(cond: str, method: str, k: int) -> np.ndarray:
         return np.array([res[(cond, method, a, s)][k] for a, _ in TEAMS for s in seeds])
 
+    draws = np.random.default_rng(0).integers(
+        0, len(TEAMS) * len(seeds), (BOOTSTRAP, len(TEAMS) * len(seeds))
+    )
+
     lines = [
         f"open, agents {{2, 4, 8}} x 10 targets, seeds {seeds.start}-{seeds.stop - 1} "
         f"({len(TEAMS) * len(seeds)} missions per condition and method); mean over them.",
         "",
         "| condition | method | mission time [s] | mean clear time [s] | vs nominal | "
-        "hybrid-plus − method, mission time (p) |",
-        "|---|---|--:|--:|--:|--:|",
+        "95 % interval | hybrid-plus − method, mission time (p) |",
+        "|---|---|--:|--:|--:|--:|--:|",
     ]
     for cond, method in itertools.product(CONDITIONS, METHODS):
         mt, ct = values(cond, method, 0), values(cond, method, 1)
-        nominal = values("nominal", method, 0).mean()
+        nominal_runs = values("nominal", method, 0)
+        nominal = nominal_runs.mean()
+        lo, hi = np.percentile(
+            mt[draws].mean(axis=1) / nominal_runs[draws].mean(axis=1), [2.5, 97.5]
+        )
         test = ""
         if method != "hybrid-plus":
             d = values(cond, "hybrid-plus", 0) - mt
@@ -84,7 +97,7 @@ def main() -> None:
             test = f"{d.mean():+.1f} (p={p:.3g})"
         lines.append(
             f"| {cond} | {method} | {mt.mean():.1f} | {ct.mean():.1f} | "
-            f"{mt.mean() / nominal:.3f}× | {test} |"
+            f"{mt.mean() / nominal:.3f}× | {lo:.3f}–{hi:.3f} | {test} |"
         )
     text = "\n".join(lines)
     print(text)
