@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from searchtrack import Scenario, run_mission
+from searchtrack.experiments.stats import ratio_interval
 from searchtrack.methods import hybrid
 from searchtrack.methods.messages import Bid, DispatchBidRequest
 from searchtrack.sensing import reporters
@@ -44,7 +45,6 @@ from searchtrack.sensing import reporters
 TEAMS = ((2, 10), (4, 10), (8, 10))
 UNRELIABLE = {"unreliable": 1, "unreliable_prob": 0.5}
 NOMINAL = "nominal (both reliable)"
-BOOTSTRAP = 4000  # resamples for the ratios' intervals
 ROWS: dict[str, tuple[dict, str]] = {
     NOMINAL: ({}, ""),
     "shipped, trust learning": (UNRELIABLE, ""),
@@ -140,10 +140,6 @@ def main() -> None:
         times[row].append(m)
         by_team.setdefault((row, agents), []).append(m)
     nominal = float(np.mean(times[NOMINAL]))
-    draws = np.random.default_rng(0).integers(
-        0, len(times[NOMINAL]), (BOOTSTRAP, len(times[NOMINAL]))
-    )
-    nominal_draws = np.asarray(times[NOMINAL])[draws].mean(axis=1)
     print(
         f"open, agents {{2, 4, 8}} x 10 targets, hybrid-plus, seeds {seeds.start}-{seeds.stop - 1}"
         f" ({len(seeds) * len(TEAMS)} missions per row); cap {args.cap_s:g} s\n"
@@ -160,7 +156,7 @@ def main() -> None:
         for a in teams:
             m, m0 = np.mean(by_team[(row, a)]), np.mean(by_team[(NOMINAL, a)])
             cells.append(f"{m:.1f} ({m / m0:.3f}×)")
-        lo, hi = np.percentile(np.asarray(ms)[draws].mean(axis=1) / nominal_draws, [2.5, 97.5])
+        lo, hi = ratio_interval(np.asarray(ms), np.asarray(times[NOMINAL]))
         print(
             f"| {row} | {np.mean(ms):.1f} | {np.mean(ms) / nominal:.3f}× | {lo:.3f}–{hi:.3f} | "
             + " | ".join(cells)

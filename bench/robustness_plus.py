@@ -23,6 +23,7 @@ import numpy as np
 from scipy import stats
 
 from searchtrack import Scenario, run_mission
+from searchtrack.experiments.stats import ratio_interval
 
 TEAMS = ((2, 10), (4, 10), (8, 10))
 CONDITIONS: dict[str, dict] = {
@@ -35,7 +36,6 @@ CONDITIONS: dict[str, dict] = {
     },
 }
 METHODS = ("hybrid-plus", "hybrid", "central-kf")
-BOOTSTRAP = 4000  # resamples for the ratios' intervals
 
 
 def one(job: tuple[str, str, int, int, int]) -> tuple[str, str, int, int, float, float]:
@@ -71,10 +71,6 @@ def main() -> None:
     def values(cond: str, method: str, k: int) -> np.ndarray:
         return np.array([res[(cond, method, a, s)][k] for a, _ in TEAMS for s in seeds])
 
-    draws = np.random.default_rng(0).integers(
-        0, len(TEAMS) * len(seeds), (BOOTSTRAP, len(TEAMS) * len(seeds))
-    )
-
     lines = [
         f"open, agents {{2, 4, 8}} x 10 targets, seeds {seeds.start}-{seeds.stop - 1} "
         f"({len(TEAMS) * len(seeds)} missions per condition and method); mean over them.",
@@ -87,9 +83,7 @@ def main() -> None:
         mt, ct = values(cond, method, 0), values(cond, method, 1)
         nominal_runs = values("nominal", method, 0)
         nominal = nominal_runs.mean()
-        lo, hi = np.percentile(
-            mt[draws].mean(axis=1) / nominal_runs[draws].mean(axis=1), [2.5, 97.5]
-        )
+        lo, hi = ratio_interval(mt, nominal_runs)
         test = ""
         if method != "hybrid-plus":
             d = values(cond, "hybrid-plus", 0) - mt

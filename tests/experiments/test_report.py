@@ -12,7 +12,7 @@ from scipy import stats
 
 from searchtrack.experiments.report import build_report, load_results, write_report
 from searchtrack.experiments.spec import build_sweep
-from searchtrack.experiments.stats import paired_test, rank_marks
+from searchtrack.experiments.stats import paired_test, rank_marks, ratio_interval
 from searchtrack.experiments.sweep import run_sweep
 from tests.experiments.helpers import FIXTURES, store_from_csv
 from tests.helpers import cli
@@ -337,3 +337,20 @@ def test_report_has_the_censored_tracking_median_per_cell(tmp_path):
         text = table.rows[0][1][i].text
         assert text == (f"{want:.1f}" if math.isfinite(want) else ">")
     assert censored > 0  # the fixture has the case the table is for
+
+
+def test_ratio_interval_pairs_the_runs():
+    rng = np.random.default_rng(3)
+    ref = rng.uniform(50.0, 250.0, 200)  # runs that differ widely, as missions do
+    # The same runs 10 % longer: pairing leaves no doubt about the ratio.
+    lo, hi = ratio_interval(1.1 * ref, ref)
+    assert lo == pytest.approx(1.1, abs=1e-12) and hi == pytest.approx(1.1, abs=1e-12)
+    # Independent noise on top: an interval around the point ratio that narrows with more runs.
+    noisy = 1.1 * ref + rng.normal(0.0, 20.0, ref.size)
+    lo, hi = ratio_interval(noisy, ref)
+    assert lo < noisy.mean() / ref.mean() < hi
+    lo_few, hi_few = ratio_interval(noisy[:50], ref[:50])
+    assert hi_few - lo_few > hi - lo
+    assert ratio_interval(noisy, ref) == (lo, hi)  # the draws depend on the seed alone
+    with pytest.raises(ValueError, match="paired"):
+        ratio_interval(noisy, ref[:10])

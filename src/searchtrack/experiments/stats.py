@@ -181,6 +181,25 @@ def tracking_durations(
     return np.where(cleared, clear[seen], end_s) - first[seen], cleared
 
 
+def ratio_interval(
+    values: np.ndarray, reference: np.ndarray, resamples: int = 4000, seed: int = 0
+) -> tuple[float, float]:
+    """95 % paired bootstrap interval of mean(values) / mean(reference).
+
+    ``values[i]`` and ``reference[i]`` are the same run under two conditions (common seeds):
+    runs are drawn again with replacement, the same draw for both, ``resamples`` times. The
+    draws depend only on ``seed`` and the number of runs, so intervals computed for several
+    rows against one reference use the same draws.
+    """
+    x, ref = np.asarray(values, dtype=float), np.asarray(reference, dtype=float)
+    if x.shape != ref.shape or x.ndim != 1 or x.size == 0:
+        raise ValueError("values and reference must be paired runs: two 1-D arrays, same size")
+    draws = np.random.default_rng(seed).integers(0, x.size, (resamples, x.size))
+    ratios = x[draws].mean(axis=1) / ref[draws].mean(axis=1)
+    lo, hi = np.percentile(ratios, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
 def tracking_median(durations: np.ndarray, cleared: np.ndarray) -> float:
     """Kaplan–Meier median of tracking durations with the uncleared ones right-censored: the
     first duration at which the estimated share of targets still uncleared is at most one half.
