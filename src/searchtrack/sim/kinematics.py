@@ -163,11 +163,17 @@ class Kinematics(CommandedTeam):
                     del saved[who]
                     self.followers[who] = None
         final = self._separate(old, cand)
-        for a, (seg, pos, done) in saved.items():
+        for a, (seg, _, done) in saved.items():
             if final[a, 0] != cand[a, 0] or final[a, 1] != cand[a, 1]:
                 f = self.followers[a]
                 assert f is not None
-                f.seg, f.pos, f.done = seg, pos, done
+                f.seg, f.done = seg, done  # held back or sidestepped: not advanced
+        for a, f in enumerate(self.followers):
+            # A path goes on from where its agent is, toward its next point: after a
+            # sidestep, or a step on a velocity command, not from where the path had got
+            # to, which the next step would reach in one jump however far off that is.
+            if f is not None and (f.pos[0] != final[a, 0] or f.pos[1] != final[a, 1]):
+                f.pos = final[a].copy()
         self.distance_m += np.hypot(*(final - old).T)
         self.xy = final
 

@@ -303,6 +303,11 @@ def path_length(path: np.ndarray) -> float:
 #: agents there by a further 30 %; on the city maps they make no difference.
 ROAD_LANDMARKS = 16
 
+#: A detour edge of the road map (:class:`CellGraph`) follows a map-grid path at most this many
+#: belief cells long: across a wall to the neighbouring cell through a door up to about a
+#: cell and a half along it.
+DETOUR_CELLS = 4.0
+
 
 class CellGraph:
     """Shortest paths between belief cells: a coarse, fast road map for agents' decisions.
@@ -312,6 +317,18 @@ class CellGraph:
     search here touches ~(belief / map resolution)² fewer nodes than on the map grid, which is
     what makes evaluating every frontier for every agent each second affordable. Paths are
     polylines through representative points, collision-free by construction.
+
+    Straight segments alone leave the road map in pieces where passages are narrower than a
+    belief cell: a 0.4 m door in a wall between 1 m cells lies on no segment between two
+    cells' points (on ``room`` the straight road map had 16 parts, the largest with a quarter
+    of the cells, while a robot can walk through every door). So two neighbouring cells in
+    different parts of the straight road map are also joined when the map grid has a path
+    between their points no longer than :data:`DETOUR_CELLS` belief cells: the edge weighs
+    that path's length, and a road-map path through it follows the grid path's waypoints.
+    Where the straight road map is already in one piece (``open``), nothing is added. (The
+    information a planner samples along a road-map path, :func:`~searchtrack.planning.
+    information.path_samples`, still walks from cell point to cell point, so it counts a
+    detour edge by its straight length.)
 
     Args:
         planner: the map-grid planner (its inflated obstacles).
@@ -327,21 +344,74 @@ class CellGraph:
         ok = (dst >= 0) & (src < dst)
         src, dst = src[ok], dst[ok]
         a, b = geometry.cell_xy[src], geometry.cell_xy[dst]
-        clear = planner.segment_free(a, b) & planner.is_free(a) & planner.is_free(b)
-        src, dst = src[clear], dst[clear]
-        w = np.hypot(*(geometry.cell_xy[dst] - geometry.cell_xy[src]).T)
+        both_free = planner.is_free(a) & planner.is_free(b)
+        clear = planner.segment_free(a, b) & both_free
         n = geometry.n_cells
+        s_src, s_dst = src[clear], dst[clear]
+        w = np.hypot(*(geometry.cell_xy[s_dst] - geometry.cell_xy[s_src]).T)
+        #: (from cell, to cell) -> the waypoints between their points of a detour edge.
+        self.detours: dict[tuple[int, int], np.ndarray] = {}
+        d_src, d_dst, d_w = self._detour_edges(planner, geometry, s_src, s_dst, w, src, dst,
+                                               both_free & ~clear)  # fmt: skip
+        src, dst = np.concatenate([s_src, d_src]), np.concatenate([s_dst, d_dst])
+        w = np.concatenate([w, d_w])
         self.graph = sp.csr_matrix(
             (np.concatenate([w, w]), (np.concatenate([src, dst]), np.concatenate([dst, src]))),
             shape=(n, n),
         )
         self.n_nodes = n
 
+    def _detour_edges(
+        self,
+        planner: GridPlanner,
+        geometry,
+        s_src: np.ndarray,
+        s_dst: np.ndarray,
+        s_w: np.ndarray,
+        src: np.ndarray,
+        dst: np.ndarray,
+        blocked: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Edges between neighbouring cells in different parts of the straight road map
+        (``s_*``) whose segment is ``blocked`` but which a short map-grid path joins; their
+        waypoints go into :attr:`detours`."""
+        from scipy.sparse.csgraph import connected_components
+
+        n = geometry.n_cells
+        straight = sp.csr_matrix((s_w, (s_src, s_dst)), shape=(n, n))
+        _, part = connected_components(straight, directed=False)
+        cand = blocked & (part[src] != part[dst])
+        cap = DETOUR_CELLS * geometry.resolution_m
+        xy = geometry.cell_xy
+        out_src, out_dst, out_w = [], [], []
+        for u, v in zip(src[cand].tolist(), dst[cand].tolist(), strict=True):
+            path = planner.shortest_path(xy[u], xy[v], limit_m=cap)
+            if not len(path):
+                continue
+            path = np.vstack([path, xy[v][None]])
+            keep = np.concatenate([[True], np.hypot(*np.diff(path, axis=0).T) > 1e-12])
+            path = path[keep]
+            length = path_length(path)
+            if length > cap:
+                continue
+            out_src.append(u)
+            out_dst.append(v)
+            out_w.append(length)
+            inner = path[1:-1].copy()
+            self.detours[(u, v)] = inner
+            self.detours[(v, u)] = inner[::-1].copy()
+        return (
+            np.array(out_src, dtype=src.dtype),
+            np.array(out_dst, dtype=dst.dtype),
+            np.array(out_w, dtype=float),
+        )
+
     @cached_property
     def searches(self) -> ShortestPaths:
-        """Shortest-path searches on :attr:`graph`, goal-directed ones included (the edge
-        weights are the straight-line distances between the cells' points), which aim by
-        :data:`ROAD_LANDMARKS` landmarks as well as the line."""
+        """Shortest-path searches on :attr:`graph`, goal-directed ones included (an edge
+        weighs the straight-line distance between the cells' points, a detour edge more, so
+        the line bounds every distance), which aim by :data:`ROAD_LANDMARKS` landmarks as well
+        as the line."""
         return ShortestPaths(self.graph, self.geometry.cell_xy, landmarks=ROAD_LANDMARKS)
 
     def distances(
@@ -365,7 +435,7 @@ class CellGraph:
     def path_along(self, start_xy: np.ndarray, cells: np.ndarray) -> np.ndarray:
         """Polyline (K, 2) from ``start_xy`` through ``cells`` (from the start's cell on, as
         :meth:`path` walks them)."""
-        pts = self.geometry.cell_xy[np.asarray(cells, dtype=np.int64)]
+        pts = self._points(np.asarray(cells, dtype=np.int64))
         start = np.asarray(start_xy, dtype=float)
         if len(pts) >= 2 and self.planner.segment_free(start[None], pts[1:2])[0]:
             pts = pts[1:]  # the start cell's point may lie behind the agent: skip it
@@ -375,6 +445,19 @@ class CellGraph:
             if len(lead):
                 return np.vstack([lead, pts[1:]])
         return np.vstack([start[None], pts])
+
+    def _points(self, cells: np.ndarray) -> np.ndarray:
+        """The cells' points in order, with the waypoints of the detour edges between them."""
+        pts = self.geometry.cell_xy[cells]
+        if not self.detours or len(cells) < 2:
+            return pts
+        parts = [pts[:1]]
+        for i, (u, v) in enumerate(zip(cells[:-1].tolist(), cells[1:].tolist(), strict=True)):
+            inner = self.detours.get((u, v))
+            if inner is not None:
+                parts.append(inner)
+            parts.append(pts[i + 1 : i + 2])
+        return np.vstack(parts)
 
 
 def cell_graph_for(planner: GridPlanner, geometry) -> CellGraph:
