@@ -326,9 +326,9 @@ class CellGraph:
     between their points no longer than :data:`DETOUR_CELLS` belief cells: the edge weighs
     that path's length, and a road-map path through it follows the grid path's waypoints.
     Where the straight road map is already in one piece (``open``), nothing is added. (The
-    information a planner samples along a road-map path, :func:`~searchtrack.planning.
-    information.path_samples`, still walks from cell point to cell point, so it counts a
-    detour edge by its straight length.)
+    information a planner samples along a road-map path,
+    :func:`~searchtrack.planning.information.path_samples`, still walks from cell point to
+    cell point, so it counts a detour edge by its straight length.)
 
     Args:
         planner: the map-grid planner (its inflated obstacles).
