@@ -133,7 +133,7 @@ class Kinematics(CommandedTeam):
         step_m = speed * dt_s
         old = self.xy
         cand = old.copy()
-        saved: dict[int, tuple[int, np.ndarray, bool]] = {}
+        saved: dict[int, tuple[int, bool]] = {}  # followers advanced: their seg and done before
         stopped, velocity, followers = self.stopped.tolist(), self.velocity, self.followers
         for a in range(len(old)):
             if stopped[a]:
@@ -147,7 +147,7 @@ class Kinematics(CommandedTeam):
                 continue
             f = followers[a]
             if f is not None and not f.done:
-                saved[a] = (f.seg, f.pos.copy(), f.done)
+                saved[a] = (f.seg, f.done)
                 cand[a] = f.advance(step_m)
         moved = np.flatnonzero((cand != old).any(axis=1))
         if moved.size == 0:
@@ -163,7 +163,7 @@ class Kinematics(CommandedTeam):
                     del saved[who]
                     self.followers[who] = None
         final = self._separate(old, cand)
-        for a, (seg, _, done) in saved.items():
+        for a, (seg, done) in saved.items():
             if final[a, 0] != cand[a, 0] or final[a, 1] != cand[a, 1]:
                 f = self.followers[a]
                 assert f is not None
