@@ -56,9 +56,8 @@ def _confirm(
         ("hybrid", {}, False),  # the paper's method: the single sighting's gate
         ("hybrid", {"confirm_by_track": True}, True),
         ("hybrid-plus", {}, True),  # on by default
-        ("hybrid-plus", {"confirm_by_track": False}, False),
-        # with confirm_nearest (off since 2026-12-25) the nearer report alone goes
-        ("hybrid-plus", {"confirm_by_track": False, "confirm_nearest": True}, True),
+        ("hybrid-plus", {"confirm_by_track": False, "confirm_nearest": False}, False),
+        ("hybrid-plus", {"confirm_by_track": False}, True),  # the nearer report alone goes
     ],
 )
 def test_a_far_sighting_drops_distant_reports_only_without_the_track(method, params, far_kept):
@@ -120,7 +119,7 @@ def test_with_confirm_nearest_a_sighting_confirms_only_the_nearest_report(neares
 def test_a_target_that_confirmed_its_report_confirms_only_reports_made_since():
     """Its next detections leave the other targets' hypotheses in its gate alone (one at each
     HQ tick would go otherwise), but confirm a report of it that came in since."""
-    p = _perception("hybrid-plus", confirm_nearest=True)
+    p = _perception("hybrid-plus")
     mine, other = (10.5, 10.0), (10.0, 14.0)
     _confirm(p, (10.0, 10.0), (10.0, 10.0), 1.0, [mine, other], track_var=4.0)
     assert len(p.reports.mean) == 1

@@ -271,7 +271,7 @@ PRESETS: dict[str, dict[str, Any]] = {
                     ("refute at centre", {"refute_mass": 0.0}),
                     ("lost at 300 m2", {"lost_trace_m2": 300.0}),
                     ("confirm by sighting", {"confirm_by_track": False}),
-                    ("confirm nearest", {"confirm_nearest": True}),
+                    ("confirm all in gate", {"confirm_nearest": False}),
                     ("any track corroborates", {"corroborate_sharp": False}),
                     ("refute first", {"confirm_first": False}),
                 )
