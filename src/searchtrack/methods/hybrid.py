@@ -1240,9 +1240,9 @@ class HybridPlus(HybridMethod):
       instead of relaxing back to 0.5 at r = 1/90 s⁻¹, which makes every explored cell look
       unknown again about two minutes after it was seen, wherever it lies, and sends agents back
       over covered ground although a target spreads at only 0.2 m/s. (The paper's mechanism is
-      dropped, not replaced: putting it back shortens missions nowhere; in the latest
-      ablation it lengthens them by 0.8 / 2.1 / 2.6 s on open / city1 / city2, significantly
-      nowhere, and in earlier runs by up to 6.3 s on open, p = 0.0004.)
+      dropped, not replaced: putting it back shortens missions nowhere; in the ablation of
+      2026-12-25 it lengthens them by 0.7 / 4.1 / 3.8 s on open / city1 / city2, p = 0.29 /
+      0.019 / 0.044, and in earlier runs by up to 6.3 s on open, p = 0.0004.)
     - **Constant-velocity prediction** (``predictor = "cv"``): with the close-in track mode the
       predictor only enters HQ's track bids, where it rarely changes an assignment; CV is
       cheaper. (The LSTM is dropped for the same reason as the time-varying belief.)
@@ -1313,7 +1313,10 @@ class HybridPlus(HybridMethod):
       reporters' estimated reliability 0.63 → 0.87, the unreliable one's 0.64 → 0.75). The
       price: the unreliable reporter's random places are kept too, and agents are sent to
       them, so with such a reporter missions take longer than before
-      (``results/robustness-plus``).
+      (``results/robustness-plus``). In the ablation of 2026-12-25 ``confirm_nearest``
+      misses the ablation's rule (+1.5 / +1.5 / +0.4 s without it, p ≥ 0.21); it stays
+      because without it the generalisation preset's 16 generated maps took 3.3 s longer
+      (p = 0.002, 384 pairs; README, "hybrid-plus: what it changes and why").
 
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
