@@ -351,8 +351,9 @@ class CellGraph:
         w = np.hypot(*(geometry.cell_xy[s_dst] - geometry.cell_xy[s_src]).T)
         #: (from cell, to cell) -> the waypoints between their points of a detour edge.
         self.detours: dict[tuple[int, int], np.ndarray] = {}
-        d_src, d_dst, d_w = self._detour_edges(planner, geometry, s_src, s_dst, w, src, dst,
-                                               both_free & ~clear)  # fmt: skip
+        d_src, d_dst, d_w = self._detour_edges(
+            planner, geometry, s_src, s_dst, w, src, dst, both_free & ~clear
+        )
         src, dst = np.concatenate([s_src, d_src]), np.concatenate([s_dst, d_dst])
         w = np.concatenate([w, d_w])
         self.graph = sp.csr_matrix(
