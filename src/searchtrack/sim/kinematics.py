@@ -163,16 +163,17 @@ class Kinematics(CommandedTeam):
                     del saved[who]
                     self.followers[who] = None
         final = self._separate(old, cand)
+        # A path goes on from where its agent is, toward its next point, not from where the
+        # path had got to (which the next step would reach in one jump however far off that
+        # is): for an agent held back or sidestepped, and one moved by a velocity command.
         for a, (seg, done) in saved.items():
             if final[a, 0] != cand[a, 0] or final[a, 1] != cand[a, 1]:
                 f = self.followers[a]
                 assert f is not None
-                f.seg, f.done = seg, done  # held back or sidestepped: not advanced
-        for a, f in enumerate(self.followers):
-            # A path goes on from where its agent is, toward its next point: after a
-            # sidestep, or a step on a velocity command, not from where the path had got
-            # to, which the next step would reach in one jump however far off that is.
-            if f is not None and (f.pos[0] != final[a, 0] or f.pos[1] != final[a, 1]):
+                f.seg, f.done, f.pos = seg, done, final[a].copy()
+        for a in velocity:
+            f = self.followers[a]
+            if f is not None:
                 f.pos = final[a].copy()
         self.distance_m += np.hypot(*(final - old).T)
         self.xy = final

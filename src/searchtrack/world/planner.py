@@ -336,6 +336,8 @@ class CellGraph:
     """
 
     def __init__(self, planner: GridPlanner, geometry) -> None:
+        from scipy.sparse.csgraph import connected_components
+
         self.planner = planner
         self.geometry = geometry
         nb = geometry.neighbours
@@ -343,69 +345,35 @@ class CellGraph:
         dst = nb.ravel()
         ok = (dst >= 0) & (src < dst)
         src, dst = src[ok], dst[ok]
-        a, b = geometry.cell_xy[src], geometry.cell_xy[dst]
+        xy = geometry.cell_xy
+        a, b = xy[src], xy[dst]
         both_free = planner.is_free(a) & planner.is_free(b)
         clear = planner.segment_free(a, b) & both_free
         n = geometry.n_cells
-        s_src, s_dst = src[clear], dst[clear]
-        w = np.hypot(*(geometry.cell_xy[s_dst] - geometry.cell_xy[s_src]).T)
+        w = np.zeros(src.size)
+        w[clear] = np.hypot(*(b[clear] - a[clear]).T)
+        # Neighbours whose segment is blocked, in different parts of the straight road map,
+        # are joined through the map grid where a short path exists.
+        straight = sp.csr_matrix((w[clear], (src[clear], dst[clear])), shape=(n, n))
+        _, part = connected_components(straight, directed=False)
+        cand = both_free & ~clear & (part[src] != part[dst])
         #: (from cell, to cell) -> the waypoints between their points of a detour edge.
         self.detours: dict[tuple[int, int], np.ndarray] = {}
-        d_src, d_dst, d_w = self._detour_edges(
-            planner, geometry, s_src, s_dst, w, src, dst, both_free & ~clear
-        )
-        src, dst = np.concatenate([s_src, d_src]), np.concatenate([s_dst, d_dst])
-        w = np.concatenate([w, d_w])
+        cap = DETOUR_CELLS * geometry.resolution_m
+        edge = clear.copy()
+        for k in np.flatnonzero(cand).tolist():
+            u, v = int(src[k]), int(dst[k])
+            path = _grid_detour(planner, xy[u], xy[v], cap)
+            if path is not None:
+                edge[k], w[k] = True, path_length(path)
+                self.detours[(u, v)] = path[1:-1]
+                self.detours[(v, u)] = path[-2:0:-1].copy()
+        src, dst, w = src[edge], dst[edge], w[edge]
         self.graph = sp.csr_matrix(
             (np.concatenate([w, w]), (np.concatenate([src, dst]), np.concatenate([dst, src]))),
             shape=(n, n),
         )
         self.n_nodes = n
-
-    def _detour_edges(
-        self,
-        planner: GridPlanner,
-        geometry,
-        s_src: np.ndarray,
-        s_dst: np.ndarray,
-        s_w: np.ndarray,
-        src: np.ndarray,
-        dst: np.ndarray,
-        blocked: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Edges between neighbouring cells in different parts of the straight road map
-        (``s_*``) whose segment is ``blocked`` but which a short map-grid path joins; their
-        waypoints go into :attr:`detours`."""
-        from scipy.sparse.csgraph import connected_components
-
-        n = geometry.n_cells
-        straight = sp.csr_matrix((s_w, (s_src, s_dst)), shape=(n, n))
-        _, part = connected_components(straight, directed=False)
-        cand = blocked & (part[src] != part[dst])
-        cap = DETOUR_CELLS * geometry.resolution_m
-        xy = geometry.cell_xy
-        out_src, out_dst, out_w = [], [], []
-        for u, v in zip(src[cand].tolist(), dst[cand].tolist(), strict=True):
-            path = planner.shortest_path(xy[u], xy[v], limit_m=cap)
-            if not len(path):
-                continue
-            path = np.vstack([path, xy[v][None]])
-            keep = np.concatenate([[True], np.hypot(*np.diff(path, axis=0).T) > 1e-12])
-            path = path[keep]
-            length = path_length(path)
-            if length > cap:
-                continue
-            out_src.append(u)
-            out_dst.append(v)
-            out_w.append(length)
-            inner = path[1:-1].copy()
-            self.detours[(u, v)] = inner
-            self.detours[(v, u)] = inner[::-1].copy()
-        return (
-            np.array(out_src, dtype=src.dtype),
-            np.array(out_dst, dtype=dst.dtype),
-            np.array(out_w, dtype=float),
-        )
 
     @cached_property
     def searches(self) -> ShortestPaths:
@@ -459,6 +427,19 @@ class CellGraph:
                 parts.append(inner)
             parts.append(pts[i + 1 : i + 2])
         return np.vstack(parts)
+
+
+def _grid_detour(
+    planner: GridPlanner, a: np.ndarray, b: np.ndarray, cap_m: float
+) -> np.ndarray | None:
+    """The map grid's path (K, 2) from point ``a`` to point ``b``, both ends included and no
+    point repeated, if it is at most ``cap_m`` long (else None)."""
+    path = planner.shortest_path(a, b, limit_m=cap_m)
+    if not len(path):
+        return None
+    path = np.vstack([path, b[None]])
+    path = path[np.concatenate([[True], np.hypot(*np.diff(path, axis=0).T) > 1e-12])]
+    return path if path_length(path) <= cap_m else None
 
 
 def cell_graph_for(planner: GridPlanner, geometry) -> CellGraph:
