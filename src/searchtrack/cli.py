@@ -109,7 +109,8 @@ _NO_GENERATOR: dict[str, Any] = {"generator": None, "generator_seed": None, "par
 @app.command()
 def run(
     env: Annotated[
-        str | None, typer.Option(help="Built-in environment: open, city1, city2.")
+        str | None,
+        typer.Option(help="Built-in environment (default city2; 'searchtrack maps' lists them)."),
     ] = None,
     map_file: Annotated[
         Path | None,
@@ -124,7 +125,8 @@ def run(
     agents: Annotated[int | None, typer.Option(help="Number of agents (default 4).")] = None,
     targets: Annotated[int | None, typer.Option(help="Number of targets (default 5).")] = None,
     method: Annotated[
-        str | None, typer.Option(help="Method name (see 'searchtrack methods').")
+        str | None,
+        typer.Option(help="Method name (default nearest-frontier; see 'searchtrack methods')."),
     ] = None,
     seed: Annotated[int | None, typer.Option(help="Scenario seed (default 0).")] = None,
     cap_s: Annotated[
