@@ -1316,7 +1316,9 @@ class HybridPlus(HybridMethod):
       (``results/robustness-plus``). In the ablation of 2026-12-25 ``confirm_nearest``
       misses the ablation's rule (+1.5 / +1.5 / +0.4 s without it, p ≥ 0.21); it stays
       because without it the generalisation preset's 16 generated maps took 3.3 s longer
-      (p = 0.002, 384 pairs; README, "hybrid-plus: what it changes and why").
+      (p = 0.002, 384 pairs; README, "hybrid-plus: what it changes and why"). A power-sized
+      run on fresh seeds (``results/confirm-nearest``, 324 pairs per environment) gave
+      +0.9 / +1.2 / +0.7 s without it (p ≥ 0.22).
 
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
