@@ -11,6 +11,7 @@ import pytest
 from searchtrack.sim.world import seal
 from searchtrack.world import BeliefGeometry, GridPlanner, OccupancyMap, cache
 from searchtrack.world.cache import cache_root, cached_arrays, entry_name
+from searchtrack.world.planner import CellGraph
 
 
 def small_map(res: float = 0.4, origin=(0.0, 0.0)) -> OccupancyMap:
@@ -95,6 +96,41 @@ def test_geometry_and_planner_round_trip(cache_dir, monkeypatch):
     d2, p2 = planner2.distances(np.array([0]), predecessors=True)
     np.testing.assert_array_equal(d1, d2)
     np.testing.assert_array_equal(p1, p2)
+
+
+def test_road_map_round_trip_with_its_detour_edges(cache_dir, monkeypatch):
+    """A wall with a 0.4 m door between 1 m belief cells: the road map needs detour edges, and
+    the second build reads them back from the entry, the same edges and waypoints."""
+    occ = np.zeros((30, 30), dtype=bool)
+    occ[:, 14:17] = True
+    occ[20, 14:17] = False  # a door one grid cell wide
+    m = OccupancyMap(occ, 0.4, (0.0, 0.0), "door")
+    planner, geom = GridPlanner(m, 0.2), BeliefGeometry(m, 1.0, 4.0, True)
+    graph = CellGraph(planner, geom)
+    assert graph.detours
+    assert "roadmap" in {p.name.split("-")[0] for p in cache_dir.iterdir()}
+
+    def no_build(*args):
+        raise AssertionError("built although cached")
+
+    monkeypatch.setattr(CellGraph, "_build_arrays", no_build)
+    m2 = OccupancyMap(occ.copy(), 0.4, (0.0, 0.0), "door")
+    graph2 = CellGraph(GridPlanner(m2, 0.2), BeliefGeometry(m2, 1.0, 4.0, True))
+    for k in ("data", "indices", "indptr"):
+        a, b = getattr(graph.graph, k), getattr(graph2.graph, k)
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+    assert graph.detours.keys() == graph2.detours.keys()
+    for key, pts in graph.detours.items():
+        np.testing.assert_array_equal(pts, graph2.detours[key])
+    d1, p1 = graph.distances(np.array([0]), predecessors=True)
+    d2, p2 = graph2.distances(np.array([0]), predecessors=True)
+    np.testing.assert_array_equal(d1, d2)
+    np.testing.assert_array_equal(p1, p2)
+    far = int(np.argmax(np.where(np.isfinite(d1), d1, -1.0)))
+    np.testing.assert_array_equal(
+        graph.path(geom.cell_xy[0], p1, far), graph2.path(geom.cell_xy[0], p2, far)
+    )
 
 
 def test_large_arrays_are_memory_mapped_read_only_and_seal(cache_dir, monkeypatch):

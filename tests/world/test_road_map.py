@@ -60,11 +60,8 @@ def test_road_map_paths_are_free_and_as_long_as_the_distances(env):
             # The start's own point is skipped when the path can go straight past it, so the
             # polyline is at most as long as the search's distance.
             assert path_length(path) <= dist[dst] + 1e-9
-            if (
-                len(cells) > 1
-                and not planner.segment_free(geo.cell_xy[src][None], geo.cell_xy[cells[-2]][None])[
-                    0
-                ]
-            ):
-                assert path_length(path) == pytest.approx(dist[dst])
+            if len(cells) > 1:
+                start, second = geo.cell_xy[src], geo.cell_xy[cells[-2]]
+                if not planner.segment_free(start[None], second[None])[0]:
+                    assert path_length(path) == pytest.approx(dist[dst])
     assert through_detour > 0

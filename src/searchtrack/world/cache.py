@@ -1,8 +1,9 @@
 """Disk cache of map-derived arrays: built once per map and machine, shared by processes.
 
 What depends only on a map and a few parameters (the planner's graph, the belief grid's cells
-and visibility footprints) is stored the first time it is built and read back afterwards; every
-process of a sweep then maps the same files instead of building its own copy.
+and visibility footprints, the belief cells' road map) is stored the first time it is built and
+read back afterwards; every process of a sweep then maps the same files instead of building its
+own copy.
 
 Location:
     ``$SEARCHTRACK_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/searchtrack``, else

@@ -336,10 +336,40 @@ class CellGraph:
     """
 
     def __init__(self, planner: GridPlanner, geometry) -> None:
-        from scipy.sparse.csgraph import connected_components
-
         self.planner = planner
         self.geometry = geometry
+        n = geometry.n_cells
+        # Depends only on the map, the robot radius and the belief grid: kept in the disk
+        # cache (the detour edges' grid searches take 0.5 s on ``warehouse``).
+        params = {
+            "radius_m": planner.radius_m,
+            "resolution_m": geometry.resolution_m,
+            "max_range_m": geometry.max_range_m,
+            "occlusion": bool(geometry.occlusion),
+            "detour_cells": DETOUR_CELLS,
+        }
+        arrays = cached_arrays("roadmap", planner.map, params, self._build_arrays)
+        self.graph = sp.csr_matrix((n, n), dtype=np.float64)
+        # Set directly: the constructor would copy the (memory-mapped, read-only) arrays.
+        self.graph.data = arrays["graph_data"]
+        self.graph.indices = arrays["graph_indices"]
+        self.graph.indptr = arrays["graph_indptr"]
+        self.n_nodes = n
+        # Detour edges, both directions: ``detour_key`` (sorted) is u·n + v, and the waypoints
+        # between the two cells' points are ``detour_xy[detour_ptr[i]:detour_ptr[i + 1]]``.
+        self._detour_key = arrays["detour_key"]
+        ptr, pts = arrays["detour_ptr"], arrays["detour_xy"]
+        #: (from cell, to cell) -> the waypoints between their points of a detour edge.
+        self.detours: dict[tuple[int, int], np.ndarray] = {
+            (k // n, k % n): pts[ptr[i] : ptr[i + 1]]
+            for i, k in enumerate(self._detour_key.tolist())
+        }
+
+    def _build_arrays(self) -> dict[str, np.ndarray]:
+        """The road map's edges (CSR) and its detour edges' waypoints (see :meth:`__init__`)."""
+        from scipy.sparse.csgraph import connected_components
+
+        planner, geometry = self.planner, self.geometry
         nb = geometry.neighbours
         src = np.repeat(np.arange(geometry.n_cells), nb.shape[1])
         dst = nb.ravel()
@@ -357,8 +387,7 @@ class CellGraph:
         straight = sp.csr_matrix((w[clear], (src[clear], dst[clear])), shape=(n, n))
         _, part = connected_components(straight, directed=False)
         cand = both_free & ~clear & (part[src] != part[dst])
-        #: (from cell, to cell) -> the waypoints between their points of a detour edge.
-        self.detours: dict[tuple[int, int], np.ndarray] = {}
+        detours: dict[int, np.ndarray] = {}  # u·n + v -> waypoints from u's point to v's
         cap = DETOUR_CELLS * geometry.resolution_m
         edge = clear.copy()
         for k in np.flatnonzero(cand).tolist():
@@ -366,14 +395,25 @@ class CellGraph:
             path = _grid_detour(planner, xy[u], xy[v], cap)
             if path is not None:
                 edge[k], w[k] = True, path_length(path)
-                self.detours[(u, v)] = path[1:-1]
-                self.detours[(v, u)] = path[-2:0:-1].copy()
+                detours[u * n + v] = path[1:-1]
+                detours[v * n + u] = path[-2:0:-1]
         src, dst, w = src[edge], dst[edge], w[edge]
-        self.graph = sp.csr_matrix(
+        graph = sp.csr_matrix(
             (np.concatenate([w, w]), (np.concatenate([src, dst]), np.concatenate([dst, src]))),
             shape=(n, n),
         )
-        self.n_nodes = n
+        keys = sorted(detours)
+        sizes = [len(detours[k]) for k in keys]
+        return {
+            "graph_data": graph.data,
+            "graph_indices": graph.indices,
+            "graph_indptr": graph.indptr,
+            "detour_key": np.array(keys, dtype=np.int64),
+            "detour_ptr": np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+            "detour_xy": (
+                np.vstack([detours[k] for k in keys]) if keys else np.zeros((0, 2))
+            ).astype(float),
+        }
 
     @cached_property
     def searches(self) -> ShortestPaths:
@@ -418,14 +458,16 @@ class CellGraph:
     def _points(self, cells: np.ndarray) -> np.ndarray:
         """The cells' points in order, with the waypoints of the detour edges between them."""
         pts = self.geometry.cell_xy[cells]
-        if not self.detours or len(cells) < 2:
+        if not self._detour_key.size or len(cells) < 2:
             return pts
-        parts = [pts[:1]]
-        for i, (u, v) in enumerate(zip(cells[:-1].tolist(), cells[1:].tolist(), strict=True)):
-            inner = self.detours.get((u, v))
-            if inner is not None:
-                parts.append(inner)
-            parts.append(pts[i + 1 : i + 2])
+        hops = np.flatnonzero(np.isin(cells[:-1] * self.n_nodes + cells[1:], self._detour_key))
+        if not hops.size:
+            return pts
+        parts, done = [], 0
+        for i in hops.tolist():
+            parts += [pts[done : i + 1], self.detours[(int(cells[i]), int(cells[i + 1]))]]
+            done = i + 1
+        parts.append(pts[done:])
         return np.vstack(parts)
 
 
