@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
+from searchtrack.scenario import Scenario
 from searchtrack.sensing.reporters import Reporters
 from searchtrack.sensing.sensor import Sensor, TeamParams, measurement_std
+from searchtrack.sim.engine import Mission
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.visibility import BeliefGeometry
 
@@ -134,10 +136,45 @@ def test_reporters_rate_noise_loss_and_unreliability():
     assert len(good) == pytest.approx(t_total / 10, rel=0.1)
     z = np.array([r.z for r in good])
     assert z.std(axis=0) == pytest.approx([0.5, 0.5], rel=0.1)
-    assert all(np.allclose(r.z, free[0]) and r.target == -1 for r in bad)  # q = 1: always made up
+    assert all(r.target == -1 for r in bad)  # q = 1: always made up
+    # ... at the one free spot, with the reporter's noise as a true report has
+    zb = np.array([r.z for r in bad])
+    assert zb.mean(axis=0) == pytest.approx(free[0], abs=0.1)
+    assert zb.std(axis=0) == pytest.approx([1.0, 1.0], rel=0.1)
     lost = np.mean([r.lost for r in out])
     assert lost == pytest.approx(0.25, abs=0.03)
     # No reports about cleared targets.
     assert reps.step(t_total + 100, target, np.array([False])) == [] or all(
         r.target == -1 for r in reps.step(t_total + 200, target, np.array([False]))
     )
+
+
+def test_made_up_reports_are_not_told_apart_by_where_they_lie_on_the_grid():
+    """A method that flags reports at free cells' centres (the made-up reports' spot before they
+    got a point of the cell and the reporter's noise) must find no more of them among the
+    made-up reports than among the true ones: none."""
+    sc = Scenario.build(
+        {
+            "map": {"env": "open"},
+            "agents": {"count": 1},
+            "targets": {"count": 10},
+            "cap_s": 200.0,
+            "reporters": {"count": 4, "unreliable": 2, "unreliable_prob": 0.5},
+        }
+    )
+    m = Mission(sc, method="random")
+    m.run(record=False)
+    res = m.map.resolution_m
+    origin = np.asarray(m.map.origin_m)
+
+    def offsets(reports: list) -> np.ndarray:
+        z = np.array([r.z for r in reports])
+        return np.abs((z - origin) / res % 1.0 - 0.5)  # 0: a cell's centre
+
+    fake = [r for r in m.reports if r.target < 0]
+    true = [r for r in m.reports if r.target >= 0]
+    assert len(fake) >= 20 and len(true) >= 20
+    for group in (fake, true):
+        off = offsets(group)
+        assert (off.max(axis=1) < 1e-6).sum() == 0
+        assert off.mean() == pytest.approx(0.25, abs=0.06)  # uniform over the cell

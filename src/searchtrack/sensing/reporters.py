@@ -5,6 +5,10 @@ Reporter e reports at Poisson times (mean period T_e), each time about a random 
 not yet cleared, anywhere on the map, with noise N(0, σ_e² I). An unreliable reporter instead
 names a random free spot with probability q; its σ_e says nothing about q. Each report is lost on
 its way to HQ with probability p_ef. Reports carry no target identity.
+
+A made-up report must not give itself away by its value. The free spot is a uniform point of a
+random free cell (not the cell's centre: a centre on the map's lattice would tell a method which
+reports are made up), and it carries the reporter's noise N(0, σ_e² I) as a true report does.
 """
 
 from __future__ import annotations
@@ -34,8 +38,9 @@ class Reporters:
         mean_period_s: mean time between one reporter's reports [s].
         unreliable_prob: q.
         loss_prob: p_ef.
-        free_points: (K, 2) free positions for made-up reports [m].
+        free_points: (K, 2) centres of the free cells for made-up reports [m].
         rng: the reports random stream.
+        cell_m: side of those cells [m]; a made-up report is a uniform point of one of them.
     """
 
     def __init__(
@@ -47,6 +52,7 @@ class Reporters:
         loss_prob: float,
         free_points: np.ndarray,
         rng: np.random.Generator,
+        cell_m: float = 0.0,
     ) -> None:
         self.sigma_m = np.asarray(sigma_m, dtype=float)
         self.unreliable = np.asarray(unreliable, dtype=bool)
@@ -55,6 +61,7 @@ class Reporters:
         self.loss_prob = float(loss_prob)
         self.free_points = free_points
         self.rng = rng
+        self.cell_m = float(cell_m)
         self.next_t = rng.exponential(self.mean_period_s, size=self.sigma_m.size)
 
     def step(self, t: float, target_xy: np.ndarray, target_active: np.ndarray) -> list[Report]:
@@ -70,6 +77,8 @@ class Reporters:
             k = int(live[self.rng.integers(live.size)])
             if self.unreliable[e] and self.rng.random() < self.unreliable_prob:
                 z = self.free_points[self.rng.integers(len(self.free_points))].astype(float)
+                z = z + (self.rng.random(2) - 0.5) * self.cell_m
+                z = z + self.rng.normal(0.0, self.sigma_m[e], size=2)
                 k = -1
             else:
                 z = target_xy[k] + self.rng.normal(0.0, self.sigma_m[e], size=2)

@@ -242,6 +242,7 @@ class Mission:
             rp.loss_prob,
             free_pts,
             stream(seed, "reports"),
+            self.planner.map.resolution_m,
         )
         self.sensor = make_sensor(sc.sensor.model, self.map, self.geometry, self.team,
                                   sc.sensor.occlusion)  # fmt: skip
