@@ -29,7 +29,10 @@ from multiprocessing import Pool
 import numpy as np
 
 from searchtrack import Scenario
+from searchtrack.errors import SearchtrackError
+from searchtrack.methods.base import make_method
 from searchtrack.sim.engine import Mission
+from searchtrack.world.builtin import BUILTIN_ENVS
 from tracking_controlled import parse_method  # bench/, the script's own folder
 
 CLASSES = ("away", "toward", "across")
@@ -86,9 +89,18 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    for label in methods:
-        parse_method(label)  # a bad parameter fails here, before any mission
-    cells = [tuple(int(x) for x in c.split("x")) for c in args.cells.split(",")]
+    for label in methods:  # a bad name or parameter fails here, before any mission
+        try:
+            make_method(*parse_method(label))
+        except SearchtrackError as exc:
+            ap.error(f"--methods: {exc}")
+    try:
+        cells = [(int(a), int(t)) for a, t in (c.split("x") for c in args.cells.split(","))]
+    except ValueError:
+        ap.error(f"--cells: expected agents x targets, e.g. 2x5,4x5; got {args.cells!r}")
+    unknown = [e for e in args.envs if e not in BUILTIN_ENVS]
+    if unknown:
+        ap.error(f"--envs: unknown {', '.join(unknown)}; known: {', '.join(BUILTIN_ENVS)}")
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(
         f"cells {args.cells}, seeds {seeds.start}-{seeds.stop - 1}, first sightings from "
