@@ -1227,6 +1227,11 @@ class HybridPlus(HybridMethod):
       with ``hybrid-plus`` before this change (open, 4 agents × 5 targets, seeds 500–539):
       targets were first reported 16.5 s into a mission on average, and the team first saw them
       52 s after that (median 39 s); on city2 (4 × 5) 146 s after it (median 142 s).
+      The price is in the tracking time: an agent sent to a report arrives where the target
+      was, and comes upon it from behind more often than a searching agent does (on the city
+      maps 32–42 % of first sightings are of a target walking away, against 15–25 % for the
+      baselines; ``bench/encounters.py``), and a target walking away is closed in on at
+      s_a − s_o.
     - **Track mode closes in** (``track_policy = "close-in"``): on its target the agent heads
       for the Kalman estimate led by the target's velocity over the travel time, straight or
       along the grid path, stopping ``standoff_m`` short, instead of scoring velocity samples
