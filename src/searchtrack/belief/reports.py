@@ -33,6 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: Process noise of a hypothesis' velocity with ``ReportRules.velocity`` [m²/s³]: a target
+#: turns, so the velocity a few reports gave is forgotten over tens of seconds.
+VELOCITY_Q = 0.002
+
 
 @dataclass(frozen=True)
 class ReportRules:
@@ -62,6 +66,12 @@ class ReportRules:
             A far sighting is metres off (σ_o·d), so its hit lands in another cell while the
             cell the target stands in counts as seen without a detection: refuted first, the
             report of a target in plain view counts against its reporter.
+        velocity: a hypothesis is a constant-velocity Kalman filter of its reports (per axis,
+            position and velocity, the same covariance on both axes; the velocity's prior
+            variance s_o², process noise :data:`VELOCITY_Q`, its variance never above s_o²),
+            so two or more reports of a
+            walking target place it where it walks to, not where it was last reported (False:
+            the paper's Gaussian that stays put and spreads at s_o).
     """
 
     refute_mass: float | None = None
@@ -70,6 +80,7 @@ class ReportRules:
     confirm_nearest: bool = False
     corroborate_sharp: bool = False
     confirm_first: bool = False
+    velocity: bool = False
 
 
 @dataclass
@@ -164,6 +175,11 @@ class ReportBelief:
         self.var = np.zeros(0)  # per-axis variance at t_ref
         self.t_ref = np.zeros(0)
         self.reporter = np.zeros(0, dtype=np.int64)
+        # With rules.velocity: each hypothesis' velocity [m/s] and the position-velocity and
+        # velocity variances per axis at t_ref.
+        self.vel = np.zeros((0, 2))
+        self.pxv = np.zeros(0)
+        self.pvv = np.zeros(0)
 
     @property
     def refute_mass(self) -> float | None:
@@ -181,7 +197,19 @@ class ReportBelief:
 
     def var_now(self, t: float) -> np.ndarray:
         """Per-axis variance of every hypothesis at time ``t`` [m²]."""
-        return self.var + (self.speed * np.maximum(t - self.t_ref, 0.0)) ** 2
+        dt = np.maximum(t - self.t_ref, 0.0)
+        if self.rules.velocity:
+            # The velocity's variance grows with the process noise up to s_o², the speed
+            # bound: a hypothesis of one report spreads exactly as the paper's does.
+            pvv = np.minimum(self.pvv + VELOCITY_Q * dt / 3.0, self.speed**2)
+            return self.var + 2.0 * dt * self.pxv + dt**2 * pvv
+        return self.var + (self.speed * dt) ** 2
+
+    def mean_now(self, t: float) -> np.ndarray:
+        """Position of every hypothesis at time ``t`` (H, 2) [m]."""
+        if self.rules.velocity:
+            return self.mean + self.vel * np.maximum(t - self.t_ref, 0.0)[:, None]
+        return self.mean
 
     def add_report(
         self, z: np.ndarray, reporter: int, t: float, track_mean: np.ndarray, track_var: np.ndarray
@@ -202,12 +230,16 @@ class ReportBelief:
         self.prune(t)
         if len(self.mean):
             v = self.var_now(t)
-            d2 = ((self.mean - z) ** 2).sum(axis=1) / (v + r_var)
+            mean = self.mean_now(t)
+            d2 = ((mean - z) ** 2).sum(axis=1) / (v + r_var)
             k = int(np.argmin(d2))
             if d2[k] <= self.gate2:
-                w = v[k] / (v[k] + r_var)
-                self.mean[k] = self.mean[k] + w * (z - self.mean[k])
-                self.var[k] = v[k] * r_var / (v[k] + r_var)
+                if self.rules.velocity:
+                    self._update_moving(k, z, r_var, t)
+                else:
+                    w = v[k] / (v[k] + r_var)
+                    self.mean[k] = self.mean[k] + w * (z - self.mean[k])
+                    self.var[k] = v[k] * r_var / (v[k] + r_var)
                 self.t_ref[k] = t
                 if self.reporter[k] != reporter:
                     # Two sources agree: both gain credit.
@@ -220,7 +252,33 @@ class ReportBelief:
         self.var = np.append(self.var, r_var)
         self.t_ref = np.append(self.t_ref, t)
         self.reporter = np.append(self.reporter, reporter)
+        self.vel = np.vstack([self.vel, np.zeros((1, 2))])
+        self.pxv = np.append(self.pxv, 0.0)
+        self.pvv = np.append(self.pvv, self.speed**2)
         return "new"
+
+    def _update_moving(self, k: int, z: np.ndarray, r_var: float, t: float) -> None:
+        """Kalman update of hypothesis ``k``'s position and velocity with report z (per
+        axis, the same gains on both), predicted from its t_ref to ``t`` first; its speed is
+        capped at 1.25 s_o, the bound targets keep."""
+        dt, q, top2 = max(t - float(self.t_ref[k]), 0.0), VELOCITY_Q, self.speed**2
+        x = self.mean[k] + self.vel[k] * dt
+        pxx = float(self.var_now(t)[k])
+        pvv = min(self.pvv[k] + q * dt, top2)
+        # (with the variances capped, the covariance must stay positive definite)
+        pxv_free = self.pxv[k] + dt * min(self.pvv[k] + q * dt / 2.0, top2)
+        pxv = min(pxv_free, 0.999 * np.sqrt(pxx * pvv))
+        s = pxx + r_var
+        kx, kv = pxx / s, pxv / s
+        y = z - x
+        self.mean[k] = x + kx * y
+        vel = self.vel[k] + kv * y
+        top = 1.25 * self.speed
+        speed = float(np.hypot(*vel))
+        self.vel[k] = vel * (top / speed) if speed > top else vel
+        self.var[k] = (1.0 - kx) * pxx
+        self.pxv[k] = (1.0 - kx) * pxv
+        self.pvv[k] = pvv - kv * pxv
 
     def confirm_near(self, z: np.ndarray, r_var: float, t: float, label: int | None = None) -> None:
         """An agent detected target ``label`` at z (variance r_var): confirm and drop the
@@ -228,7 +286,7 @@ class ReportBelief:
         confirmed one, only among those reported since (the rest were judged others')."""
         if not len(self.mean):
             return
-        d2 = ((self.mean - z) ** 2).sum(axis=1) / (self.var_now(t) + r_var)
+        d2 = ((self.mean_now(t) - z) ** 2).sum(axis=1) / (self.var_now(t) + r_var)
         if self.rules.confirm_nearest:
             if label is not None and label in self.confirmed_at:
                 d2 = np.where(self.t_ref > self.confirmed_at[label], d2, np.inf)
@@ -257,13 +315,14 @@ class ReportBelief:
         """
         if not len(self.mean):
             return
-        cell_of = index_at(self.mean)
+        mean = self.mean_now(t)
+        cell_of = index_at(mean)
         var = self.var_now(t)
         sharp = var < 9.0
         hit = sharp & (cell_of >= 0) & seen[np.maximum(cell_of, 0)]
         if self.refute_mass is not None:
             for h in np.flatnonzero(hit):
-                share = _share_seen(self.mean[h], float(var[h]), seen, index_at, spacing_m)
+                share = _share_seen(mean[h], float(var[h]), seen, index_at, spacing_m)
                 hit[h] = share >= self.refute_mass
         if hit.any():
             np.add.at(self.refuted, self.reporter[hit], 1.0)
@@ -277,15 +336,21 @@ class ReportBelief:
     def _keep(self, keep: np.ndarray) -> None:
         self.mean, self.var = self.mean[keep], self.var[keep]
         self.t_ref, self.reporter = self.t_ref[keep], self.reporter[keep]
+        self.vel, self.pxv, self.pvv = self.vel[keep], self.pxv[keep], self.pvv[keep]
 
     def snapshot(self, t: float) -> Hypotheses:
         """The hypotheses at time ``t`` with their trust weights (what HQ broadcasts)."""
         self.prune(t)
         w = self.weights()
+        if self.rules.velocity:
+            # Brought to ``t``; from there a reader spreads them at s_o, as any hypothesis.
+            mean, var, t_ref = self.mean_now(t), self.var_now(t), np.full(len(self.mean), t)
+        else:
+            mean, var, t_ref = self.mean.copy(), self.var.copy(), self.t_ref.copy()
         return Hypotheses(
-            self.mean.copy(),
-            self.var.copy(),
-            self.t_ref.copy(),
+            mean,
+            var,
+            t_ref,
             w[self.reporter] if len(self.reporter) else np.zeros(0),
             self.reporter.copy(),
             t,

@@ -201,6 +201,9 @@ class HybridParams(MethodParams):
     # At HQ's tick the period's detections confirm report hypotheses before its misses refute
     # them (False: refutation first); see belief.reports.ReportRules.
     confirm_first: bool = False
+    # A report hypothesis carries a velocity, a constant-velocity Kalman filter of its reports
+    # (False: it stays where it was reported and spreads); see belief.reports.ReportRules.
+    report_velocity: bool = False
 
 
 class _Shared:
@@ -1166,6 +1169,7 @@ class HybridMethod(Method[HybridParams]):
             confirm_nearest=p.confirm_nearest,
             corroborate_sharp=p.corroborate_sharp,
             confirm_first=p.confirm_first,
+            velocity=p.report_velocity,
         )
 
     def hq(self) -> HQPolicy | None:
