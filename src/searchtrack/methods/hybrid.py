@@ -1365,6 +1365,7 @@ class HybridPlus(HybridMethod):
         confirm_nearest: bool = True
         corroborate_sharp: bool = True
         confirm_first: bool = True
+        report_velocity: bool = True
 
 
 @register
