@@ -1329,6 +1329,17 @@ class HybridPlus(HybridMethod):
       run on fresh seeds (``results/confirm-nearest``, 324 pairs per environment) gave
       +0.9 / +1.2 / +0.7 s without it (p ≥ 0.22).
 
+    - **Report hypotheses carry a velocity** (``report_velocity = True``; see
+      :class:`~searchtrack.belief.reports.ReportRules`). HQ keeps each hypothesis as a
+      constant-velocity Kalman filter of its reports instead of a Gaussian that stays where
+      it was last reported and spreads at s_o; a hypothesis of one report is the paper's. Two
+      or more reports of a walking target place it where it walks to, and the agent sent to
+      it heads there rather than to where the target was (it came upon its target from
+      behind, ``bench/encounters.py``). In the ablation grid it missed the rule (−0.5 /
+      +0.3 / +2.8 s without it, p ≥ 0.12); a confirmatory run sized for power, planned before
+      it ran (``results/report-velocity``, 324 pairs per environment), gave +1.3 / +2.3 /
+      +5.1 s without it (p = 0.073 / 0.13 / 3e-6).
+
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
     off (σ_o·d), often inside a building or in a street the agent sees is empty, and the track
