@@ -274,7 +274,6 @@ PRESETS: dict[str, dict[str, Any]] = {
                     ("confirm all in gate", {"confirm_nearest": False}),
                     ("any track corroborates", {"corroborate_sharp": False}),
                     ("refute first", {"confirm_first": False}),
-                    ("no report velocity", {"report_velocity": False}),
                 )
             ),
             {"name": "hybrid", "label": "hybrid"},

@@ -1329,17 +1329,6 @@ class HybridPlus(HybridMethod):
       run on fresh seeds (``results/confirm-nearest``, 324 pairs per environment) gave
       +0.9 / +1.2 / +0.7 s without it (p ≥ 0.22).
 
-    - **Report hypotheses carry a velocity** (``report_velocity = True``; see
-      :class:`~searchtrack.belief.reports.ReportRules`). HQ keeps each hypothesis as a
-      constant-velocity Kalman filter of its reports instead of a Gaussian that stays where
-      it was last reported and spreads at s_o; a hypothesis of one report is the paper's. Two
-      or more reports of a walking target place it where it walks to, and the agent sent to
-      it heads there rather than to where the target was (it came upon its target from
-      behind, ``bench/encounters.py``). In the ablation grid it missed the rule (−0.5 /
-      +0.3 / +2.8 s without it, p ≥ 0.12); a confirmatory run sized for power, planned before
-      it ran (``results/report-velocity``, 324 pairs per environment), gave +1.3 / +2.3 /
-      +5.1 s without it (p = 0.073 / 0.13 / 3e-6).
-
     Tried and off by default: a histogram filter of the tracked target (``target_filter``;
     :class:`~searchtrack.belief.target_grid.TargetGrid`). A first sighting from 6–8 m is metres
     off (σ_o·d), often inside a building or in a street the agent sees is empty, and the track
@@ -1352,6 +1341,14 @@ class HybridPlus(HybridMethod):
     it saved about 3 s per mission over three seed sets (p < 0.001); since, nothing
     (``results/filter-confirm``: +0.5 s over 1782 pairs, p = 0.42), though it still
     shortens tracking on city1.
+
+    Tried and off too: report hypotheses that carry a velocity (``report_velocity``; see
+    :class:`~searchtrack.belief.reports.ReportRules`), a constant-velocity Kalman filter of
+    each hypothesis' reports in place of a Gaussian that stays where it was last reported.
+    A confirmatory run sized for power passed its planned test (``results/report-velocity``:
+    +5.1 s on city2 without it, p = 3e-6), but in the whole ablation with it on, three of the
+    report rules above lost their significance; it stays off until they are tested together
+    (README, "hybrid-plus: what it changes and why").
 
     Tried and off too: ``lead_speed_cap`` (the close-in aim led by the track's velocity capped
     at s_o) and a shorter lead (``lead_max_s``); neither shortens missions in the ablation.
@@ -1376,7 +1373,6 @@ class HybridPlus(HybridMethod):
         confirm_nearest: bool = True
         corroborate_sharp: bool = True
         confirm_first: bool = True
-        report_velocity: bool = True
 
 
 @register
