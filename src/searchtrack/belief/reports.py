@@ -5,7 +5,8 @@ against the hypotheses it holds and against the agents' tracks: a report near an
 corroborates the reporter and adds nothing else; a report near a hypothesis sharpens it (product
 of Gaussians); any other report opens a new hypothesis. A hypothesis is an isotropic Gaussian
 whose variance grows with the time since its last report by (s_o Δt)², since the target may have
-walked away at up to s_o. A report never clears a target: only an agent's sensor can.
+walked away at up to s_o. A report never clears a target: only an agent's sensor can. (With
+``ReportRules.velocity`` a hypothesis also carries a velocity, learnt from its reports.)
 
 Trust: each hypothesis carries the weight of its reporter, w_e = tr(Σ_e⁻¹) / max tr(Σ⁻¹) times
 the reporter's estimated reliability. Beyond the paper, reliability is learnt online as the mean
@@ -69,9 +70,9 @@ class ReportRules:
         velocity: a hypothesis is a constant-velocity Kalman filter of its reports (per axis,
             position and velocity, the same covariance on both axes; the velocity's prior
             variance s_o², process noise :data:`VELOCITY_Q`, its variance never above s_o²),
-            so two or more reports of a
-            walking target place it where it walks to, not where it was last reported (False:
-            the paper's Gaussian that stays put and spreads at s_o).
+            so two or more reports of a walking target place it where it walks to, not where
+            it was last reported (False: the paper's Gaussian that stays put and spreads at
+            s_o).
     """
 
     refute_mass: float | None = None
