@@ -1347,8 +1347,9 @@ class HybridPlus(HybridMethod):
     each hypothesis' reports in place of a Gaussian that stays where it was last reported.
     A confirmatory run sized for power passed its planned test (``results/report-velocity``:
     +5.1 s on city2 without it, p = 3e-6), but in the whole ablation with it on, three of the
-    report rules above lost their significance; it stays off until they are tested together
-    (README, "hybrid-plus: what it changes and why").
+    report rules above shortened missions significantly nowhere (two of them did without
+    it); it stays off until they are tested together (README, "hybrid-plus: what it changes
+    and why").
 
     Tried and off too: ``lead_speed_cap`` (the close-in aim led by the track's velocity capped
     at s_o) and a shorter lead (``lead_max_s``); neither shortens missions in the ablation.
