@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -200,11 +201,14 @@ class ReportBelief:
         """Per-axis variance of every hypothesis at time ``t`` [m²]."""
         dt = np.maximum(t - self.t_ref, 0.0)
         if self.rules.velocity:
-            # The velocity's variance grows with the process noise up to s_o², the speed
-            # bound: a hypothesis of one report spreads exactly as the paper's does.
-            pvv = np.minimum(self.pvv + VELOCITY_Q * dt / 3.0, self.speed**2)
-            return self.var + 2.0 * dt * self.pxv + dt**2 * pvv
+            return self._moving_var(self.var, self.pxv, self.pvv, dt)
         return self.var + (self.speed * dt) ** 2
+
+    def _moving_var(self, var: Any, pxv: Any, pvv: Any, dt: Any) -> Any:
+        """Per-axis position variance of a moving hypothesis ``dt`` after its t_ref. The
+        velocity's variance grows with the process noise up to s_o², the speed bound: a
+        hypothesis of one report spreads exactly as the paper's does."""
+        return var + 2.0 * dt * pxv + dt**2 * np.minimum(pvv + VELOCITY_Q * dt / 3.0, self.speed**2)
 
     def mean_now(self, t: float) -> np.ndarray:
         """Position of every hypothesis at time ``t`` (H, 2) [m]."""
@@ -264,7 +268,7 @@ class ReportBelief:
         capped at 1.25 s_o, the bound targets keep."""
         dt, q, top2 = max(t - float(self.t_ref[k]), 0.0), VELOCITY_Q, self.speed**2
         x = self.mean[k] + self.vel[k] * dt
-        pxx = float(self.var_now(t)[k])
+        pxx = float(self._moving_var(self.var[k], self.pxv[k], self.pvv[k], dt))
         pvv = min(self.pvv[k] + q * dt, top2)
         # (with the variances capped, the covariance must stay positive definite)
         pxv_free = self.pxv[k] + dt * min(self.pvv[k] + q * dt / 2.0, top2)

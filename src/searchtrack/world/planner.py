@@ -358,9 +358,13 @@ class CellGraph:
         # Detour edges, both directions: ``detour_key`` (sorted) is u·n + v, and the waypoints
         # between the two cells' points are ``detour_xy[detour_ptr[i]:detour_ptr[i + 1]]``.
         self._detour_key = arrays["detour_key"]
-        ptr, pts = arrays["detour_ptr"], arrays["detour_xy"]
-        #: (from cell, to cell) -> the waypoints between their points of a detour edge.
-        self.detours: dict[tuple[int, int], np.ndarray] = {
+        self._detour_ptr, self._detour_xy = arrays["detour_ptr"], arrays["detour_xy"]
+
+    @cached_property
+    def detours(self) -> dict[tuple[int, int], np.ndarray]:
+        """(from cell, to cell) -> the waypoints between their points of a detour edge."""
+        n, ptr, pts = self.n_nodes, self._detour_ptr, self._detour_xy
+        return {
             (k // n, k % n): pts[ptr[i] : ptr[i + 1]]
             for i, k in enumerate(self._detour_key.tolist())
         }
@@ -458,14 +462,18 @@ class CellGraph:
     def _points(self, cells: np.ndarray) -> np.ndarray:
         """The cells' points in order, with the waypoints of the detour edges between them."""
         pts = self.geometry.cell_xy[cells]
-        if not self._detour_key.size or len(cells) < 2:
+        keys = self._detour_key
+        if not keys.size or len(cells) < 2:
             return pts
-        hops = np.flatnonzero(np.isin(cells[:-1] * self.n_nodes + cells[1:], self._detour_key))
+        hop = cells[:-1] * self.n_nodes + cells[1:]
+        at = np.minimum(np.searchsorted(keys, hop), keys.size - 1)
+        hops = np.flatnonzero(keys[at] == hop)
         if not hops.size:
             return pts
+        ptr, inner = self._detour_ptr, self._detour_xy
         parts, done = [], 0
-        for i in hops.tolist():
-            parts += [pts[done : i + 1], self.detours[(int(cells[i]), int(cells[i + 1]))]]
+        for i, j in zip(hops.tolist(), at[hops].tolist(), strict=True):
+            parts += [pts[done : i + 1], inner[ptr[j] : ptr[j + 1]]]
             done = i + 1
         parts.append(pts[done:])
         return np.vstack(parts)
