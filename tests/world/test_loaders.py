@@ -371,10 +371,25 @@ def test_plain_rgb_png_via_load_image(tmp_path):
     np.testing.assert_array_equal(m.occupied, np.flipud(PIXELS < 255 * 0.35))
 
 
-def test_corrupt_image_is_a_map_error(tmp_path):
-    path = tmp_path / "broken.png"
-    path.write_text("this is not a PNG")
-    with pytest.raises(MapError) as exc:
+def _cut_png(path):
+    Image.fromarray(PIXELS).save(path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+@pytest.mark.parametrize(
+    "name, damage",
+    [
+        ("broken.png", lambda path: path.write_text("this is not a PNG")),
+        # Header readable, pixel data short: Pillow fails while decoding, not while opening.
+        ("short.pgm", lambda path: path.write_bytes(b"P2\n3 3\n255\n0 0 0\n")),
+        ("short.png", _cut_png),
+    ],
+)
+def test_corrupt_image_is_a_map_error(tmp_path, name, damage):
+    path = tmp_path / name
+    damage(path)
+    with pytest.raises(MapError, match="not a readable image") as exc:
         load_map(path, 0.1)
     assert str(path) in str(exc.value)
 

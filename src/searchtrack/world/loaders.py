@@ -111,7 +111,15 @@ def _read_image(path: Path) -> np.ndarray:
             return np.asarray(img.convert("L"), dtype=float) / 255.0
     except FileNotFoundError:
         raise MapError(f"{path}: no such map image") from None
-    except (UnidentifiedImageError, OSError, SyntaxError) as exc:
+    except (
+        UnidentifiedImageError,
+        OSError,
+        SyntaxError,
+        ValueError,
+        Image.DecompressionBombError,
+    ) as exc:
+        # (Pillow raises ValueError for pixel data shorter than a PGM's header says, OSError
+        # for a cut PNG, DecompressionBombError for absurd sizes.)
         raise MapError(f"{path}: not a readable image ({exc})") from None
 
 
