@@ -190,8 +190,11 @@ def test_run_twice_gives_identical_metrics(capsys):
     first = run_json(RUN, capsys)
     second = run_json(RUN, capsys)
     assert without_wall(first) == without_wall(second)
-    third = run_json([*RUN[:-2], "--cap-s", "20", "--seed", "2"], capsys)
-    assert third["seed"] == 2
+    # Another seed is another mission (within 60 s the agents' paths part).
+    longer = [*RUN[:-2], "--cap-s", "60"]
+    one, two = run_json(longer, capsys), run_json([*longer, "--seed", "2"], capsys)
+    assert (one["seed"], two["seed"]) == (1, 2)
+    assert abs(one["mean_distance_m"] - two["mean_distance_m"]) > 1e-3
 
 
 def test_render_writes_a_png(tmp_path, capsys):

@@ -41,12 +41,22 @@ def test_parallel_api_over_whole_missions():
     parallel_api_test(parallel_env(EASY), num_cycles=400)
 
 
+def _first_goal(obs: dict) -> int:
+    """The first slot offered after "stay": a track if there is one, else a report, else the
+    nearest frontier."""
+    offered = np.flatnonzero(obs["action_mask"])
+    offered = offered[offered > 0]
+    return int(offered[0]) if offered.size else 0
+
+
 def test_a_mission_can_end_by_clearing_every_target():
     env = parallel_env({**EASY, "cap_s": 300.0})
-    steps = _play(env, 2, _first_offered)
+    steps = _play(env, 2, _first_goal)
     _, _, term, trunc = steps[-1]
-    assert all(term.values()) or all(trunc.values())
-    assert env.driver.mission.done
+    # Ended by clearing, not by the cap: every agent terminated, none truncated.
+    assert all(term.values()) and not any(trunc.values())
+    result = env.driver.mission.result().metrics
+    assert result["completed"] and result["mission_time_s"] < 300.0
 
 
 def test_same_seed_same_actions_same_mission():

@@ -120,8 +120,11 @@ def test_a_sweep_on_generated_maps_runs_and_reports_per_kind(sweep_file, tmp_pat
     per_map = next(
         t for _, tables in report.sections for t in tables if t.title.endswith("each office map")
     )
-    fingerprints = {r["labels"]["map_fingerprint"] for r in rows if r["labels"]["env"] != "open"}
-    assert {idx[1] for idx, _ in per_map.rows} <= fingerprints
+    offices = {
+        r["labels"]["map_fingerprint"] for r in rows if r["labels"].get("map_kind") == "office"
+    }
+    assert len(offices) == 2
+    assert {idx[1] for idx, _ in per_map.rows} == offices
     assert any(line.startswith("generated (4 maps):") for line in report.summary)
     # Pooled over maps, the paired tests pair runs on the same map.
     text = (out / "report" / "report.md").read_text()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -131,7 +132,10 @@ def test_report_formats_through_the_cli(fmt, folder, capsys):
     if fmt == "md":
         md = (target / "report.md").read_text()
         assert "| agents | targets | ours | random | central-kf |" in md
-        assert "**" in md and "_" in md and "p=" in md
+        # The best cell in bold, the second best in italics, and paired tests.
+        assert re.search(r"\| \*\*\d+\.\d ± \d+\.\d\*\* \|", md)
+        assert re.search(r"\| _\d+\.\d ± \d+\.\d_ \|", md)
+        assert "p=" in md
     elif fmt == "latex":
         tex = (target / "report.tex").read_text()
         assert r"\textbf{" in tex and r"\underline{" in tex and r"$\pm$" in tex

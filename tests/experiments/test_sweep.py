@@ -99,9 +99,9 @@ def test_paired_runs_start_from_the_same_positions():
 
 def test_seed_derivation_is_stable():
     # Fixed values: results in stores depend on them (never change the scheme silently).
-    assert derive_seed(0, "positions", "open", 2, 2, 0) == derive_seed(
-        0, "positions", "open", 2, 2, 0
-    )
+    assert derive_seed(0, "positions", "open", 2, 2, 0) == 2642678514
+    assert derive_seed(0, "run", "open", 2, 2, 0, 0) == 2853564296
+    assert derive_seed("x") == 3446008364
     assert derive_seed(0, "run", "open", 2, 2, 0, 0) != derive_seed(0, "run", "open", 2, 2, 0, 1)
     assert 0 <= derive_seed("x") < 2**32
 

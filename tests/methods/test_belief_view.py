@@ -31,9 +31,11 @@ def test_belief_accessors_read_the_own_row_and_cannot_change_it():
                 arrays.p_last[0] = 0.5  # read-only: a method cannot change the belief
             with pytest.raises(ValueError):
                 view.pose[0] = 0.0
+            before = grid.p_last[a].copy()
             copy = belief.arrays(copy=True)
-            copy.p_last[:] = 0.5
-            assert np.array_equal(belief.arrays().p_last, grid.p_last[a])
+            assert not np.shares_memory(copy.p_last, grid.p_last)
+            copy.p_last[:] = 0.123  # a value no cell holds
+            assert np.array_equal(grid.p_last[a], before)
             with pytest.raises(ValueError, match="HQ"):
                 belief.seen_by()
             for tr in belief.tracks():

@@ -183,9 +183,11 @@ def test_lossless_open_missions_complete():
 
 @pytest.mark.skipif(not lstm_available(), reason="LSTM weights not shipped")
 @pytest.mark.parametrize("name", ["hybrid", "hybrid-no-tv", "hybrid-no-tr", "hybrid-lstm-only"])
-def test_lstm_variants_complete_an_open_mission(name):
+def test_lstm_variants_run_an_open_mission_and_clear_targets(name):
     r = run_mission(open_scenario(agents={"count": 4}, targets={"count": 3}), method=name, seed=0)
     assert r.metrics["tracked_ratio"] > 0
+    if name != "hybrid-lstm-only":  # (without reports or the time-varying belief it does
+        assert r.metrics["completed"]  # not find its last target on seed 0 within 300 s)
 
 
 @pytest.mark.parametrize("name", ["hybrid-no-tv", "hybrid-lstm-only", "hybrid-no-tr"])

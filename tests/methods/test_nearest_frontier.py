@@ -6,6 +6,7 @@ import numpy as np
 
 from searchtrack import Scenario
 from searchtrack.methods import make_method, method_names
+from searchtrack.planning.frontiers import frontier_mask
 from searchtrack.sim.engine import Mission
 
 
@@ -26,13 +27,25 @@ def test_first_goal_is_a_frontier_near_the_agent():
         }
     )
     mission = Mission(sc)
-    mission.run()
-    goal = mission.agents[0].goal
+    mission.reset()
+    agent = mission.agents[0]
+    decide, seen = agent.decide, []
+
+    def watched(view, inbox):
+        belief = view.belief.search().copy()  # what the agent knew when it chose
+        command = decide(view, inbox)
+        seen.append((agent.goal, belief))
+        return command
+
+    agent.decide = watched  # type: ignore[method-assign]
+    mission.step()
+    goal, belief = seen[0]
     assert goal >= 0
+    assert frontier_mask(belief, mission.geometry.neighbours, agent.u)[goal]
     start = mission.ctx.start[0]
     # The goal lies at the edge of what the agent has seen from its start (about its range).
     d = np.hypot(*(mission.geometry.cell_xy[goal] - start))
-    assert d <= mission.team.range_m[0] + 2.0
+    assert 1.0 < d <= mission.team.range_m[0] + 2.0
 
 
 def test_completes_an_open_mission_and_clears_by_approaching():

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from searchtrack.planning.frontiers import frontier_clusters, frontier_mask
 from searchtrack.world.builtin import load_env
@@ -77,3 +78,19 @@ def test_cluster_centroids_and_goals_equal_numpy_means_bit_for_bit(max_extent_m)
             np.testing.assert_array_equal(c.cells, cells)
             np.testing.assert_array_equal(c.centroid, centre)
             assert c.goal == goal
+        # The clusters partition the frontier cells: connected parts (scipy's 8-connected
+        # labelling) without a tiling, else cut so that each lies in one tile.
+        every = np.sort(np.concatenate([c.cells for c in got]))
+        np.testing.assert_array_equal(every, np.flatnonzero(mask))
+        grid = np.zeros(geo.shape, dtype=bool)
+        rc = geo.cell_rc[np.flatnonzero(mask)]
+        grid[rc[:, 0], rc[:, 1]] = True
+        labels, n_parts = ndimage.label(grid, structure=np.ones((3, 3)))
+        for c in got:
+            crc = geo.cell_rc[c.cells]
+            assert np.unique(labels[crc[:, 0], crc[:, 1]]).size == 1
+            if max_extent_m is not None:
+                tile = round(max_extent_m / geo.resolution_m)
+                assert np.unique(crc // tile, axis=0).shape[0] == 1
+        if max_extent_m is None:
+            assert len(got) == n_parts

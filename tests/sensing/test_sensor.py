@@ -5,7 +5,7 @@ import pytest
 
 from searchtrack.scenario import Scenario
 from searchtrack.sensing.reporters import Reporters
-from searchtrack.sensing.sensor import Sensor, TeamParams, measurement_std
+from searchtrack.sensing.sensor import Sensor, TeamParams, measurement_std, within_fov
 from searchtrack.sim.engine import Mission
 from searchtrack.world.grid import OccupancyMap
 from searchtrack.world.visibility import BeliefGeometry
@@ -120,6 +120,43 @@ def test_view_respects_each_agents_range():
     n5, n8 = (agents == 0).sum(), (agents == 1).sum()
     assert n5 == pytest.approx(np.pi * 25, rel=0.15)
     assert n8 == pytest.approx(np.pi * 64, rel=0.15)
+
+
+def test_a_field_of_view_keeps_exactly_the_cells_and_detections_in_front():
+    sensor = make_sensor(open_map(), team(n=2, alpha=0.0, beta=0.2, loc=0.05))
+    geo = sensor.geometry
+    rng = np.random.default_rng(3)
+    agents = np.array([[20.0, 20.0], [30.0, 25.0]])
+    heading = np.array([0.3, -2.0])
+    ring = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    targets = agents[0] + 3.0 * np.c_[np.cos(ring), np.sin(ring)]  # all round agent 0
+    active = np.ones(len(targets), dtype=bool)
+
+    def ahead(dx, dy, th):
+        rel = np.arctan2(dy, dx) - th
+        return np.abs((rel + np.pi) % (2 * np.pi) - np.pi) <= np.radians(45)
+
+    for _ in range(20):
+        full = sensor.sense(agents, targets, active, rng)
+        cut = within_fov(full, geo, agents, heading, targets, 90.0)
+        # Cells: those of the full view whose centre lies ahead, seen from the estimated pose.
+        cxy = geo.cell_xy[full.view_cell]
+        d = cxy - full.pose[full.view_agent]
+        keep = ahead(d[:, 0], d[:, 1], heading[full.view_agent])
+        assert 0 < keep.sum() < keep.size
+        np.testing.assert_array_equal(cut.view_agent, full.view_agent[keep])
+        np.testing.assert_array_equal(cut.view_cell, full.view_cell[keep])
+        # True detections: the target ahead of the true pose; false ones: ahead of the estimate.
+        true = cut.det_label >= 0
+        t = targets[cut.det_label[true]] - agents[cut.det_agent[true]]
+        assert ahead(t[:, 0], t[:, 1], heading[cut.det_agent[true]]).all()
+        f = cut.det_z[~true] - full.pose[cut.det_agent[~true]]
+        assert ahead(f[:, 0], f[:, 1], heading[cut.det_agent[~true]]).all()
+        lost = np.setdiff1d(full.det_label[full.det_label >= 0], cut.det_label[true])
+        t_lost = targets[lost] - agents[0]
+        assert not ahead(t_lost[:, 0], t_lost[:, 1], heading[0]).any()
+        assert cut.det_var.shape == cut.det_label.shape
+    assert within_fov(full, geo, agents, heading, targets, 360.0) is full
 
 
 def test_reporters_rate_noise_loss_and_unreliability():

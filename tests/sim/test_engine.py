@@ -190,23 +190,31 @@ def test_no_cap_runs_until_cleared():
 
 
 def test_unknown_count_runs_and_never_freezes_relaxation():
-    sc = small(targets={"known_count": False, "count": 1}, cap_s=100.0)
-    mission = Mission(sc)
-    mission.run()
-    assert np.isinf(mission.perception.grid.freeze_t).all()
-    known = Mission(small(targets={"count": 1}, cap_s=100.0, seed=0))
-    r = known.run()
-    if r.metrics["completed"]:
-        assert np.isfinite(known.perception.grid.freeze_t).any()
+    # Seed 1 finds its one target in both missions: with the count known, every agent's
+    # relaxation freezes once it has been detected; with it hidden, none does.
+    unknown = Mission(small(targets={"known_count": False, "count": 1}, cap_s=100.0, seed=1))
+    assert unknown.run().metrics["detected_ratio"] == 1.0
+    assert np.isinf(unknown.perception.grid.freeze_t).all()
+    known = Mission(small(targets={"count": 1}, cap_s=100.0, seed=1))
+    assert known.run().metrics["detected_ratio"] == 1.0
+    assert np.isfinite(known.perception.grid.freeze_t).all()
 
 
 def test_false_positives_do_not_clear_targets_and_open_only_negative_labels():
-    sc = small(sensor={"false_positive_prob": 0.05}, cap_s=60.0)
+    # At β = 0.3 tracks of false positives (made by agents standing still) reach the clear
+    # threshold; they must not count as cleared targets.
+    sc = small(sensor={"false_positive_prob": 0.3}, cap_s=60.0)
     mission = Mission(sc, StayMethod())
     r = mission.run()
     fp = r.detections[r.detections[:, 2] < 0]
     assert len(fp) > 0
     assert all(k < 0 for k in mission.perception.tracks.labels if k not in range(3))
+    cleared = set().union(*mission.perception.cleared)
+    assert any(k < 0 for k in cleared)
+    true_cleared = {k for k in cleared if k >= 0}
+    clear_s = r.metrics["target_clear_s"]
+    assert {k for k, c in enumerate(clear_s) if c is not None} == true_cleared
+    assert r.metrics["tracked_ratio"] == pytest.approx(len(true_cleared) / len(clear_s))
 
 
 def test_run_is_the_step_loop():
@@ -257,6 +265,11 @@ def test_outside_commands_drive_the_named_agents_only():
 
 def test_a_broken_down_agent_stops_falls_silent_and_senses_nothing():
     sc = small(seed=3, cap_s=60.0, faults={"breakdown": [{"agent": 1, "at_s": 10.0}]})
+    twin = Mission(sc)  # the same mission, stopped at the breakdown
+    twin.reset()
+    while twin.t < 10.0 + sc.dt_s / 2:
+        twin.step()
+    heard_before = int(twin.radio.delivered[1])
     m = Mission(sc)
     r = m.run()
     k = round(10.0 / sc.dt_s)
@@ -266,8 +279,10 @@ def test_a_broken_down_agent_stops_falls_silent_and_senses_nothing():
     det = r.detections
     assert not ((det[:, 1] == 1) & (det[:, 0] >= 10.0)).any()
     assert m.radio.silent[1]
-    sent_after = m.radio.sent[1]
-    assert sent_after > 0
+    # Nothing it sends arrives after the breakdown (the uplink still tries: the radio drops it).
+    assert heard_before > 0
+    assert int(m.radio.delivered[1]) == heard_before
+    assert int(m.radio.delivered[0]) > heard_before
     # The others keep working.
     others = [0, 2]
     assert np.linalg.norm(r.agent_xy[-1, others] - r.agent_xy[k, others], axis=1).max() > 1.0
