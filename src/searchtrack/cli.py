@@ -424,7 +424,8 @@ def methods() -> None:
     from searchtrack.methods.base import _REGISTRY
 
     for name in method_names():
-        doc = (_REGISTRY[name].__doc__ or "").strip().splitlines()[0]
+        # The docstring's first paragraph, on one line.
+        doc = " ".join((_REGISTRY[name].__doc__ or "").strip().split("\n\n")[0].split())
         typer.echo(f"{name:20s} {doc}")
 
 

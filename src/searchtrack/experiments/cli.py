@@ -22,7 +22,7 @@ def sweep_cmd(
         str,
         typer.Argument(
             help="A preset (comparative, ablation, ablation-paper, generalisation, robustness, "
-            "aquatic, predictors, lstm-vs-kf, smoke) or a sweep file (.toml).",
+            "aquatic, unicycle, predictors, lstm-vs-kf, smoke) or a sweep file (.toml).",
             metavar="PRESET|FILE.toml",
         ),
     ],

@@ -40,7 +40,10 @@ def train_predictor_cmd(
         typer.Option(help="JSON file of TrainConfig fields overriding the preset."),
     ] = None,
     epochs: Annotated[
-        int | None, typer.Option(help="Most epochs (default: the preset's, 300; lstm-all 60).")
+        int | None,
+        typer.Option(
+            help="Most epochs (default: the preset's, 300; lstm-all, lstm-track, lstm-ade 60)."
+        ),
     ] = None,
     seed: Annotated[int | None, typer.Option(help="Seed of subsampling, init and order.")] = None,
     output: Annotated[
