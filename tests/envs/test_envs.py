@@ -106,6 +106,21 @@ def test_observations_have_the_documented_layout():
     assert env.observation_space("agent_0").contains(o)
 
 
+def test_the_cleared_share_counts_targets_not_false_positives():
+    # Agents that stay put at β = 0.3: tracks of false positives reach the clear threshold.
+    env = parallel_env({**EASY, "cap_s": 60.0, "sensor": {"false_positive_prob": 0.3}})
+    obs, _ = env.reset(seed=0)
+    phantoms = 0
+    while env.agents:
+        obs, _, _, _, _ = env.step({a: 0 for a in env.agents})
+        cleared = env.driver.mission.perception.cleared
+        for name, o in obs.items():
+            row = cleared[int(name.split("_")[1])]
+            phantoms += sum(1 for k in row if k < 0)
+            assert o["state"][5] == pytest.approx(sum(1 for k in row if k >= 0) / 2)
+    assert phantoms > 0
+
+
 def test_the_observation_builder_only_ever_receives_views(monkeypatch):
     seen: list[type] = []
     for name in ("candidates", "observe"):

@@ -269,9 +269,10 @@ class ObservationBuilder:
         u = ctx.belief.unknown_threshold
         cap = ctx.cap_s if ctx.cap_s is not None else 36_000.0
         n_tr = view.belief.track_count()
-        known = (
-            len(view.belief.cleared) / self.n_targets if self.n_targets else 0.0
-        )  # hidden count: 0
+        # Targets only: a false positive's track (a negative label) can reach the clear
+        # threshold too. A hidden count gives 0.
+        n_clr = sum(1 for k in view.belief.cleared if k >= 0)
+        known = n_clr / self.n_targets if self.n_targets else 0.0
         xy = (np.asarray(view.pose) - self.origin_m) / self.size_m
         state = np.array(
             [
