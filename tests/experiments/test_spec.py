@@ -35,7 +35,7 @@ def test_comparative_preset_is_the_papers_grid():
 @pytest.mark.parametrize(
     ("name", "count"),
     [
-        ("ablation", 19 * 405),
+        ("ablation", 20 * 405),
         ("ablation-paper", 5 * 405),
         ("generalisation", (4 + 4 * 4) * 4 * 6 * 6),  # 4 dev maps, 4 generated of 4 kinds
         ("robustness", 3 * 18 * 10),

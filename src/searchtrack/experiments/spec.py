@@ -274,6 +274,15 @@ PRESETS: dict[str, dict[str, Any]] = {
                     ("confirm all in gate", {"confirm_nearest": False}),
                     ("any track corroborates", {"corroborate_sharp": False}),
                     ("refute first", {"confirm_first": False}),
+                    # Item 9 as one mechanism: its three rules undone together.
+                    (
+                        "weak evidence explains away",
+                        {
+                            "confirm_nearest": False,
+                            "corroborate_sharp": False,
+                            "confirm_first": False,
+                        },
+                    ),
                 )
             ),
             {"name": "hybrid", "label": "hybrid"},
