@@ -1322,8 +1322,9 @@ class HybridPlus(HybridMethod):
       reporters' estimated reliability 0.63 → 0.87, the unreliable one's 0.64 → 0.75). The
       price: the unreliable reporter's random places are kept too, and agents are sent to
       them, so with such a reporter missions take longer than before
-      (``results/robustness-plus``). In the ablation of 2026-12-25 ``confirm_nearest``
-      misses the ablation's rule (+1.5 / +1.5 / +0.4 s without it, p ≥ 0.21); it stays
+      (``results/robustness-plus``). In the ablation of 2026-12-25 the three rules undone
+      together cost +9.5 s on city1 (p = 0.0002), but ``confirm_nearest`` alone misses the
+      ablation's rule (+1.5 / +1.5 / +0.4 s without it, p ≥ 0.21); it stays
       because without it the generalisation preset's 16 generated maps took 3.3 s longer
       (p = 0.002, 384 pairs; README, "hybrid-plus: what it changes and why"). A power-sized
       run on fresh seeds (``results/confirm-nearest``, 324 pairs per environment) gave
