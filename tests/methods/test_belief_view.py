@@ -50,3 +50,37 @@ def test_belief_accessors_read_the_own_row_and_cannot_change_it():
         assert all(0 <= a < 3 for w in seen.values() for a in w)
         m.step()
     assert checked > 0  # some steps held tracks
+
+
+def test_report_hypotheses_an_agent_holds_cannot_be_changed_for_the_others():
+    # Agents synced at one HQ tick hold one snapshot: writing through one view must fail,
+    # or a policy could pass word to its teammates outside the radio.
+    sc = Scenario.build(
+        {
+            "map": {"env": "open"},
+            "agents": {"count": 2},
+            "targets": {"count": 5},
+            "cap_s": 40.0,
+            "reporters": {"count": 3},
+            "method": {"name": "central-kf"},
+        }
+    )
+    m = Mission(sc)
+    m.reset()
+    checked = 0
+    while not m.done:
+        m.step()
+        for view in m.views:
+            hyp = view.belief.hypotheses()
+            if not len(hyp):
+                continue
+            checked += 1
+            for arr in (hyp.mean, hyp.var0, hyp.t_ref, hyp.weight, hyp.reporter):
+                with pytest.raises(ValueError):
+                    arr[...] = 0
+            with pytest.raises(AttributeError):
+                hyp.t = 0.0  # type: ignore[misc]
+    assert checked > 0
+    # HQ's own view gets a fresh snapshot each time, read-only as well.
+    hq = m.hq_view().belief.hypotheses()
+    assert not hq.mean.flags.writeable

@@ -85,9 +85,13 @@ class ReportRules:
     velocity: bool = False
 
 
-@dataclass
+@dataclass(frozen=True)
 class Hypotheses:
-    """A snapshot of report hypotheses at one time (what HQ sends to agents)."""
+    """A snapshot of report hypotheses at one time (what HQ sends to agents).
+
+    Frozen, with read-only arrays: every agent that heard the same HQ tick holds the same
+    snapshot, so one agent's policy must not be able to change what another was told.
+    """
 
     mean: np.ndarray  # (H, 2) [m]
     var0: np.ndarray  # (H,) per-axis variance right after the last report [m²]
@@ -96,6 +100,10 @@ class Hypotheses:
     reporter: np.ndarray  # (H,) reporter index
     t: float  # snapshot time [s]
     target_speed_mps: float
+
+    def __post_init__(self) -> None:
+        for a in (self.mean, self.var0, self.t_ref, self.weight, self.reporter):
+            a.flags.writeable = False
 
     def __len__(self) -> int:
         return len(self.mean)
