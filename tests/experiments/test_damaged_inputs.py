@@ -183,6 +183,21 @@ def test_a_factor_level_that_cannot_fit_is_refused_when_the_sweep_loads(tmp_path
     assert "belief.resolution_m = 0.001" in line and "would need about" in line
 
 
+def test_a_factor_level_that_is_the_nominal_mission_is_refused(tmp_path, capsys):
+    # p_cf = 0 is the nominal mission again: both would share a key, and the store would
+    # keep one of them.
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(
+        'methods = ["random"]\n[[factors]]\nlabel = "p_cf"\nkey = "comm.loss_prob"\n'
+        "values = [0.0, 0.5]\n"
+    )
+    needle = "method 'random', nominal; method 'random', p_cf = 0.0"
+    out = tmp_path / "out"
+    line = bad_input(["sweep", sweep, "--out", out, "--dry-run"], capsys)
+    assert "two runs of the sweep are the same mission" in line and needle in line
+    assert not (out / "results.sqlite").exists()
+
+
 # ---------------------------------------------------------------------- 9: filters, SIGTERM
 @pytest.mark.parametrize("dry_run", [False, True])
 @pytest.mark.parametrize(
