@@ -54,7 +54,7 @@ def main() -> None:
             rows.append(
                 {
                     "key": r["key"],
-                    "kind": "mission",
+                    "kind": "missions",
                     "status": "ok",
                     "labels": r["labels"],
                     "payload": {},

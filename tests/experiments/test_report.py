@@ -103,6 +103,28 @@ def test_a_sweep_not_run_to_the_end_reports_the_cells_it_has(tmp_path):
     assert "(4, 5) to" not in text  # no comparison where ours has no runs
 
 
+def test_the_mean_of_cells_takes_the_cells_every_method_has(tmp_path):
+    df = pd.read_csv(CSV)
+    # random clears nothing in one cell: no tracking time there. Its mean of cells must not
+    # be taken over its other cells alone, nor the others' over all of theirs.
+    gone = (df["method"] == "random") & (df["env"] == "open") & (df["agents"] == 4)
+    df.loc[gone, "mean_tracking_time_s"] = np.nan
+    path = tmp_path / "nan.csv"
+    df.to_csv(path, index=False)
+    store_from_csv(path, tmp_path / "store", META).close()
+    report = build_report(load_results(tmp_path / "store"))
+    table = _table(report, "mean_tracking_time_open")
+    label, cells = table.rows[-1]
+    assert label == ["mean", "of 1 cell"]
+    kept = df[(df["env"] == "open") & (df["agents"] == 2)]
+    for col, cell in zip(table.columns, cells, strict=True):
+        want = kept[kept["method"] == col]["mean_tracking_time_s"].mean()
+        if np.isfinite(want):
+            assert cell.text.startswith(f"{want:.1f}")
+    # Mission time has every cell: the row keeps its name.
+    assert _table(report, "mission_time_open").rows[-1][0] == ["mean", "of cells"]
+
+
 def test_losses_are_split_into_significant_and_not():
     from searchtrack.experiments.report import _losses_summary
 

@@ -286,14 +286,22 @@ def _metric_table(df: pd.DataFrame, env: str, methods: list[str], key: str) -> T
     cells = sorted({(int(a), int(t)) for a, t in zip(sub["agents"], sub["targets"], strict=True)})
     rows, raw = [], []
     lookup = {(int(r.agents), int(r.targets), r.method): r for r in stats.itertuples()}
+
+    def cell_mean(a: int, t: int, m: str) -> float:
+        r = lookup.get((a, t, m))
+        return float(r.mean) if r is not None else math.nan
+
+    # The mean of cells takes the cells every column has (a method that cleared nothing in
+    # a cell has no tracking time there: over its easy cells alone it would look best); a
+    # column with no value in any cell is left out of that choice.
+    some = [m for m in cols if any(math.isfinite(cell_mean(a, t, m)) for a, t in cells)]
     cell_means: dict[str, list[float]] = {m: [] for m in cols}
     for a, t in cells:
-        means = {}
-        for m in cols:
-            r = lookup.get((a, t, m))
-            means[m] = float(r.mean) if r is not None else math.nan
-            if r is not None and math.isfinite(r.mean):
-                cell_means[m].append(float(r.mean))
+        if all(math.isfinite(cell_mean(a, t, m)) for m in some):
+            for m in some:
+                cell_means[m].append(cell_mean(a, t, m))
+    for a, t in cells:
+        means = {m: cell_mean(a, t, m) for m in cols}
         marks = rank_marks(means, metric.lower_is_better)
         row_cells = []
         for m in cols:
@@ -318,9 +326,9 @@ def _metric_table(df: pd.DataFrame, env: str, methods: list[str], key: str) -> T
     # The paper's per-env figure: the mean over the cells of the cell means.
     avg = {m: float(np.mean(v)) if v else math.nan for m, v in cell_means.items()}
     marks = rank_marks(avg, metric.lower_is_better)
-    rows.append(
-        (["mean", "of cells"], [Cell(_fmt(avg[m], math.nan, metric), marks[m]) for m in cols])
-    )
+    n_common = len(cell_means[some[0]]) if some else len(cells)
+    of = "of cells" if n_common == len(cells) else f"of {n_common} cell{'s' * (n_common != 1)}"
+    rows.append((["mean", of], [Cell(_fmt(avg[m], math.nan, metric), marks[m]) for m in cols]))
     for m in cols:
         raw.append(
             {
@@ -631,7 +639,12 @@ def _missions_summary(
                     ]
                     p = float(tr["p"].iloc[0]) if len(tr) else math.nan
                     losses.append((f"({a}, {t}) to {m}", means[ref] - v, p))
-        avg = stats.groupby("method")["mean"].mean()
+        # Over the cells every method has a finite mean in (as the table's mean of cells).
+        wide = stats.pivot_table(
+            index=["agents", "targets"], columns="method", values="mean", dropna=False
+        )
+        wide = wide.reindex(columns=present)
+        avg = wide.loc[:, wide.notna().any()].dropna().mean().reindex(present)
         ratios = {m: avg[m] / avg[ref] for m in present if m != ref and avg[ref] > 0}
         lo, hi = (min(ratios.values()), max(ratios.values())) if ratios else (math.nan, math.nan)
         sig_wins = {
