@@ -236,6 +236,30 @@ def test_robustness_report_from_a_tiny_sweep(tmp_path):
     assert all("(nominal " in x and "nan" not in x for x in lines)
 
 
+def test_robustness_tables_keep_levels_that_are_whole_numbers(tmp_path):
+    # With only numeric levels the level column is read as floats (the nominal rows hold
+    # None), so the level 1 is stored as 1.0; its rows must still be found.
+    _tiny_robustness_sweep(
+        tmp_path,
+        "tiny-whole-levels",
+        envs=["open"],
+        agents=[2],
+        reps=1,
+        factors=[
+            {"label": "p_cf", "key": "comm.loss_prob", "values": [0.5]},
+            {"label": "lossy", "key": "faults.lossy_agents", "values": [1, 2]},
+        ],
+    )
+    report, _ = write_report(tmp_path, "md", figures=False)
+    table = _table(report, "robustness_mission_time_open_nearest-frontier")
+    assert [idx for idx, _ in table.rows] == [
+        ["nominal", ""],
+        ["p_cf", "0.5"],
+        ["lossy", "1"],
+        ["lossy", "2"],
+    ]
+
+
 def test_robustness_summary_without_nominal_runs_compares_with_nothing(tmp_path):
     _tiny_robustness_sweep(
         tmp_path, "tiny-levels-only", envs=["open"], agents=[1], reps=1, nominal=False

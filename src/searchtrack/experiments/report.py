@@ -717,7 +717,7 @@ def _robustness_tables(df: pd.DataFrame, factors: list[dict[str, Any]]) -> list[
                 if factor == "nominal":
                     part = sub[sub["factor"] == "nominal"]
                 else:
-                    part = sub[(sub["factor"] == factor) & (sub["level"].astype(str) == str(level))]
+                    part = sub[(sub["factor"] == factor) & _is_level(sub["level"], level)]
                 if part.empty:
                     continue
                 row = []
@@ -761,6 +761,15 @@ def _robust_groups(rob: pd.DataFrame):
     for env in dict.fromkeys(rob["env"]):
         for method in dict.fromkeys(rob[rob["env"] == env]["method"]):
             yield env, method, rob[(rob["env"] == env) & (rob["method"] == method)]
+
+
+def _is_level(column: pd.Series, level: Any) -> pd.Series:
+    """Which rows of a ``level`` column hold ``level``: numbers compared as numbers (a column
+    of numbers with the nominal rows' None is read as floats, so 1 is stored as 1.0), names
+    as text."""
+    if isinstance(level, int | float) and not isinstance(level, bool):
+        return pd.to_numeric(column, errors="coerce") == float(level)
+    return column.astype(str) == str(level)
 
 
 def _level(value: Any) -> str:
