@@ -291,3 +291,50 @@ def test_cli_sweep_dry_run_and_summary(tmp_path, capsys):
     )
     assert code == 0, err
     assert "8 runs" in text and "8 of 8 done" in text
+
+
+def test_after_a_worker_dies_only_the_run_that_kills_it_is_recorded_failed(tmp_path, monkeypatch):
+    from searchtrack.experiments import executors
+    from searchtrack.experiments.worker import run_chunk
+
+    spec = load_sweep("smoke")
+    killer = expand(spec)[5].key
+
+    class Killing(executors.Executor):
+        """Runs chunks in this process; a chunk holding ``killer`` loses its worker."""
+
+        description = "a worker that dies"
+
+        def __init__(self) -> None:
+            self.chunks: list[list] = []
+            self.sizes: list[int] = []
+
+        def submit(self, chunk):
+            self.chunks.append(chunk)
+            self.sizes.append(len(chunk))
+
+        def pending(self):
+            return len(self.chunks)
+
+        def completed(self, timeout_s):
+            if not self.chunks:
+                return []
+            chunk = self.chunks.pop(0)
+            if any(task["key"] == killer for task in chunk):
+                return [(chunk, executors.WorkerDied("worker died"))]
+            return [(chunk, run_chunk(chunk, prepare=False))]
+
+    fake = Killing()
+    out = tmp_path / "s"
+    # A first invocation leaves a wall-time estimate, so the second one sends several runs
+    # per chunk: the killer's first chunk takes others down with it.
+    run_sweep(spec, out, workers=1, filters=["method=random"], progress=False)
+    monkeypatch.setattr(executors, "make_executor", lambda *a, **k: fake)
+    summary = run_sweep(spec, out, workers=1, progress=False)
+    assert max(fake.sizes) > 1
+    assert summary.failed == 1
+    with ResultStore(out, create=False) as store:
+        failed = [r for r in store.rows() if r["status"] == "failed"]
+        assert len(store.rows()) == len(expand(spec))
+    assert [r["key"] for r in failed] == [killer]
+    assert "twice" in failed[0]["error"]

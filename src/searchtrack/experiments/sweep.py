@@ -736,20 +736,24 @@ def _run_sweep(
         t0 = time.perf_counter()
         by_key = {r.key: r for r in todo}
         queue = deque(todo)
+        retry: deque[Run] = deque()  # runs whose worker died: each goes again on its own
         deaths: dict[str, int] = {}
         estimate = store.recent_wall_time(spec.kind)
         walls: deque[float] = deque(maxlen=50)
         version = _version()
         with _Progress(len(runs), summary.already, spec.name, progress) as bar:
-            while queue or executor.pending():
-                while queue and executor.pending() < 2 * executor.slots:
+            while queue or retry or executor.pending():
+                while (queue or retry) and executor.pending() < 2 * executor.slots:
+                    if retry:
+                        executor.submit([retry.popleft().task(run_timeout_s)])
+                        continue
                     size = chunk_size(estimate, len(queue), executor.slots)
                     executor.submit(
                         [queue.popleft().task(run_timeout_s) for _ in range(min(size, len(queue)))]
                     )
                 for chunk, results in executor.completed(timeout_s=0.5):
                     if isinstance(results, WorkerDied):
-                        results = _after_death(chunk, results, deaths, queue, by_key)
+                        results = _after_death(chunk, results, deaths, retry, by_key)
                         if not results:
                             continue
                     rows = []
@@ -809,9 +813,10 @@ def _run_sweep(
         lock.release()
 
 
-def _after_death(chunk, death, deaths: dict[str, int], queue: deque, by_key) -> list[dict]:
-    """A chunk lost with its worker: runs go back one by one; a run present at two deaths is
-    recorded as failed (it is most likely what kills the worker)."""
+def _after_death(chunk, death, deaths: dict[str, int], retry: deque, by_key) -> list[dict]:
+    """A chunk lost with its worker: its runs go to ``retry``, which the caller submits one
+    run per chunk, so that a run present at two deaths was alone the second time; it is then
+    recorded as failed (it is what kills the worker), and the others run as usual."""
     failed = []
     for task in chunk:
         key = task["key"]
@@ -829,7 +834,7 @@ def _after_death(chunk, death, deaths: dict[str, int], queue: deque, by_key) -> 
                 }
             )
         else:
-            queue.appendleft(by_key[key])
+            retry.append(by_key[key])
     return failed
 
 
