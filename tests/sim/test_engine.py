@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from searchtrack import Scenario, run_mission
+from searchtrack.comms.messages import TeamBelief
 from searchtrack.methods.base import (
     AgentPolicy,
     AgentView,
@@ -217,6 +218,47 @@ def test_false_positives_do_not_clear_targets_and_open_only_negative_labels():
     assert r.metrics["tracked_ratio"] == pytest.approx(len(true_cleared) / len(clear_s))
 
 
+def test_false_positive_tracks_are_labelled_apart_from_unlabelled_detections():
+    # An unlabelled detection is −1; the tracks of false positives are −2, −3, ... An updated
+    # track of a false positive gathers no miss, and HQ never counts a raw false positive as
+    # an agent seeing some track.
+    sc = small(sensor={"false_positive_prob": 0.3}, cap_s=40.0)
+    mission = Mission(sc, StayMethod())
+    mission.reset()
+    perception = mission.perception
+    tracks = perception.tracks
+    updated_fp = 0
+    while not mission.done:
+        mission.step()
+        t = mission.t  # the time of the readings of the step just taken
+        assert -1 not in tracks.labels
+        n = tracks.n_slots
+        fp = np.array([k < 0 for k in tracks.labels[:n]], dtype=bool)
+        mine = tracks.alive[: perception.n, :n] & fp & (tracks.t_update[: perception.n, :n] == t)
+        updated_fp += int(mine.sum())
+        assert (tracks.misses[: perception.n, :n][mine] == 0).all()
+        assert all(k >= 0 or k in tracks.labels for k in perception.hq_seen_by)
+    assert updated_fp > 0
+
+
+def test_an_agents_first_team_belief_carries_only_what_hq_changed():
+    sc = small(cap_s=1.2)
+    mission = Mission(sc)
+    first: list = []
+
+    def tap(messages, ok, sizes, t):
+        first.extend(m for m in messages if isinstance(m, TeamBelief) and not first)
+
+    mission.radio.tap = tap
+    mission.reset()
+    mission.radio.tap = tap
+    while not first:
+        mission.step()
+    hq_row = mission.perception.grid.t_last[mission.perception.hq]
+    changed = int((hq_row > 0).sum())
+    assert 0 < first[0].n_cells == changed < hq_row.size
+
+
 def test_run_is_the_step_loop():
     sc = small(seed=3, cap_s=60.0)
     ran = Mission(sc).run()
@@ -270,6 +312,7 @@ def test_a_broken_down_agent_stops_falls_silent_and_senses_nothing():
     while twin.t < 10.0 + sc.dt_s / 2:
         twin.step()
     heard_before = int(twin.radio.delivered[1])
+    sent_before = int(twin.radio.sent[1])
     m = Mission(sc)
     r = m.run()
     k = round(10.0 / sc.dt_s)
@@ -279,8 +322,9 @@ def test_a_broken_down_agent_stops_falls_silent_and_senses_nothing():
     det = r.detections
     assert not ((det[:, 1] == 1) & (det[:, 0] >= 10.0)).any()
     assert m.radio.silent[1]
-    # Nothing it sends arrives after the breakdown (the uplink still tries: the radio drops it).
+    # It sends nothing after the breakdown, and nothing of it arrives.
     assert heard_before > 0
+    assert int(m.radio.sent[1]) == sent_before
     assert int(m.radio.delivered[1]) == heard_before
     assert int(m.radio.delivered[0]) > heard_before
     # The others keep working.

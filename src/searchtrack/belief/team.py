@@ -136,9 +136,12 @@ class TeamPerception:
         self.cleared: list[set[int]] = [set() for _ in range(self.n + 1)]
         self.detected: list[set[int]] = [set() for _ in range(self.n + 1)]
         self.tentative: list[list[_Tentative]] = [[] for _ in range(self.n)]
-        self._next_fp_label = -1
+        # Labels of tracks of false positives: −2, −3, ... (−1 is an unlabelled detection's).
+        self._next_fp_label = -2
         self.in_view = np.zeros((self.n, geometry.n_cells), dtype=bool)
-        self.last_sync = np.full(self.n, -np.inf)  # when each agent last heard from HQ
+        # When each agent last heard from HQ. Every row starts from the same prior, so a first
+        # sync carries only the cells HQ has changed since the start (t_last > 0).
+        self.last_sync = np.zeros(self.n)
         self._freeze_seen = -1
         self._received_avg: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._received_tracks: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
@@ -199,7 +202,7 @@ class TeamPerception:
             )
         for tlist in self.tentative:
             tlist[:] = [c for c in tlist if step_index - c.hits[-1] < self.confirm_window]
-        self._count_misses(r)
+        self._count_misses(r, t)
         self._drop_diffuse()
         self._check_clears(t, events)
         self._check_freeze(t)
@@ -251,7 +254,7 @@ class TeamPerception:
                 self.tentative[a].remove(match)
                 events.new_tracks.append((int(a), label))
 
-    def _count_misses(self, r: Readings) -> None:
+    def _count_misses(self, r: Readings, t: float) -> None:
         """Tracks predicted in view but not updated this step accumulate misses."""
         tb = self.tracks
         n_slots = tb.n_slots
@@ -266,13 +269,9 @@ class TeamPerception:
         d = np.hypot(*(pos - r.pose[a_idx]).T)
         seen = (cell >= 0) & (d <= self.params.range_m[a_idx])
         seen &= self.in_view[a_idx, np.maximum(cell, 0)]
-        fresh = np.zeros(len(a_idx), dtype=bool)
-        if r.det_agent.size:
-            got = set(zip(r.det_agent.tolist(), r.det_label.tolist(), strict=True))
-            fresh = np.array(
-                [(int(a), tb.labels[s]) in got for a, s in zip(a_idx, s_idx, strict=True)],
-                dtype=bool,
-            )
+        # Updated this step: by a labelled detection, or (a false positive's track) by an
+        # unlabelled one within its gate.
+        fresh = tb.t_update[a_idx, s_idx] == t
         miss = seen & ~fresh
         tb.misses[a_idx[miss], s_idx[miss]] += 1
         tb.misses[a_idx[fresh], s_idx[fresh]] = 0
@@ -387,10 +386,11 @@ class TeamPerception:
             self.reports.refute_seen(seen, t, self.geo.index_at, 0.5 * self.geo.resolution_m)
         self.hq_seen_by = {}
         for sender, k, _, _ in self._ev_detections:
-            if ok[sender]:
+            # (An unlabelled detection, −1, is no track's: the tracks of false positives are
+            # counted below, from their updates.)
+            if ok[sender] and k >= 0:
                 self.hq_seen_by.setdefault(k, set()).add(sender)
-                if k >= 0:
-                    self.detected[self.hq].add(k)
+                self.detected[self.hq].add(k)
         if not self.rules.confirm_first:
             self._confirm_reports(t, ok)
         tb = self.tracks

@@ -236,7 +236,15 @@ class Radio:
         sent, delivered, nbytes = self._sent, self._delivered, self._bytes
         sizes = [m.size_bytes() for m in messages]
         good_list = ok.tolist()
-        for m, who, good, b in zip(messages, senders, good_list, sizes, strict=True):
+        # A broken-down agent transmits nothing: what the engine still hands over for it (its
+        # belief uplink) is neither counted nor shown to the tap. (It went through the channel
+        # model above all the same, so the loss draws do not depend on the breakdown.)
+        mute = self._silent[np.maximum(src, 0)] & agent if self._any_silent else None
+        for i, (m, who, good, b) in enumerate(
+            zip(messages, senders, good_list, sizes, strict=True)
+        ):
+            if mute is not None and mute[i]:
+                continue
             row = who if who >= 0 else n
             sent[row] += 1
             delivered[row] += good
@@ -248,7 +256,11 @@ class Radio:
             rec[1] += good
             rec[2] += b
         if self.tap is not None:
-            self.tap(messages, ok, sizes, t)
+            if mute is not None and mute.any():
+                keep = np.flatnonzero(~mute).tolist()
+                self.tap([messages[i] for i in keep], ok[keep], [sizes[i] for i in keep], t)
+            else:
+                self.tap(messages, ok, sizes, t)
         return ok
 
     @property
