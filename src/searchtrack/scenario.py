@@ -514,6 +514,12 @@ class Scenario(_Spec):
             )
         if self.agents.speed_mps * self.dt_s > 2.0:
             raise ValueError("agents.speed_mps * dt_s must be at most 2 m per step")
+        if self.reporters.mean_period_s < self.dt_s:
+            # A reporter reports at most once per step: a shorter period would be cut to dt_s.
+            raise ValueError(
+                f"reporters.mean_period_s ({self.reporters.mean_period_s:g} s) must be at least "
+                f"dt_s ({self.dt_s:g} s): a reporter reports at most once per step"
+            )
         params = self.map.params
         if params is not None and self.agents.radius_m > params["robot_radius_m"]:
             raise ValueError(

@@ -300,6 +300,17 @@ def test_target_not_slower_than_agents_is_rejected(target_speed):
     assert "speed" in msg
 
 
+@pytest.mark.parametrize(("period", "ok"), [(0.05, False), (0.19, False), (0.2, True), (1.0, True)])
+def test_a_reporter_period_below_the_step_is_refused(period, ok):
+    # A reporter reports at most once per step, so a shorter mean period would silently
+    # be cut to dt_s (at 0.05 s, a quarter of the reports).
+    data = {"reporters": {"mean_period_s": period}}
+    if ok:
+        assert Scenario.build(data).reporters.mean_period_s == period
+    else:
+        assert "reporters.mean_period_s" in config_error(data) and "dt_s" in config_error(data)
+
+
 def test_allow_fast_permits_fast_targets():
     s = Scenario.build({"targets": {"speed_mps": 0.5, "allow_fast": True}})
     assert s.targets.speed_mps == 0.5
