@@ -702,6 +702,21 @@ def _size(nbytes: float) -> str:
     return f"{nbytes / _GIB:.1f} GiB" if nbytes >= _GIB else f"{nbytes / 2.0**20:.0f} MiB"
 
 
+def check_belief_resolution(scenario: Scenario, map_resolution_m: float, where: str) -> None:
+    """Refuse a belief grid finer than the map's cells: a belief cell is free space by the map
+    cell centres it holds, so finer cells would hold none and count as obstacles.
+
+    Raises:
+        ConfigError: ``belief.resolution_m`` below ``map_resolution_m``.
+    """
+    b = scenario.belief.resolution_m
+    if b < map_resolution_m * (1.0 - 1e-9):
+        raise ConfigError(
+            f"{where}: belief.resolution_m ({b:g} m) is finer than the map's cells "
+            f"({map_resolution_m:g} m on {scenario.map.label}): it must be at least that"
+        )
+
+
 def check_memory(
     scenario: Scenario, map_shape: tuple[int, int], size_m: tuple[float, float], where: str
 ) -> None:

@@ -52,3 +52,17 @@ def test_a_path_resumes_from_where_a_velocity_command_left_the_agent():
     kin.command({}, {}, set())
     moves = _steps(kin, 10)
     assert moves.max() <= 0.4 * DT + 1e-9
+
+
+def test_a_long_step_does_not_jump_a_thin_wall():
+    from searchtrack.world.grid import OccupancyMap
+
+    grid = np.zeros((10, 10), dtype=bool)
+    grid[:, 5] = True  # a one-cell wall, x in [2.0, 2.4) m
+    planner = GridPlanner(OccupancyMap(grid, 0.4, (0.0, 0.0), "wall"), 0.0)
+    # 0.8 m in one step: both ends are free, the wall lies between.
+    kin = Kinematics(planner, np.array([[1.8, 2.0], [1.8, 3.0]]), 4.0, 0.5)
+    kin.command({}, {0: np.array([4.0, 0.0]), 1: np.array([0.0, 2.0])}, set())
+    kin.move(0.2)
+    np.testing.assert_array_equal(kin.xy[0], [1.8, 2.0])  # refused
+    np.testing.assert_allclose(kin.xy[1], [1.8, 3.4])  # along the wall: taken

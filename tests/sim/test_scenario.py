@@ -399,3 +399,14 @@ def test_method_params_are_written_so_that_they_read_back_equal():
     ):
         with pytest.raises(ConfigError, match=re.escape(what)):
             Scenario.build({"method": {"params": bad}})
+
+
+def test_a_belief_grid_finer_than_the_map_is_refused():
+    # A belief cell is free by the map cell centres it holds: at 0.3 m on a 0.4 m map most
+    # would hold none and count as obstacles.
+    from searchtrack.errors import ConfigError
+    from searchtrack.sim.engine import Mission
+
+    with pytest.raises(ConfigError, match=r"belief.resolution_m \(0.3 m\) is finer than"):
+        Mission(Scenario.build({"map": {"env": "open"}, "belief": {"resolution_m": 0.3}}))
+    Mission(Scenario.build({"map": {"env": "open"}, "belief": {"resolution_m": 0.4}}))

@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from scipy.sparse.csgraph import connected_components
 
+from searchtrack import Scenario
+from searchtrack.sim.engine import Mission
 from searchtrack.world.builtin import load_env
 from searchtrack.world.planner import CellGraph, GridPlanner, path_length
 from searchtrack.world.visibility import geometry_for
@@ -65,3 +67,23 @@ def test_road_map_paths_are_free_and_as_long_as_the_distances(env):
                 if not planner.segment_free(start[None], second[None])[0]:
                     assert path_length(path) == pytest.approx(dist[dst])
     assert through_detour > 0
+
+
+def test_an_agent_in_a_cell_that_spans_a_wall_gets_a_path_round_it():
+    # On room, this start lies in a belief cell whose point is behind a wall and more than
+    # 10 m round it on the grid. The road map used to hand back the straight segment through
+    # the wall, which the motion refused, and the agent stood still for the whole mission.
+    sc = Scenario.build(
+        {
+            "map": {"env": "room"},
+            "agents": {"count": 1},
+            "targets": {"count": 1},
+            "cap_s": 60.0,
+            "method": {"name": "nearest-frontier"},
+        }
+    )
+    mission = Mission(
+        sc, agent_start=np.array([[19.14518, 4.62576513]]), target_start=np.array([[2.2, 23.0]])
+    )
+    xy = mission.run().agent_xy[:, 0]
+    assert np.hypot(*np.diff(xy, axis=0).T).sum() > 10.0

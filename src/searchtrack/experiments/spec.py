@@ -663,7 +663,7 @@ def _check_envs(
     """Load (or generate) every env's map (a malformed map file fails here, not in each of its
     runs) and check the largest team of every variant against the memory budget."""
     from searchtrack.errors import MapError
-    from searchtrack.scenario import check_memory
+    from searchtrack.scenario import check_belief_resolution, check_memory
 
     for env in envs:
         try:
@@ -682,6 +682,7 @@ def _check_envs(
             except ConfigError as exc:
                 raise ConfigError(f"{where}: {_strip_source(exc)}") from None
             check_memory(largest, grid_map.shape, grid_map.size_m, where)
+            check_belief_resolution(largest, grid_map.resolution_m, where)
 
 
 def _check_lstm_vs_kf(spec: LstmVsKfSweep, source: str) -> LstmVsKfSweep:

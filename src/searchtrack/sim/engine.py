@@ -41,7 +41,7 @@ from searchtrack.methods.base import (
 )
 from searchtrack.replay.format import Replay
 from searchtrack.replay.recorder import Recorder
-from searchtrack.scenario import Scenario, check_memory
+from searchtrack.scenario import Scenario, check_belief_resolution, check_memory
 from searchtrack.sensing.reporters import Report, Reporters
 from searchtrack.sensing.sensor import Readings, make_sensor, within_fov
 from searchtrack.sim.dynamics import UnicycleKinematics, UnicycleLimits
@@ -173,6 +173,7 @@ class Mission:
         self.map = scenario_map(sc)
         # Sizes checked before the planner and the belief geometry allocate anything.
         check_memory(sc, self.map.shape, self.map.size_m, "scenario")
+        check_belief_resolution(sc, self.map.resolution_m, "scenario")
         self.planner: GridPlanner = planner_for(self.map, sc.agents.radius_m)
         seed = sc.seed
         n, m = sc.agents.count, sc.targets.count

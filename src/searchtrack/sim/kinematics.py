@@ -156,6 +156,11 @@ class Kinematics(CommandedTeam):
         # estimated pose; a step that would still end in an obstacle is not taken, and the path
         # is dropped so that the method plans again from where the agent really is.
         free = self.planner.is_free(cand[moved])
+        # A step as long as a map cell could jump a thin wall with both ends free: its whole
+        # segment must be free too. (Shorter steps, the default 0.08 m among them, cannot.)
+        long = np.hypot(*(cand[moved] - old[moved]).T) >= self.planner.map.resolution_m
+        if long.any():
+            free[long] &= self.planner.segment_free(old[moved][long], cand[moved][long])
         for who, ok in zip(moved.tolist(), free, strict=True):
             if not ok:
                 cand[who] = old[who]
@@ -177,6 +182,15 @@ class Kinematics(CommandedTeam):
                 f.pos = final[a].copy()
         self.distance_m += np.hypot(*(final - old).T)
         self.xy = final
+
+    def _step_free(self, start: np.ndarray, end: np.ndarray) -> bool:
+        """Whether a step may go from ``start`` to ``end``: it lands in free space and, when
+        it is as long as a map cell, does not cross an obstacle on the way."""
+        if not self.planner.is_free(end[None])[0]:
+            return False
+        if np.hypot(*(end - start)) < self.planner.map.resolution_m:
+            return True
+        return bool(self.planner.segment_free(start[None], end[None])[0])
 
     def _separate(self, old: np.ndarray, cand: np.ndarray) -> np.ndarray:
         """Keep agents ``min_separation_m`` apart: a move that closes in on another agent
@@ -202,7 +216,7 @@ class Kinematics(CommandedTeam):
                 trial = old[a] + np.array([c * move[0] - s * move[1], s * move[0] + c * move[1]])
                 d_t = np.hypot(*(others - trial).T)
                 ok = ((d_t >= sep) | (d_t >= d_before - 1e-9)).all()
-                if ok and self.planner.is_free(trial[None])[0]:
+                if ok and self._step_free(old[a], trial):
                     final[a] = trial
                     break
         return final

@@ -455,6 +455,11 @@ class CellGraph:
         if not self.planner.segment_free(start[None], pts[:1])[0]:
             # The start cell's representative point is round a corner: reach it on the map grid.
             lead = self.planner.shortest_path(start, pts[0], limit_m=10.0)
+            if not len(lead):
+                # A cell that spans a wall: its point may lie more than 10 m round it. The
+                # straight segment would run through the wall, the motion would refuse it and
+                # the method would plan it again, step after step.
+                lead = self.planner.shortest_path(start, pts[0])
             if len(lead):
                 return np.vstack([lead, pts[1:]])
         return np.vstack([start[None], pts])
