@@ -153,8 +153,9 @@ def write_drift_tracks(path: Path) -> Path:
         t = np.arange(len(xy)) * DT_S
         arrays[f"track_{i:02d}"] = np.column_stack([t, xy]).astype(float)
     buf = io.BytesIO()
-    # allow_pickle spelled out (numpy's default) so mypy knows no ** key binds it.
-    np.savez(buf, allow_pickle=True, **arrays)
+    # No allow_pickle keyword: numpy 1.26's savez has none and would store it as an array.
+    # (mypy takes a ** key for that keyword; none of these names is one.)
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
     data = buf.getvalue()
     if not (path.is_file() and path.read_bytes() == data):
         path.parent.mkdir(parents=True, exist_ok=True)
