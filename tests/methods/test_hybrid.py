@@ -624,3 +624,29 @@ def test_a_predictor_that_learns_online_is_each_agents_own():
         assert seen.shape[1:] == (WINDOW_STEPS, 2)
         assert m.agents[a].predictor.windows_seen == len(seen)
     assert m.hq.predictor.windows_seen == 0
+
+
+def test_a_track_missing_for_a_step_starts_a_new_predictor_history():
+    """The predictor reads its history as positions one step apart, so a track lost and found
+    again under its label must not continue the history from before the gap (the last step
+    would read as a leap of metres)."""
+    from types import SimpleNamespace
+
+    m = Mission(open_scenario(seed=3))
+    agent = m.agents[0]
+    dt = agent.ctx.dt_s
+
+    def seen(step, x):
+        track = SimpleNamespace(label=7, position=np.array([x, 0.0]))
+        belief = SimpleNamespace(track_count=lambda: 1, tracks=lambda: [track])
+        agent._remember(SimpleNamespace(t=step * dt, belief=belief))
+
+    for step in range(5):
+        seen(step, 0.1 * step)
+    assert len(agent.history[7]) == 5
+    seen(5, 0.5)  # the next step: the same history
+    assert len(agent.history[7]) == 6
+    seen(9, 6.0)  # three steps missed
+    np.testing.assert_array_equal(np.array(agent.history[7]), [[6.0, 0.0]])
+    seen(10, 6.1)
+    assert len(agent.history[7]) == 2

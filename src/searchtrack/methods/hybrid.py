@@ -368,7 +368,7 @@ class HybridAgent(_HybridPart, AgentPolicy):
         self.grid_label = NO_TARGET
         self.next_search_decision = 0.0
         self.history: dict[int, deque[np.ndarray]] = {}  # label -> recent positions
-        self.history_step: dict[int, int] = {}  # label -> step of its last position (online)
+        self.history_step: dict[int, int] = {}  # label -> step of its last position
         # Other agents' planned positions and targets, as in the last plan table from HQ.
         self.plans = ctx.start.copy()
         self.plan_labels = np.full(n, NO_TARGET, dtype=np.int64)
@@ -477,7 +477,8 @@ class HybridAgent(_HybridPart, AgentPolicy):
         return self._search(view)
 
     def _remember(self, view: AgentView) -> None:
-        """Keep the last positions of the agent's own tracks (the predictor's input).
+        """Keep the last positions of the agent's own tracks (the predictor's input); a
+        track missing for a step starts a new history.
 
         A predictor that learns online keeps 5 s of each instead, and every
         :data:`OBSERVE_EVERY` steps it is shown each track's last 5 s as a completed window
@@ -489,13 +490,13 @@ class HybridAgent(_HybridPart, AgentPolicy):
         step = round(view.t / self.ctx.dt_s)
         for tr in view.belief.tracks():
             dq = self.history.get(tr.label)
-            if dq is None or (online and self.history_step.get(tr.label) != step - 1):
-                # Online, a window must be 5 s without a gap: a track missing for a step
-                # starts again.
+            if dq is None or self.history_step.get(tr.label) != step - 1:
+                # A track missing for a step starts a new history: positions from before the
+                # gap, read as one step apart, would tell the predictor of a leap (and online,
+                # a window must be 5 s without a gap).
                 dq = self.history[tr.label] = deque(maxlen=keep)
             dq.append(tr.position.copy())
-            if online:
-                self.history_step[tr.label] = step
+            self.history_step[tr.label] = step
         if online and step % OBSERVE_EVERY == 0:
             done = [
                 np.array(dq)
