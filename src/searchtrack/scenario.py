@@ -483,7 +483,8 @@ class Scenario(_Spec):
     seed: Annotated[Count, Field(ge=0)] = 0
     positions_seed: Annotated[Count, Field(ge=0)] | None = None  # default: seed
     dt_s: Positive = 0.2  # simulation step (sensor rate) [s]
-    cap_s: Positive | None = 300.0  # mission time cap [s]; None: until all targets cleared
+    # Mission time cap [s], run as round(cap_s / dt_s) steps; None: until all targets cleared.
+    cap_s: Positive | None = 300.0
     hq_period_s: Positive = 1.0  # HQ tick period [s]
     replan_period_s: Positive = 1.0  # agents re-decide at least this often [s]
     map: MapSpec = Field(default_factory=MapSpec)
@@ -514,6 +515,12 @@ class Scenario(_Spec):
             )
         if self.agents.speed_mps * self.dt_s > 2.0:
             raise ValueError("agents.speed_mps * dt_s must be at most 2 m per step")
+        if self.cap_s is not None and self.cap_s < self.dt_s:
+            # The mission runs round(cap_s / dt_s) steps: under one step there is no mission.
+            raise ValueError(
+                f"cap_s ({self.cap_s:g} s) must be at least dt_s ({self.dt_s:g} s): a mission "
+                "runs whole steps"
+            )
         if self.reporters.mean_period_s < self.dt_s:
             # A reporter reports at most once per step: a shorter period would be cut to dt_s.
             raise ValueError(

@@ -311,6 +311,16 @@ def test_a_reporter_period_below_the_step_is_refused(period, ok):
         assert "reporters.mean_period_s" in config_error(data) and "dt_s" in config_error(data)
 
 
+@pytest.mark.parametrize(("cap", "ok"), [(0.05, False), (0.19, False), (0.2, True), (0.7, True)])
+def test_a_cap_below_one_step_is_refused(cap, ok):
+    # A mission runs round(cap_s / dt_s) steps: below one step there would be none to run.
+    data = {"cap_s": cap}
+    if ok:
+        assert Scenario.build(data).cap_s == cap
+    else:
+        assert "cap_s" in config_error(data) and "dt_s" in config_error(data)
+
+
 def test_allow_fast_permits_fast_targets():
     s = Scenario.build({"targets": {"speed_mps": 0.5, "allow_fast": True}})
     assert s.targets.speed_mps == 0.5
