@@ -259,17 +259,17 @@ def _refuse_twins(runs: list[Run]) -> None:
     """Two runs of one sweep with the same scenario would share a key, and the store would
     keep one of them: a factor level equal to the nominal value, or two method columns with
     the same name and parameters. Refuse the sweep, naming both."""
+
+    def name(labels: dict[str, Any]) -> str:
+        what = f"method {labels['method']!r}"
+        if labels.get("level") is not None:
+            return f"{what}, {labels['factor']} = {labels['level']!r}"
+        return f"{what}, nominal"
+
     seen: dict[str, dict[str, Any]] = {}
     for run in runs:
         other = seen.setdefault(run.key, run.labels)
         if other is not run.labels:
-
-            def name(labels: dict[str, Any]) -> str:
-                what = f"method {labels['method']!r}"
-                if labels.get("level") is not None:
-                    return f"{what}, {labels['factor']} = {labels['level']!r}"
-                return f"{what}, nominal"
-
             raise ConfigError(
                 f"two runs of the sweep are the same mission ({name(other)}; {name(run.labels)}):"
                 " a factor level that equals the nominal value, or two method columns alike"

@@ -543,7 +543,6 @@ def train_predictor(
     if paths is not None:
         weights_path, metadata_path = paths
         weights_path.parent.mkdir(parents=True, exist_ok=True)
-        # allow_pickle spelled out (numpy's default) so mypy knows no ** key binds it.
         # No allow_pickle keyword: numpy 1.26's savez has none and would store it as an array
         # (one the weights' reader refuses). mypy takes a ** key for that keyword.
         np.savez(weights_path, **weights)  # type: ignore[arg-type]
