@@ -35,6 +35,7 @@ from searchtrack.experiments.stats import (
     PAIR,
     cell_summary,
     format_p,
+    mean_over_cells,
     paired_tests,
     rank_marks,
     tracking_durations,
@@ -287,26 +288,14 @@ def _metric_table(df: pd.DataFrame, env: str, methods: list[str], key: str) -> T
     rows, raw = [], []
     lookup = {(int(r.agents), int(r.targets), r.method): r for r in stats.itertuples()}
 
-    def cell_mean(a: int, t: int, m: str) -> float:
-        r = lookup.get((a, t, m))
-        return float(r.mean) if r is not None else math.nan
-
-    # The mean of cells takes the cells every column has (a method that cleared nothing in
-    # a cell has no tracking time there: over its easy cells alone it would look best); a
-    # column with no value in any cell is left out of that choice.
-    some = [m for m in cols if any(math.isfinite(cell_mean(a, t, m)) for a, t in cells)]
-    cell_means: dict[str, list[float]] = {m: [] for m in cols}
     for a, t in cells:
-        if all(math.isfinite(cell_mean(a, t, m)) for m in some):
-            for m in some:
-                cell_means[m].append(cell_mean(a, t, m))
-    for a, t in cells:
-        means = {m: cell_mean(a, t, m) for m in cols}
+        found = {m: lookup.get((a, t, m)) for m in cols}
+        means = {m: float(r.mean) if r is not None else math.nan for m, r in found.items()}
         marks = rank_marks(means, metric.lower_is_better)
         row_cells = []
         for m in cols:
-            r = lookup.get((a, t, m))
-            mean = float(r.mean) if r is not None else math.nan
+            r = found[m]
+            mean = means[m]
             std = float(r.std) if r is not None else math.nan
             n = int(r.n) if r is not None else 0
             row_cells.append(Cell(_fmt(mean, std, metric), marks[m]))
@@ -323,10 +312,11 @@ def _metric_table(df: pd.DataFrame, env: str, methods: list[str], key: str) -> T
                 }
             )
         rows.append(([str(a), str(t)], row_cells))
-    # The paper's per-env figure: the mean over the cells of the cell means.
-    avg = {m: float(np.mean(v)) if v else math.nan for m, v in cell_means.items()}
+    # The paper's per-env figure: the mean over the cells of the cell means (the cells every
+    # column has).
+    over, n_common = mean_over_cells(stats, cols)
+    avg = {m: float(over[m]) for m in cols}
     marks = rank_marks(avg, metric.lower_is_better)
-    n_common = len(cell_means[some[0]]) if some else len(cells)
     of = "of cells" if n_common == len(cells) else f"of {n_common} cell{'s' * (n_common != 1)}"
     rows.append((["mean", of], [Cell(_fmt(avg[m], math.nan, metric), marks[m]) for m in cols]))
     for m in cols:
@@ -338,7 +328,7 @@ def _metric_table(df: pd.DataFrame, env: str, methods: list[str], key: str) -> T
                 "method": m,
                 "mean": avg[m],
                 "std": math.nan,
-                "n": len(cell_means[m]),
+                "n": n_common if math.isfinite(avg[m]) else 0,
                 "mark": marks[m],
             }
         )
@@ -639,12 +629,7 @@ def _missions_summary(
                     ]
                     p = float(tr["p"].iloc[0]) if len(tr) else math.nan
                     losses.append((f"({a}, {t}) to {m}", means[ref] - v, p))
-        # Over the cells every method has a finite mean in (as the table's mean of cells).
-        wide = stats.pivot_table(
-            index=["agents", "targets"], columns="method", values="mean", dropna=False
-        )
-        wide = wide.reindex(columns=present)
-        avg = wide.loc[:, wide.notna().any()].dropna().mean().reindex(present)
+        avg, _ = mean_over_cells(stats, present)  # as the table's mean of cells
         ratios = {m: avg[m] / avg[ref] for m in present if m != ref and avg[ref] > 0}
         lo, hi = (min(ratios.values()), max(ratios.values())) if ratios else (math.nan, math.nan)
         sig_wins = {

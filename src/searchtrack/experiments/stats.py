@@ -57,6 +57,19 @@ def cell_summary(
     return out.reset_index()
 
 
+def mean_over_cells(stats: pd.DataFrame, methods: Sequence[str]) -> tuple[pd.Series, int]:
+    """The mean over cells of each method's cell means (``stats`` as :func:`cell_summary`
+    gives them for one environment), over the cells every method with any value has: a
+    method that cleared nothing in a hard cell has no tracking time there, and over its easy
+    cells alone it would look best. A method with no value anywhere gets NaN. Returns the
+    means (indexed by ``methods``) and the number of cells they are taken over."""
+    wide = stats.pivot_table(
+        index=["agents", "targets"], columns="method", values="mean", dropna=False
+    ).reindex(columns=list(methods))
+    common = wide.loc[:, wide.notna().any()].dropna()
+    return common.mean().reindex(list(methods)), len(common)
+
+
 def rank_marks(means: dict[str, float], lower_is_better: bool | None) -> dict[str, str]:
     """``best`` / ``second`` per column of one row (ties share a mark; NaN never marked)."""
     marks = {k: "" for k in means}

@@ -155,12 +155,7 @@ class Kinematics(CommandedTeam):
         # Every move must land in free space. Paths are planned free, but from the agent's
         # estimated pose; a step that would still end in an obstacle is not taken, and the path
         # is dropped so that the method plans again from where the agent really is.
-        free = self.planner.is_free(cand[moved])
-        # A step as long as a map cell could jump a thin wall with both ends free: its whole
-        # segment must be free too. (Shorter steps, the default 0.08 m among them, cannot.)
-        long = np.hypot(*(cand[moved] - old[moved]).T) >= self.planner.map.resolution_m
-        if long.any():
-            free[long] &= self.planner.segment_free(old[moved][long], cand[moved][long])
+        free = self._steps_free(old[moved], cand[moved])
         for who, ok in zip(moved.tolist(), free, strict=True):
             if not ok:
                 cand[who] = old[who]
@@ -183,14 +178,15 @@ class Kinematics(CommandedTeam):
         self.distance_m += np.hypot(*(final - old).T)
         self.xy = final
 
-    def _step_free(self, start: np.ndarray, end: np.ndarray) -> bool:
-        """Whether a step may go from ``start`` to ``end``: it lands in free space and, when
-        it is as long as a map cell, does not cross an obstacle on the way."""
-        if not self.planner.is_free(end[None])[0]:
-            return False
-        if np.hypot(*(end - start)) < self.planner.map.resolution_m:
-            return True
-        return bool(self.planner.segment_free(start[None], end[None])[0])
+    def _steps_free(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Which steps (N, 2) → (N, 2) may be taken: each lands in free space and, when it is
+        as long as a map cell, does not cross an obstacle on the way (such a step could jump
+        a thin wall with both ends free; shorter ones, the default 0.08 m among them, cannot)."""
+        free = self.planner.is_free(end)
+        long = free & (np.hypot(*(end - start).T) >= self.planner.map.resolution_m)
+        if long.any():
+            free[long] = self.planner.segment_free(start[long], end[long])
+        return free
 
     def _separate(self, old: np.ndarray, cand: np.ndarray) -> np.ndarray:
         """Keep agents ``min_separation_m`` apart: a move that closes in on another agent
@@ -216,7 +212,7 @@ class Kinematics(CommandedTeam):
                 trial = old[a] + np.array([c * move[0] - s * move[1], s * move[0] + c * move[1]])
                 d_t = np.hypot(*(others - trial).T)
                 ok = ((d_t >= sep) | (d_t >= d_before - 1e-9)).all()
-                if ok and self._step_free(old[a], trial):
+                if ok and self._steps_free(old[a][None], trial[None])[0]:
                     final[a] = trial
                     break
         return final
